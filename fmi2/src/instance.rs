@@ -1,0 +1,236 @@
+//! One FMU instance: the model, the time, the state machine and the logger. Everything here is
+//! safe Rust on already-checked arguments; `api` does the C side.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::machine::{Function, State};
+use crate::{snapshot, table, Causality, Kind, Logger, Model, Status, Variability, Variable};
+
+/// Everything a simulation needs to continue: this is the FMU state of `fmi2GetFMUstate`.
+#[derive(Clone, Serialize, Deserialize)]
+pub struct Core<M> {
+    pub(crate) state: State,
+    pub(crate) time: f64,
+    pub(crate) stop_time: Option<f64>,
+    pub(crate) model: M,
+}
+
+impl<M: Model> Core<M> {
+    /// The state right after `fmi2Instantiate`: start values, time 0.
+    pub(crate) fn new() -> Self {
+        Core { state: State::Instantiated, time: 0.0, stop_time: None, model: M::default() }
+    }
+}
+
+/// Relative tolerance for matching communication points and the stop time.
+const TIME_TOLERANCE: f64 = 1e-9;
+
+pub struct Instance<M> {
+    pub(crate) logger: Logger,
+    pub(crate) guid: String,
+    pub(crate) core: Core<M>,
+}
+
+/// A value type the get/set functions move.
+pub(crate) trait ScalarType: Copy + fmt::Debug {
+    const NAME: &'static str;
+    fn get<M>(kind: &Kind<M>, model: &M) -> Option<Self>;
+    /// The setter after a range check, `Err` naming the problem.
+    fn setter<M>(kind: &Kind<M>, value: Self, checked: bool) -> Result<fn(&mut M, Self), &'static str>;
+}
+
+impl ScalarType for f64 {
+    const NAME: &'static str = "Real";
+    fn get<M>(kind: &Kind<M>, model: &M) -> Option<f64> {
+        match kind {
+            Kind::Real { get, .. } => Some(get(model)),
+            _ => None,
+        }
+    }
+    fn setter<M>(kind: &Kind<M>, value: f64, checked: bool) -> Result<fn(&mut M, f64), &'static str> {
+        match kind {
+            Kind::Real { set: Some(set), min, max, .. } => {
+                if checked && (!value.is_finite() || min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m)) {
+                    Err("is not finite or outside [min, max]")
+                } else {
+                    Ok(*set)
+                }
+            }
+            Kind::Real { .. } => Err("is not settable"),
+            _ => Err("is not a Real variable"),
+        }
+    }
+}
+
+impl ScalarType for i32 {
+    const NAME: &'static str = "Integer";
+    fn get<M>(kind: &Kind<M>, model: &M) -> Option<i32> {
+        match kind {
+            Kind::Integer { get, .. } => Some(get(model)),
+            _ => None,
+        }
+    }
+    fn setter<M>(kind: &Kind<M>, value: i32, checked: bool) -> Result<fn(&mut M, i32), &'static str> {
+        match kind {
+            Kind::Integer { set: Some(set), min, max, .. } => {
+                if checked && (min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m)) {
+                    Err("is outside [min, max]")
+                } else {
+                    Ok(*set)
+                }
+            }
+            Kind::Integer { .. } => Err("is not settable"),
+            _ => Err("is not an Integer variable"),
+        }
+    }
+}
+
+impl ScalarType for bool {
+    const NAME: &'static str = "Boolean";
+    fn get<M>(kind: &Kind<M>, model: &M) -> Option<bool> {
+        match kind {
+            Kind::Boolean { get, .. } => Some(get(model)),
+            _ => None,
+        }
+    }
+    fn setter<M>(kind: &Kind<M>, _value: bool, _checked: bool) -> Result<fn(&mut M, bool), &'static str> {
+        match kind {
+            Kind::Boolean { set: Some(set), .. } => Ok(*set),
+            Kind::Boolean { .. } => Err("is not settable"),
+            _ => Err("is not a Boolean variable"),
+        }
+    }
+}
+
+impl<M: Model> Instance<M> {
+    pub(crate) fn new(logger: Logger, guid: String) -> Self {
+        Instance { logger, guid, core: Core::new() }
+    }
+
+    /// Logs an error, enters the error state and returns `fmi2Error`.
+    pub(crate) fn fail(&mut self, args: fmt::Arguments) -> Status {
+        self.logger.log(Status::Error, args);
+        if self.core.state != State::Fatal {
+            self.core.state = State::Error;
+        }
+        Status::Error
+    }
+
+    /// Enters the fatal state after a caught panic.
+    pub(crate) fn fatal(&mut self, function: &str) -> Status {
+        self.core.state = State::Fatal;
+        self.logger.log(Status::Fatal, format_args!("{function}: internal error (panic caught); the instance can only be freed"));
+        Status::Fatal
+    }
+
+    /// `Ok` if `f` is legal now, else the logged `fmi2Error`.
+    pub(crate) fn check(&mut self, f: Function) -> Result<(), Status> {
+        if f.is_legal_in(self.core.state) {
+            Ok(())
+        } else {
+            let state = self.core.state;
+            Err(self.fail(format_args!("{}: illegal call sequence (not allowed in state {state:?})", f.name())))
+        }
+    }
+
+    pub(crate) fn setup_experiment(&mut self, start_time: f64, stop_time: Option<f64>) -> Status {
+        if !start_time.is_finite() || stop_time.is_some_and(|s| !(s >= start_time)) {
+            return self.fail(format_args!("fmi2SetupExperiment: start time {start_time} / stop time {stop_time:?} is invalid"));
+        }
+        self.core.time = start_time;
+        self.core.stop_time = stop_time;
+        Status::Ok
+    }
+
+    pub(crate) fn exit_initialization_mode(&mut self) -> Status {
+        match self.core.model.initialize(self.core.time) {
+            Ok(()) => {
+                self.core.state = State::StepComplete;
+                Status::Ok
+            }
+            Err(e) => self.fail(format_args!("fmi2ExitInitializationMode: {e}")),
+        }
+    }
+
+    pub(crate) fn reset(&mut self) -> Status {
+        self.core = Core::new();
+        self.logger.log(Status::Ok, format_args!("fmi2Reset: back to start values"));
+        Status::Ok
+    }
+
+    pub(crate) fn get<T: ScalarType>(&mut self, f: Function, vrs: &[u32], values: &mut [T]) -> Status {
+        for (vr, out) in vrs.iter().zip(values.iter_mut()) {
+            match table::find::<M>(*vr).and_then(|v| T::get(&v.kind, &self.core.model)) {
+                Some(value) => *out = value,
+                None => return self.unknown(f, *vr, T::NAME),
+            }
+        }
+        Status::Ok
+    }
+
+    /// Checks every value first, so that a refused call changes nothing.
+    pub(crate) fn set<T: ScalarType>(&mut self, f: Function, vrs: &[u32], values: &[T]) -> Status {
+        for (&vr, &value) in vrs.iter().zip(values) {
+            let Some(var) = table::find::<M>(vr) else {
+                return self.unknown(f, vr, T::NAME);
+            };
+            if let Err(why) = self.settable(var) {
+                return self.fail(format_args!("{}: {} (value reference {vr}) {why}", f.name(), var.name));
+            }
+            let checked = var.causality == Causality::Parameter;
+            if let Err(why) = T::setter(&var.kind, value, checked) {
+                return self.fail(format_args!("{}: {} (value reference {vr}) {why}: {value:?} refused", f.name(), var.name));
+            }
+        }
+        for (&vr, &value) in vrs.iter().zip(values) {
+            let var = table::find::<M>(vr).expect("checked above");
+            let set = T::setter(&var.kind, value, false).expect("checked above");
+            set(&mut self.core.model, value);
+        }
+        Status::Ok
+    }
+
+    fn settable(&self, var: &Variable<M>) -> Result<(), &'static str> {
+        match (var.causality, var.variability, self.core.state) {
+            (Causality::Output, _, _) => Err("is an output and cannot be set"),
+            (Causality::Parameter, Variability::Fixed, State::StepComplete) => {
+                Err("is a fixed parameter and cannot be set after initialization")
+            }
+            _ => Ok(()),
+        }
+    }
+
+    fn unknown(&mut self, f: Function, vr: u32, type_name: &str) -> Status {
+        self.fail(format_args!("{}: value reference {vr} is not a {type_name} variable of this model", f.name()))
+    }
+
+    pub(crate) fn do_step(&mut self, time: f64, step: f64) -> Status {
+        if !(step > 0.0 && step.is_finite()) {
+            return self.fail(format_args!("fmi2DoStep: communication step size must be > 0 but was {step}"));
+        }
+        let now = self.core.time;
+        let tolerance = TIME_TOLERANCE * now.abs().max(1.0);
+        if !((time - now).abs() <= tolerance) {
+            return self.fail(format_args!("fmi2DoStep: currentCommunicationPoint {time} does not match the end of the last step {now}"));
+        }
+        if let Some(stop) = self.core.stop_time {
+            if time + step > stop + tolerance {
+                return self.fail(format_args!("fmi2DoStep: step to {} goes past the stop time {stop}", time + step));
+            }
+        }
+        let status = self.core.model.do_step(time, step, &self.logger);
+        self.core.time = time + step;
+        status
+    }
+
+    pub(crate) fn serialize(&self, core: &Core<M>) -> Vec<u8> {
+        snapshot::serialize(core, &self.guid, M::INFO.state_version)
+    }
+
+    pub(crate) fn deserialize(&mut self, blob: &[u8]) -> Result<Core<M>, Status> {
+        snapshot::deserialize(blob, &self.guid, M::INFO.state_version)
+            .map_err(|e| self.fail(format_args!("fmi2DeSerializeFMUstate: {e}")))
+    }
+}

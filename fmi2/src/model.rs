@@ -1,0 +1,142 @@
+//! What a model gives the glue: a description, a variable table and its step function.
+//! The model is plain Rust; it never sees a C pointer.
+
+use serde::{de::DeserializeOwned, Serialize};
+
+use crate::{Logger, Status};
+
+/// `causality` of a variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Causality {
+    Parameter,
+    Input,
+    Output,
+}
+
+/// `variability` of a variable.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Variability {
+    /// Set before initialization only.
+    Fixed,
+    /// May also be set between steps.
+    Tunable,
+    Discrete,
+    Continuous,
+}
+
+/// Type, bounds and accessors of a variable. A variable with `set: Some(_)` is settable
+/// (parameters and inputs); its start value is what `get` reads from `Model::default()`.
+pub enum Kind<M> {
+    Real {
+        unit: &'static str,
+        min: Option<f64>,
+        max: Option<f64>,
+        get: fn(&M) -> f64,
+        set: Option<fn(&mut M, f64)>,
+    },
+    Integer {
+        min: Option<i32>,
+        max: Option<i32>,
+        get: fn(&M) -> i32,
+        set: Option<fn(&mut M, i32)>,
+    },
+    Boolean {
+        get: fn(&M) -> bool,
+        set: Option<fn(&mut M, bool)>,
+    },
+}
+
+/// One row of a model's variable table: the single source of the variable's name, value
+/// reference, causality, variability, unit, description and accessors, from which both the
+/// `fmi2Get*`/`fmi2Set*` dispatch and `modelDescription.xml` are derived.
+pub struct Variable<M> {
+    pub name: &'static str,
+    pub value_reference: u32,
+    pub description: &'static str,
+    pub causality: Causality,
+    pub variability: Variability,
+    pub kind: Kind<M>,
+}
+
+impl<M> Variable<M> {
+    pub const fn real_input(value_reference: u32, name: &'static str, unit: &'static str, description: &'static str, get: fn(&M) -> f64, set: fn(&mut M, f64)) -> Self {
+        let kind = Kind::Real { unit, min: None, max: None, get, set: Some(set) };
+        Variable { name, value_reference, description, causality: Causality::Input, variability: Variability::Continuous, kind }
+    }
+
+    pub const fn real_output(value_reference: u32, name: &'static str, unit: &'static str, description: &'static str, get: fn(&M) -> f64) -> Self {
+        let kind = Kind::Real { unit, min: None, max: None, get, set: None };
+        Variable { name, value_reference, description, causality: Causality::Output, variability: Variability::Continuous, kind }
+    }
+
+    /// A parameter with optional bounds `[min, max]` that the glue enforces on every set.
+    #[allow(clippy::too_many_arguments)]
+    pub const fn real_parameter(
+        value_reference: u32,
+        name: &'static str,
+        unit: &'static str,
+        variability: Variability,
+        (min, max): (Option<f64>, Option<f64>),
+        description: &'static str,
+        get: fn(&M) -> f64,
+        set: fn(&mut M, f64),
+    ) -> Self {
+        let kind = Kind::Real { unit, min, max, get, set: Some(set) };
+        Variable { name, value_reference, description, causality: Causality::Parameter, variability, kind }
+    }
+
+    pub const fn integer_output(value_reference: u32, name: &'static str, description: &'static str, get: fn(&M) -> i32) -> Self {
+        let kind = Kind::Integer { min: None, max: None, get, set: None };
+        Variable { name, value_reference, description, causality: Causality::Output, variability: Variability::Discrete, kind }
+    }
+
+    pub const fn integer_parameter(
+        value_reference: u32,
+        name: &'static str,
+        (min, max): (i32, i32),
+        description: &'static str,
+        get: fn(&M) -> i32,
+        set: fn(&mut M, i32),
+    ) -> Self {
+        let kind = Kind::Integer { min: Some(min), max: Some(max), get, set: Some(set) };
+        Variable { name, value_reference, description, causality: Causality::Parameter, variability: Variability::Fixed, kind }
+    }
+}
+
+/// `DefaultExperiment` of the model description.
+#[derive(Clone, Copy, Debug)]
+pub struct DefaultExperiment {
+    pub start_time: f64,
+    pub stop_time: f64,
+    pub step_size: f64,
+}
+
+/// The model-level attributes of `modelDescription.xml`.
+#[derive(Clone, Copy, Debug)]
+pub struct ModelInfo {
+    pub model_name: &'static str,
+    pub model_identifier: &'static str,
+    pub description: &'static str,
+    pub version: &'static str,
+    /// Version of the serialized model state; bump it when the state's layout changes.
+    pub state_version: u16,
+    pub default_experiment: DefaultExperiment,
+}
+
+/// A model the glue turns into an FMI 2.0 Co-Simulation FMU.
+///
+/// `Default` is the instance right after instantiation and reset: every variable at its start
+/// value, the single source of the start values in the XML. The whole model is its FMU state, so `Clone` and serde give `fmi2GetFMUstate` and
+/// serialization; it must hold no heap data that a step would reallocate.
+pub trait Model: Default + Clone + Serialize + DeserializeOwned + Send + 'static {
+    const INFO: ModelInfo;
+    const VARIABLES: &'static [Variable<Self>];
+
+    /// `fmi2ExitInitializationMode`: check the parameters and prepare the first step.
+    fn initialize(&mut self, start_time: f64) -> Result<(), String>;
+
+    /// `fmi2DoStep` from `time` over `step` (> 0) seconds with the inputs held. Must not
+    /// allocate; anything unusual is logged through `log` and reflected in the status returned
+    /// (`Ok` or `Warning`).
+    fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status;
+}

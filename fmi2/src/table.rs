@@ -1,0 +1,97 @@
+//! Facts derived from a model's variable table: lookup, its GUID and its consistency.
+
+use std::fmt::Write;
+
+use crate::{Causality, Kind, Model, Variability, Variable};
+
+/// The variable with value reference `vr`.
+pub fn find<M: Model>(vr: u32) -> Option<&'static Variable<M>> {
+    M::VARIABLES.iter().find(|v| v.value_reference == vr)
+}
+
+/// The model's GUID: a hash of its identity and of every variable's declaration, start
+/// values included, so that the XML and the binary built from the same table always agree and
+/// any change of the table gives a new GUID.
+pub fn guid<M: Model>() -> String {
+    let mut text = format!("{}|{}|{}", M::INFO.model_identifier, M::INFO.version, M::INFO.state_version);
+    for v in M::VARIABLES {
+        let _ = write!(text, "|{}:{}:{:?}:{:?}:{:?}", v.name, v.value_reference, v.causality, v.variability, start(v));
+        let _ = match &v.kind {
+            Kind::Real { unit, min, max, .. } => {
+                write!(text, ":R:{unit}:{:?}:{:?}", min.map(f64::to_bits), max.map(f64::to_bits))
+            }
+            Kind::Integer { min, max, .. } => write!(text, ":I:{min:?}:{max:?}"),
+            Kind::Boolean { .. } => write!(text, ":B"),
+        };
+    }
+    let a = fnv1a64(text.as_bytes(), 0xcbf2_9ce4_8422_2325);
+    let b = fnv1a64(text.as_bytes(), 0x6c62_272e_07bb_0142);
+    format!(
+        "{{{:08x}-{:04x}-{:04x}-{:04x}-{:012x}}}",
+        a >> 32,
+        (a >> 16) & 0xffff,
+        a & 0xffff,
+        b >> 48,
+        b & 0xffff_ffff_ffff
+    )
+}
+
+fn fnv1a64(bytes: &[u8], offset: u64) -> u64 {
+    bytes.iter().fold(offset, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+}
+
+/// A start value, exactly as the XML writes it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Start {
+    Real(f64),
+    Integer(i32),
+    Boolean(bool),
+}
+
+/// The start value of a settable variable (parameters and inputs): its value in
+/// `Model::default()`. Outputs have none (`initial="calculated"`).
+pub fn start<M: Model>(v: &Variable<M>) -> Option<Start> {
+    let model = M::default();
+    match v.kind {
+        Kind::Real { get, set: Some(_), .. } => Some(Start::Real(get(&model))),
+        Kind::Integer { get, set: Some(_), .. } => Some(Start::Integer(get(&model))),
+        Kind::Boolean { get, set: Some(_), .. } => Some(Start::Boolean(get(&model))),
+        _ => None,
+    }
+}
+
+/// Checks the rules the glue and the XML rely on: unique names and value references, a setter
+/// exactly for parameters and inputs, parameter start values finite and within their bounds,
+/// variability fitting causality.
+pub fn validate<M: Model>() -> Result<(), String> {
+    let vars = M::VARIABLES;
+    for (i, v) in vars.iter().enumerate() {
+        if vars[..i].iter().any(|w| w.name == v.name || w.value_reference == v.value_reference) {
+            return Err(format!("{}: name or value reference {} declared twice", v.name, v.value_reference));
+        }
+        let settable = matches!(v.causality, Causality::Parameter | Causality::Input);
+        let has_set = match &v.kind {
+            Kind::Real { set, .. } => set.is_some(),
+            Kind::Integer { set, .. } => set.is_some(),
+            Kind::Boolean { set, .. } => set.is_some(),
+        };
+        if has_set != settable {
+            return Err(format!("{}: parameters and inputs need a setter, outputs none", v.name));
+        }
+        if let (Some(Start::Real(s)), Kind::Real { min, max, .. }) = (start(v), &v.kind) {
+            let below = min.is_some_and(|m| s < m);
+            let above = max.is_some_and(|m| s > m);
+            if (v.causality == Causality::Parameter && !s.is_finite()) || below || above {
+                return Err(format!("{}: start value {s} is not finite or outside [{min:?}, {max:?}]", v.name));
+            }
+        }
+        let variability_ok = match v.causality {
+            Causality::Parameter => matches!(v.variability, Variability::Fixed | Variability::Tunable),
+            Causality::Input | Causality::Output => matches!(v.variability, Variability::Discrete | Variability::Continuous),
+        };
+        if !variability_ok {
+            return Err(format!("{}: variability {:?} does not fit causality {:?}", v.name, v.variability, v.causality));
+        }
+    }
+    Ok(())
+}

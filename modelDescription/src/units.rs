@@ -1,0 +1,40 @@
+//! SI decomposition of the unit names the models use, for `UnitDefinitions`.
+
+use crate::schema::{BaseUnit, Unit};
+
+/// Exponents of kg, m, s, A, rad for a unit name.
+pub fn unit(name: &str) -> Result<Unit, String> {
+    let (kg, m, s, a, rad) = match name {
+        "rad" => (0, 0, 0, 0, 1),
+        "rad/s" => (0, 0, -1, 0, 1),
+        "rad/s2" => (0, 0, -2, 0, 1),
+        "s" => (0, 0, 1, 0, 0),
+        "m" => (0, 1, 0, 0, 0),
+        "A" => (0, 0, 0, 1, 0),
+        "V" => (1, 2, -3, -1, 0),
+        "Ohm" => (1, 2, -3, -2, 0),
+        "H" => (1, 2, -2, -2, 0),
+        "N" => (1, 1, -2, 0, 0),
+        "N2" => (2, 2, -4, 0, 0),
+        "N/m" => (1, 0, -2, 0, 0),
+        "N/m3" => (1, -2, -2, 0, 0),
+        "N/rad" => (1, 1, -2, 0, -1),
+        "N/rad2" => (1, 1, -2, 0, -2),
+        "N/rad3" => (1, 1, -2, 0, -3),
+        "N.m" => (1, 2, -2, 0, 0),
+        "N.m/A" => (1, 2, -2, -1, 0),
+        "N.m.s/rad" => (1, 2, -1, 0, -1),
+        "kg.m2" => (1, 2, 0, 0, 0),
+        "V/A" => (1, 2, -3, -2, 0),
+        "V.s/A" => (1, 2, -2, -2, 0),
+        "A/(rad/s)" => (0, 0, 1, 1, -1),
+        "(rad/s)/N" => (-1, -1, 1, 0, 1),
+        "1/s" => (0, 0, -1, 0, 0),
+        "V.s/rad" => (1, 2, -2, -1, -1),
+        "(rad/s)/(N.s)" => (-1, -1, 0, 0, 1),
+        "A/rad" => (0, 0, 0, 1, -1),
+        _ => return Err(format!("unit {name:?} has no SI decomposition in model-description's unit table")),
+    };
+    let nz = |e: i32| (e != 0).then_some(e);
+    Ok(Unit { name: name.into(), base_unit: Some(BaseUnit { kg: nz(kg), m: nz(m), s: nz(s), a: nz(a), rad: nz(rad) }) })
+}

@@ -1,0 +1,175 @@
+//! Cascaded PI controller of the bench (Section V): force -> speed -> q-current -> voltage.
+//!
+//! All three loops run every internal step. Every integrator uses conditional integration
+//! (it holds while its output is saturated and the error would push further into the limit)
+//! and is itself bounded by its loop's output limit.
+//! - Force loop (force feedback: the plant's force sensor or an external estimate): PI on
+//!   demand - feedback, speed command limited to +-`speed_limit`. The plant from speed to force
+//!   is an integrator, so a PI makes the loop type 2: to keep the integral from winding up over
+//!   a large step (and unwinding through a long overshoot), the force integrator only
+//!   integrates while |error| < `force_integration_band`. The plant's gain from speed to force
+//!   is the caliper's incremental stiffness, which grows ninefold from contact to 9 kN, so both
+//!   force gains are scheduled on the fed-back force (`Controller::stiffness_schedule`).
+//!   Until the fed-back force reaches min(`approach_force`, demand / 2) the pads are taken as
+//!   not in contact: the force integrator is frozen and the speed command is at least
+//!   `approach_speed`, so small demands still close the air gap quickly.
+//! - Clearance mode (force demand below `clearance_threshold`): the outer loop becomes a
+//!   P position loop on the encoder angle toward theta = 0 (fully released), limited to
+//!   +-`release_speed_limit`; the force integrator is reset.
+//! - Speed loop on the true rotor speed: PI, q-current command limited to +-`current_limit`.
+//! - Current loop on the measured q-current: PI with Kp = L*omega_bw, Ki = R*omega_bw and
+//!   back-EMF feed-forward ke*omega (Eq. (1)), voltage limited to +-`supply_voltage`.
+
+use crate::params::PlantParams;
+use serde::{Deserialize, Serialize};
+
+/// Which outer loop is active.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// Position loop to the released position theta = 0.
+    #[default]
+    Clearance,
+    /// Force loop.
+    Force,
+}
+
+/// Symmetric saturation that never panics (NaN passes through).
+pub(crate) fn saturate(x: f64, limit: f64) -> f64 {
+    let l = limit.abs();
+    x.max(-l).min(l)
+}
+
+/// One Newton step on the nominal (unscaled) caliper curve k1*d + k3*d^3 = max(force, 0) for
+/// the compression d \[m\]. The curve is convex and increasing, so from any d >= 0 the
+/// iterates land above the root and then decrease monotonically to it; warm-started from the
+/// previous step's estimate one step per control period tracks the fed-back force.
+fn compression_step(p: &PlantParams, force: f64, d: f64) -> f64 {
+    let f = force.max(0.0);
+    let next = d - (p.k1 * d + p.k3 * d * d * d - f) / (p.k1 + 3.0 * p.k3 * d * d);
+    next.max(0.0)
+}
+
+/// Nominal incremental stiffness dF_e/dtheta = gamma*(k1 + 3*k3*d^2) at compression d \[N/rad\].
+fn nominal_stiffness(p: &PlantParams, d: f64) -> f64 {
+    p.gamma * (p.k1 + 3.0 * p.k3 * d * d)
+}
+
+/// One PI with conditional-integration anti-windup; returns the saturated output.
+fn pi(
+    kp: f64,
+    ki: f64,
+    error: f64,
+    integral: &mut f64,
+    feed_forward: f64,
+    limit: f64,
+    dt: f64,
+) -> f64 {
+    let raw = kp * error + *integral + feed_forward;
+    let out = saturate(raw, limit);
+    let pushes_out = (raw > out && error > 0.0) || (raw < out && error < 0.0);
+    if !pushes_out {
+        *integral = saturate(*integral + ki * error * dt, limit);
+    }
+    out
+}
+
+/// Controller state (the three integrators, the mode and the last commands).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Controller {
+    /// Nominal stiffness at `force_gain_reference` \[N/rad\].
+    reference_stiffness: f64,
+    /// Nominal compression at the fed-back force, tracked by Newton steps \[m\].
+    compression: f64,
+    force_integral: f64,
+    speed_integral: f64,
+    current_integral: f64,
+    pub(crate) mode: Mode,
+    pub(crate) speed_command: f64,
+    pub(crate) current_command: f64,
+}
+
+/// Signals the controller reads at one grid point.
+pub(crate) struct Measurements {
+    pub(crate) force_demand: f64,
+    pub(crate) force_feedback: f64,
+    pub(crate) encoder_angle: f64,
+    pub(crate) speed: f64,
+    pub(crate) current: f64,
+}
+
+impl Controller {
+    /// Controller at rest (integrators empty, clearance mode).
+    pub(crate) fn new(p: &PlantParams) -> Self {
+        let reference = (0..100).fold(0.0, |d, _| compression_step(p, p.force_gain_reference, d));
+        Self {
+            reference_stiffness: nominal_stiffness(p, reference),
+            compression: 0.0,
+            force_integral: 0.0,
+            speed_integral: 0.0,
+            current_integral: 0.0,
+            mode: Mode::Clearance,
+            speed_command: 0.0,
+            current_command: 0.0,
+        }
+    }
+
+    /// Force-loop gain schedule: the nominal stiffness at `force_gain_reference` over the one
+    /// at the fed-back force, bounded to \[0.1, 10\], so the loop crossover stays near its
+    /// value at the reference force over the whole (ninefold) stiffness range.
+    fn stiffness_schedule(&mut self, p: &PlantParams, force_feedback: f64) -> f64 {
+        self.compression = compression_step(p, force_feedback, self.compression);
+        let ratio = self.reference_stiffness / nominal_stiffness(p, self.compression);
+        ratio.clamp(0.1, 10.0)
+    }
+
+    /// Run the cascade once and return the q-axis voltage command.
+    pub(crate) fn update(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
+        let schedule = self.stiffness_schedule(p, m.force_feedback);
+        self.speed_command = if m.force_demand >= p.clearance_threshold {
+            self.mode = Mode::Force;
+            let error = m.force_demand - m.force_feedback;
+            let kp = p.force_kp * schedule;
+            if m.force_feedback < p.approach_force.min(0.5 * m.force_demand) {
+                let u = saturate(kp * error + self.force_integral, p.speed_limit);
+                u.max(saturate(p.approach_speed, p.speed_limit))
+            } else {
+                let ki = if error.abs() < p.force_integration_band {
+                    p.force_ki * schedule
+                } else {
+                    0.0
+                };
+                pi(
+                    kp,
+                    ki,
+                    error,
+                    &mut self.force_integral,
+                    0.0,
+                    p.speed_limit,
+                    dt,
+                )
+            }
+        } else {
+            self.mode = Mode::Clearance;
+            self.force_integral = 0.0;
+            saturate(-p.position_kp * m.encoder_angle, p.release_speed_limit)
+        };
+        self.current_command = pi(
+            p.speed_kp,
+            p.speed_ki,
+            self.speed_command - m.speed,
+            &mut self.speed_integral,
+            0.0,
+            p.current_limit,
+            dt,
+        );
+        pi(
+            p.inductance * p.current_bandwidth,
+            p.resistance * p.current_bandwidth,
+            self.current_command - m.current,
+            &mut self.current_integral,
+            p.ke * m.speed,
+            p.supply_voltage,
+            dt,
+        )
+    }
+}

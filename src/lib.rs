@@ -1,0 +1,18 @@
+//! A virtual clamping-force sensor for electro-mechanical brakes: the dynamic stiffness model
+//! (Eq. 14) and the torque balance model (Eq. 8-10) fused by a Kalman filter (Eq. 15-21) whose
+//! noise covariances a real-coded GA tunes offline.
+//!
+//! The equation numbers are those of the method's paper (Bae, Eum, Lee: "Hybrid Genetic
+//! Algorithm and Kalman Filter Approach to Estimate the Clamping Force of Electro-Mechanical
+//! Brake").
+
+pub mod bench;
+pub mod calibration;
+pub mod estimator;
+pub mod fmu;
+pub mod ga;
+pub mod kalman;
+pub mod package;
+pub mod recording;
+pub mod stiffness;
+pub mod torque_balance;

@@ -1,0 +1,123 @@
+//! Torque balance model, Eq. (8)-(10) of the method: the clamping force from the q-axis current
+//! and the encoder, with friction handled by the apply/release principle.
+//!
+//! Eq. (9) says the friction torque has about the same magnitude and opposite signs when
+//! applying and releasing; Eq. (10) averages the two so that it cancels. Online, only one of
+//! the two is measured at a time, so the calibrated half-difference of apply and release torque
+//! at the same force, `Tf(F) = friction_torque + friction_load_coefficient * F` (identified from
+//! a slow apply/release ramp), is used as the friction term of Eq. (8) with the sign of the
+//! motion: `F = (km*iq - J*th'' - s*Tf(F)) / gamma`, solved for F in closed form.
+//!
+//! Standstill: the friction torque of a resting screw can take any value inside the band, so its
+//! sign is undefined. The sign factor `s` is `clamp(w / standstill_speed, -1, 1)`: at standstill
+//! `s = 0` and the estimate is the middle of the apply/release band, which is Eq. (10) itself.
+
+use serde::{Deserialize, Serialize};
+
+/// Constants of Eq. (8)-(10).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TorqueBalanceParams {
+    /// Motor torque constant km of Eq. (3) [N m/A].
+    pub torque_constant: f64,
+    /// Lumped inertia J of Eq. (5) on the motor side [kg m^2].
+    pub inertia: f64,
+    /// Gear-train gain gamma of Eq. (6) [m].
+    pub gear_gain: f64,
+    /// Load-independent half-band of apply/release torque, Eq. (9) [N m].
+    pub friction_torque: f64,
+    /// Load-dependent half-band per newton of clamping force [N m/N].
+    pub friction_load_coefficient: f64,
+    /// Motor speed below which the motion direction counts as undefined [rad/s].
+    pub standstill_speed: f64,
+}
+
+impl TorqueBalanceParams {
+    /// Eq. (8) with the friction term of Eq. (9): the force that balances the motor torque,
+    /// given the motor speed `w` and acceleration `w_dot` from the encoder.
+    pub fn force(&self, current_q: f64, w: f64, w_dot: f64) -> f64 {
+        let s = (w / self.standstill_speed).clamp(-1.0, 1.0);
+        let drive = self.torque_constant * current_q - self.inertia * w_dot - s * self.friction_torque;
+        drive / (self.gear_gain + s * self.friction_load_coefficient)
+    }
+}
+
+/// A causal second-order differentiator of the quantised encoder angle: a critically damped
+/// state-variable filter of bandwidth `w_c`, `p'' = w_c^2 (angle - p) - 2 w_c p'`, integrated
+/// with semi-implicit Euler at the sample period. Gives the speed `p'` and acceleration `p''`
+/// that Eq. (8) needs, delayed by about `2/w_c`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Differentiator {
+    position: f64,
+    speed: f64,
+    acceleration: f64,
+    started: bool,
+}
+
+impl Differentiator {
+    /// Feeds one angle sample and returns `(speed, acceleration)`. The first sample sets the
+    /// filter at rest on it, so that a non-zero initial angle causes no transient.
+    pub fn update(&mut self, angle: f64, bandwidth: f64, sample_period: f64) -> (f64, f64) {
+        if !self.started {
+            *self = Differentiator { position: angle, started: true, ..Default::default() };
+        }
+        self.acceleration = bandwidth * (bandwidth * (angle - self.position) - 2.0 * self.speed);
+        self.speed += sample_period * self.acceleration;
+        self.position += sample_period * self.speed;
+        (self.speed, self.acceleration)
+    }
+
+    /// Largest `bandwidth * sample_period` for which the discretisation is stable and not
+    /// oscillatory (the semi-implicit Euler poles stay real and inside the unit circle).
+    pub const MAX_BANDWIDTH_SAMPLES: f64 = 0.5;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: TorqueBalanceParams = TorqueBalanceParams {
+        torque_constant: 0.02,
+        inertia: 1e-5,
+        gear_gain: 2e-5,
+        friction_torque: 0.01,
+        friction_load_coefficient: 2e-6,
+        standstill_speed: 10.0,
+    };
+
+    #[test]
+    fn eq8_by_hand_while_applying_and_releasing() {
+        // Applying (s = 1): (0.02*10 - 1e-5*100 - 0.01) / (2e-5 + 2e-6) = 0.189/2.2e-5.
+        assert!((P.force(10.0, 50.0, 100.0) - 0.189 / 2.2e-5).abs() < 1e-9);
+        // Releasing (s = -1): (0.2 - 0.001 + 0.01) / (2e-5 - 2e-6).
+        assert!((P.force(10.0, -50.0, 100.0) - 0.209 / 1.8e-5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn standstill_gives_the_apply_release_average_of_eq10() {
+        // s = 0: the friction term vanishes, (km*iq - J*w') / gamma.
+        assert_eq!(P.force(10.0, 0.0, 0.0), 0.2 / 2e-5);
+        // Half-way into the speed band, half the friction.
+        assert!((P.force(10.0, 5.0, 0.0) - 0.195 / 2.1e-5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn differentiator_recovers_speed_and_acceleration_of_a_parabola() {
+        let (ts, wc) = (2e-4, 300.0);
+        let mut d = Differentiator::default();
+        let mut last = (0.0, 0.0);
+        for k in 0..20_000 {
+            let t = k as f64 * ts;
+            last = d.update(3.0 + 5.0 * t * t, wc, ts);
+        }
+        let t_end = 19_999.0 * ts;
+        // Speed lags by about 2/wc; acceleration settles on 10.
+        assert!((last.0 - 10.0 * (t_end - 2.0 / wc)).abs() < 0.05, "{last:?}");
+        assert!((last.1 - 10.0).abs() < 1e-3, "{last:?}");
+    }
+
+    #[test]
+    fn differentiator_starts_at_rest_on_the_first_sample() {
+        let mut d = Differentiator::default();
+        assert_eq!(d.update(42.0, 300.0, 2e-4), (0.0, 0.0));
+    }
+}

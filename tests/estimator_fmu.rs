@@ -1,0 +1,234 @@
+//! The estimator FMU through the FMI 2.0 API: call sequences, bad input, FMU states and
+//! equality with the library's offline results.
+
+mod support;
+
+use emb_force::estimator::{EstimatorParams, VirtualSensor};
+use emb_force::fmu::EstimatorFmu;
+use support::{Slave, ERROR, OK, WARNING};
+
+type Fmu = Slave<EstimatorFmu>;
+
+const ANGLE: u32 = 0;
+const CURRENT: u32 = 1;
+const OUTPUTS: [u32; 6] = [10, 11, 12, 13, 14, 15];
+const STATUS: u32 = 16;
+const A3: u32 = 100;
+const Q: u32 = 120;
+const TS: f64 = 2e-4;
+
+/// A synthetic encoder/current series: a slow apply/release past the contact point.
+fn input(k: usize) -> (f64, f64) {
+    let t = k as f64 * TS;
+    let angle = 16.0 + 12.0 * (1.0 - (t * 3.0).cos());
+    let angle = (angle / (std::f64::consts::TAU / 1000.0)).floor() * (std::f64::consts::TAU / 1000.0);
+    (angle, 2.0 + 6.0 * (t * 3.0).sin().abs() + 0.05 * ((k * 7919) % 13) as f64)
+}
+
+fn step(f: &Fmu, k: usize, (angle, current): (f64, f64)) -> (u32, Vec<f64>) {
+    assert_eq!(f.set_real(&[ANGLE, CURRENT], &[angle, current]), OK);
+    let s = f.do_step(k as f64 * TS, TS);
+    let (g, out) = f.get_real(&OUTPUTS);
+    assert_eq!(g, OK);
+    (s, out)
+}
+
+#[test]
+fn outputs_equal_the_offline_library_bit_for_bit() {
+    let f = Fmu::ready("bit-exact");
+    let p = EstimatorParams::start();
+    let mut sensor = VirtualSensor::new(&p);
+    for k in 0..5000 {
+        let (a, i) = input(k);
+        let (s, out) = step(&f, k, (a, i));
+        assert_eq!(s, OK);
+        let e = *sensor.update(&p, a, i);
+        let expected = [e.clamp_force, e.stiffness, e.torque, e.gain, e.covariance, e.innovation];
+        assert_eq!(out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), expected.map(f64::to_bits), "sample {k}");
+    }
+}
+
+#[test]
+fn one_update_per_sample_period_whatever_the_communication_step() {
+    let coarse = Fmu::ready("coarse");
+    let fine = Fmu::ready("fine");
+    let (a, i) = input(10);
+    for f in [&coarse, &fine] {
+        assert_eq!(f.set_real(&[ANGLE, CURRENT], &[a, i]), OK);
+    }
+    // 10 samples: one step of 2 ms against 4 steps of 0.5 ms.
+    assert_eq!(coarse.do_step(0.0, 10.0 * TS), OK);
+    for j in 0..4 {
+        assert_eq!(fine.do_step(j as f64 * 2.5 * TS, 2.5 * TS), OK);
+    }
+    assert_eq!(coarse.get_real(&OUTPUTS), fine.get_real(&OUTPUTS));
+}
+
+#[test]
+fn illegal_calls_give_error_and_a_log_line_naming_the_call() {
+    let f = Fmu::instantiate("illegal").unwrap();
+    assert_eq!(f.do_step(0.0, TS), ERROR);
+    assert!(f.last_message().contains("fmi2DoStep: illegal call sequence"), "{}", f.last_message());
+    assert_eq!(f.reset(), OK);
+    assert_eq!(f.exit_init(), ERROR);
+    assert!(f.last_message().contains("fmi2ExitInitializationMode"));
+    assert_eq!(f.reset(), OK);
+    assert_eq!(f.setup(0.0), OK);
+    assert_eq!(f.enter_init(), OK);
+    assert_eq!(f.enter_init(), ERROR);
+    assert!(f.last_message().contains("fmi2EnterInitializationMode"));
+    // In the error state only a restricted set of calls is legal: doStep is not, reset is.
+    assert_eq!(f.do_step(0.0, TS), ERROR);
+    assert_eq!(f.reset(), OK);
+    assert_eq!(f.terminate(), ERROR);
+}
+
+#[test]
+fn bad_arguments_give_error_naming_the_call() {
+    let cases: [(&str, fn(&Fmu) -> u32); 6] = [
+        ("value reference 999", |f| f.set_real(&[999], &[1.0])),
+        ("is an output", |f| f.set_real(&[10], &[1.0])),
+        ("fixed parameter", |f| f.set_real(&[A3], &[1.0])),
+        ("step size must be > 0", |f| f.do_step(0.0, 0.0)),
+        ("step size must be > 0", |f| f.do_step(0.0, -TS)),
+        ("does not match", |f| f.do_step(1.0, TS)),
+    ];
+    for (needle, call) in cases {
+        let f = Fmu::ready("bad");
+        assert_eq!(call(&f), ERROR, "{needle}");
+        assert!(f.last_message().contains(needle), "{needle}: {}", f.last_message());
+        assert_eq!(f.log.last().unwrap().1, "logStatusError");
+    }
+    // A refused value is not applied, and a tunable parameter may change between steps.
+    let f = Fmu::ready("tunable");
+    assert_eq!(f.set_real(&[Q], &[-1.0]), ERROR);
+    assert_eq!(f.reset(), OK);
+    let f = Fmu::ready("tunable");
+    assert_eq!(f.set_real(&[Q], &[0.5]), OK);
+    assert_eq!(f.get_real(&[Q]), (OK, vec![0.5]));
+}
+
+#[test]
+fn nan_and_inf_inputs_skip_the_sample_and_the_next_good_one_continues() {
+    let clean = Fmu::ready("clean");
+    let dirty = Fmu::ready("dirty");
+    let mut t_dirty = 0;
+    for k in 0..2000 {
+        let x = input(k);
+        let a = step(&clean, k, x);
+        if k % 100 == 50 {
+            for bad in [(f64::NAN, x.1), (x.0, f64::INFINITY), (f64::NEG_INFINITY, f64::NAN), (1e300, x.1)] {
+                let before = dirty.get_real(&OUTPUTS);
+                let (s, out) = step(&dirty, t_dirty, bad);
+                t_dirty += 1;
+                assert_eq!(s, WARNING);
+                assert_eq!((OK, out), before, "outputs held over a rejected sample");
+                let status = dirty.get_integer(&[STATUS]).1[0];
+                assert!(status == 1 || status == 2, "{status}");
+                assert!(dirty.last_message().contains("rejected"));
+            }
+        }
+        let b = step(&dirty, t_dirty, x);
+        t_dirty += 1;
+        assert_eq!(a, b, "sample {k}");
+        assert_eq!(dirty.get_integer(&[STATUS]), (OK, vec![0]));
+    }
+}
+
+#[test]
+fn fmu_state_round_trips_continue_bit_identically() {
+    let f = Fmu::ready("states");
+    for k in 0..700 {
+        step(&f, k, input(k));
+    }
+    let mut saved = std::ptr::null_mut();
+    assert_eq!(f.get_state(&mut saved), OK);
+    let reference: Vec<_> = (700..1400).map(|k| step(&f, k, input(k))).collect();
+
+    // Restore the copy.
+    assert_eq!(f.set_state(saved), OK);
+    let again: Vec<_> = (700..1400).map(|k| step(&f, k, input(k))).collect();
+    assert_eq!(again, reference);
+
+    // Serialize, deserialize into another instance, continue there.
+    let (s, blob) = f.serialize(saved);
+    assert_eq!(s, OK);
+    let other = Fmu::instantiate("other").unwrap();
+    let mut restored = std::ptr::null_mut();
+    assert_eq!(other.deserialize(&blob, &mut restored), OK);
+    assert_eq!(other.set_state(restored), OK);
+    let elsewhere: Vec<_> = (700..1400).map(|k| step(&other, k, input(k))).collect();
+    assert_eq!(elsewhere, reference);
+    assert_eq!(other.free_state(&mut restored), OK);
+    assert!(restored.is_null());
+    assert_eq!(f.free_state(&mut saved), OK);
+}
+
+#[test]
+fn corrupt_state_blobs_give_error_and_leave_the_instance_usable() {
+    let f = Fmu::ready("corrupt");
+    for k in 0..100 {
+        step(&f, k, input(k));
+    }
+    let mut saved = std::ptr::null_mut();
+    assert_eq!(f.get_state(&mut saved), OK);
+    let (_, blob) = f.serialize(saved);
+    let mut flipped = blob.clone();
+    flipped[blob.len() / 2] ^= 0x10;
+    let mut wrong_version = blob.clone();
+    wrong_version[6] ^= 1;
+    for (what, bad) in [("truncated", &blob[..blob.len() - 3]), ("bit flip", &flipped[..]), ("empty", &[][..]), ("version", &wrong_version[..])] {
+        let mut target = std::ptr::null_mut();
+        assert_eq!(f.deserialize(bad, &mut target), ERROR, "{what}");
+        assert!(target.is_null(), "{what}");
+        assert!(f.last_message().contains("fmi2DeSerializeFMUstate"), "{what}: {}", f.last_message());
+        // Usable again: restore the good state and continue.
+        assert_eq!(f.set_state(saved), OK);
+        assert_eq!(step(&f, 100, input(100)).0, OK);
+        assert_eq!(f.set_state(saved), OK);
+    }
+    assert_eq!(f.free_state(&mut saved), OK);
+}
+
+#[test]
+fn reset_reproduces_a_fresh_run() {
+    let f = Fmu::ready("reset");
+    let first: Vec<_> = (0..500).map(|k| step(&f, k, input(k))).collect();
+    assert_eq!(f.set_real(&[Q], &[3.0]), OK);
+    assert_eq!(f.terminate(), OK);
+    assert_eq!(f.reset(), OK);
+    assert_eq!(f.setup(0.0), OK);
+    assert_eq!(f.enter_init(), OK);
+    assert_eq!(f.exit_init(), OK);
+    let second: Vec<_> = (0..500).map(|k| step(&f, k, input(k))).collect();
+    assert_eq!(first, second);
+}
+
+#[test]
+fn wrong_guid_and_fmu_type_give_no_instance() {
+    use fmi2_glue::api;
+    use std::ffi::CString;
+    let name = CString::new("x").unwrap();
+    let guid = CString::new(fmi2_glue::table::guid::<EstimatorFmu>()).unwrap();
+    let wrong = CString::new("{00000000-0000-0000-0000-000000000000}").unwrap();
+    let mut log = Box::<support::Log>::default();
+    let cb = fmi2_glue::ffi::CallbackFunctions {
+        logger: support::logger(),
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: (&mut *log as *mut support::Log).cast(),
+    };
+    unsafe {
+        assert!(api::instantiate::<EstimatorFmu>(name.as_ptr(), 1, wrong.as_ptr(), std::ptr::null(), &cb, 0, 0).is_null());
+        assert!(log.last().unwrap().2.contains("fmuGUID"));
+        assert!(api::instantiate::<EstimatorFmu>(name.as_ptr(), 0, guid.as_ptr(), std::ptr::null(), &cb, 0, 0).is_null());
+        assert!(log.last().unwrap().2.contains("fmuType"));
+        assert!(api::instantiate::<EstimatorFmu>(std::ptr::null(), 1, guid.as_ptr(), std::ptr::null(), &cb, 0, 0).is_null());
+        assert!(api::instantiate::<EstimatorFmu>(name.as_ptr(), 1, guid.as_ptr(), std::ptr::null(), std::ptr::null(), 0, 0).is_null());
+        let c = api::instantiate::<EstimatorFmu>(name.as_ptr(), 1, guid.as_ptr(), c"file:///tmp/with%20space/resources".as_ptr(), &cb, 0, 1);
+        assert!(!c.is_null());
+        assert!(log.last().unwrap().2.contains("/tmp/with space/resources"));
+        api::free_instance::<EstimatorFmu>(c);
+    }
+}
