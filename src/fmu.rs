@@ -50,6 +50,11 @@ impl EstimatorFmu {
     fn out(&self) -> &Estimate {
         self.sensor.estimate()
     }
+
+    /// The parameters as currently set.
+    pub fn params(&self) -> &EstimatorParams {
+        &self.params
+    }
 }
 
 const FIXED: Variability = Variability::Fixed;

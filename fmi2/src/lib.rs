@@ -191,6 +191,7 @@ macro_rules! export_fmi2 {
             #[cfg(test)]
             mod signatures {
                 use ::fmi_sys::fmi2 as h;
+                use $crate::ffi::*;
                 const _: h::fmi2GetTypesPlatformTYPE = Some(super::fmi2GetTypesPlatform);
                 const _: h::fmi2GetVersionTYPE = Some(super::fmi2GetVersion);
                 const _: h::fmi2SetDebugLoggingTYPE = Some(super::fmi2SetDebugLogging);

@@ -1,0 +1,53 @@
+"""Shared fixtures of the FMU suite: the built artefacts (nothing is skipped: a missing one
+fails with what to run) and the one full stepwise co-simulation of the session."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+from tests import cosim
+
+
+def _built(path: Path, how: str = "run ./build-fmu") -> Path:
+    if not path.exists():
+        pytest.fail(f"{path} is missing: {how}", pytrace=False)
+    return path
+
+
+@pytest.fixture(scope="session")
+def estimator_fmu() -> Path:
+    return _built(cosim.ESTIMATOR_FMU)
+
+
+@pytest.fixture(scope="session")
+def plant_fmu() -> Path:
+    return _built(cosim.PLANT_FMU)
+
+
+@pytest.fixture(scope="session")
+def emb_bench() -> Path:
+    return _built(cosim.EMB_BENCH)
+
+
+@pytest.fixture(scope="session")
+def fmu_pack() -> Path:
+    return _built(cosim.FMU_PACK)
+
+
+@pytest.fixture(scope="session")
+def emb_calibrate() -> Path:
+    return _built(cosim.EMB_CALIBRATE, "run ./build-fmu (it builds src/bin/emb-calibrate.rs)")
+
+
+@pytest.fixture(scope="session")
+def venv_bin() -> Path:
+    """Directory of the running interpreter's scripts (fmutool lives there)."""
+    return Path(sys.executable).parent
+
+
+@pytest.fixture(scope="session")
+def stepwise(estimator_fmu, plant_fmu, emb_bench) -> dict:
+    """The 32 s stepwise profile co-simulated through fmpy with default parameters (a few
+    seconds; run once per session)."""
+    return cosim.run_profile("stepwise")

@@ -1,0 +1,186 @@
+//! Seeded property test of the FMI API of both FMUs: random call sequences with random
+//! arguments, and random or mutated bytes fed to fmi2DeSerializeFMUstate. Invariants: no panic
+//! ever reaches the boundary (no fmi2Fatal), every status is one the standard allows for the
+//! call, and with default parameters no NaN reaches an output. The budget is fixed (and can be
+//! raised with EMB_FUZZ_CASES for a long run).
+
+mod support;
+
+use fmi2_glue::api;
+use fmi2_glue::Model;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use support::{Slave, ERROR, OK};
+
+fn cases(default: usize) -> usize {
+    std::env::var("EMB_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+}
+
+fn value(rng: &mut ChaCha8Rng) -> f64 {
+    match rng.random_range(0..8) {
+        0 => f64::NAN,
+        1 => f64::INFINITY,
+        2 => f64::NEG_INFINITY,
+        3 => 1e300 * if rng.random() { 1.0 } else { -1.0 },
+        4 => 0.0,
+        _ => rng.random_range(-50.0..50.0),
+    }
+}
+
+/// The calls, weighted so that sequences get far: 0 setup, 1 enter, 2 exit, 3 doStep, 6 set
+/// an input, 8 set a parameter, 9 get outputs, 10 terminate, 11 reset, 12 get state, 13 set
+/// state, 14 deserialize, 15 getInteger.
+const OPS: [u8; 33] = [0, 1, 2, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 6, 6, 6, 6, 6, 8, 9, 9, 9, 10, 11, 11, 11, 12, 13, 14, 15, 15];
+
+/// One random sequence of calls on one instance, mostly started with a legal initialization;
+/// returns the number of calls and of steps that succeeded.
+fn sequence<M: Model>(rng: &mut ChaCha8Rng, inputs: &[u32], outputs: &[u32], parameters: &[u32]) -> (usize, usize) {
+    let s = Slave::<M>::instantiate("fuzz").expect("instantiate");
+    if rng.random_range(0..4) > 0 {
+        assert_eq!((s.setup(0.0), s.enter_init(), s.exit_init()), (OK, OK, OK));
+    }
+    let mut steps = 0;
+    let mut time = 0.0;
+    let mut states: Vec<*mut std::ffi::c_void> = Vec::new();
+    let mut blob: Vec<u8> = Vec::new();
+    let mut touched_parameters = false;
+    let calls = rng.random_range(1..200);
+    for _ in 0..calls {
+        let status = match OPS[rng.random_range(0..OPS.len())] {
+            0 => s.setup(0.0),
+            1 => s.enter_init(),
+            2 => s.exit_init(),
+            3 => {
+                let h = match rng.random_range(0..20) {
+                    0 => -1e-4,
+                    1 => 0.0,
+                    2 => f64::NAN,
+                    3..=5 => rng.random_range(1e-5..2e-3),
+                    _ => 2e-4,
+                };
+                let t = if rng.random_range(0..30) == 0 { time + 1.0 } else { time };
+                let st = s.do_step(t, h);
+                if st <= 1 {
+                    time = t + h;
+                    steps += 1;
+                }
+                st
+            }
+            6 => {
+                let vr = inputs[rng.random_range(0..inputs.len())];
+                s.set_real(&[vr], &[value(rng)])
+            }
+            8 => {
+                let vr = if rng.random() { parameters[rng.random_range(0..parameters.len())] } else { rng.random_range(0..400) };
+                touched_parameters = true;
+                s.set_real(&[vr], &[value(rng)])
+            }
+            9 => {
+                let (st, v) = s.get_real(outputs);
+                if st == OK && !touched_parameters {
+                    assert!(v.iter().all(|x| x.is_finite()), "non-finite output {v:?}");
+                }
+                st
+            }
+            10 => s.terminate(),
+            11 => {
+                let st = s.reset();
+                if st == OK {
+                    time = 0.0;
+                    touched_parameters = false;
+                    if rng.random_range(0..5) > 0 {
+                        assert_eq!((s.setup(0.0), s.enter_init(), s.exit_init()), (OK, OK, OK));
+                    }
+                }
+                st
+            }
+            12 => {
+                let mut state = std::ptr::null_mut();
+                let st = s.get_state(&mut state);
+                if st == OK {
+                    blob = s.serialize(state).1;
+                    states.push(state);
+                }
+                st
+            }
+            13 => match states.last() {
+                // A restored state carries its own time; the master must continue from it.
+                Some(&state) => {
+                    time = f64::NAN;
+                    s.set_state(state)
+                }
+                None => OK,
+            },
+            14 => {
+                let mut bad = blob.clone();
+                match rng.random_range(0..4) {
+                    0 if !bad.is_empty() => {
+                        let i = rng.random_range(0..bad.len());
+                        bad[i] ^= 1 << rng.random_range(0..8);
+                    }
+                    1 => bad.truncate(rng.random_range(0..=bad.len())),
+                    2 => bad = (0..rng.random_range(0..300)).map(|_| rng.random()).collect(),
+                    _ => {}
+                }
+                let mut state = std::ptr::null_mut();
+                let st = s.deserialize(&bad, &mut state);
+                if st == OK {
+                    assert_eq!(bad, blob, "only an intact blob deserializes");
+                    states.push(state);
+                } else {
+                    assert!(state.is_null());
+                }
+                st
+            }
+            _ => unsafe {
+                let mut v = 0;
+                api::get_integer::<M>(s.c, [rng.random_range(0..200u32)].as_ptr(), 1, &mut v)
+            },
+        };
+        assert!(status <= ERROR, "status {status}: a panic or worse reached the boundary");
+        if time.is_nan() {
+            // After fmi2SetFMUstate the time is the saved one: ask the FMU.
+            let mut t = 0.0;
+            let st = unsafe { api::get_real_status::<M>(s.c, 2, &mut t) };
+            time = if st == OK { t } else { 0.0 };
+        }
+    }
+    for mut state in states {
+        assert!(s.free_state(&mut state) <= ERROR);
+    }
+    (calls, steps)
+}
+
+/// `n` sequences; returns the calls made and the steps that succeeded.
+fn run<M: Model>(seed: u64, n: usize, inputs: &[u32], outputs: &[u32], parameters: &[u32]) -> (usize, usize) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n).map(|_| sequence::<M>(&mut rng, inputs, outputs, parameters)).fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+}
+
+#[test]
+fn random_call_sequences_never_crash_the_estimator() {
+    let (calls, steps) = run::<emb_force::fmu::EstimatorFmu>(1, cases(300), &[0, 1], &[10, 11, 12, 13, 14, 15], &[100, 103, 116, 120, 121, 123]);
+    assert!(calls > 20_000 && steps > 1_000, "{calls} calls, {steps} steps");
+}
+
+#[test]
+fn random_call_sequences_never_crash_the_plant() {
+    let (calls, steps) = run::<emb_plant::fmu::PlantFmu>(2, cases(100), &[0, 1], &[10, 11, 12, 13, 14], &[110, 111, 119, 131, 140]);
+    assert!(calls > 7_000 && steps > 300, "{calls} calls, {steps} steps");
+}
+
+#[test]
+fn random_bytes_never_deserialize() {
+    let s = Slave::<emb_force::fmu::EstimatorFmu>::ready("bytes");
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for _ in 0..cases(20_000) {
+        let len = rng.random_range(0..600);
+        let mut bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        if rng.random() && bytes.len() >= 4 {
+            bytes[..4].copy_from_slice(b"FMI2");
+        }
+        let mut state = std::ptr::null_mut();
+        assert_eq!(s.deserialize(&bytes, &mut state), ERROR);
+        assert!(state.is_null());
+    }
+}
