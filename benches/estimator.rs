@@ -10,7 +10,10 @@ use fmi2_glue::api;
 use fmi2_glue::ffi::{CallbackFunctions, CO_SIMULATION};
 
 fn inputs(k: u64) -> (f64, f64) {
-    (16.0 + 10.0 * ((k % 5000) as f64 * 2e-4).sin().abs(), 2.0 + (k % 7) as f64 * 0.1)
+    (
+        16.0 + 10.0 * ((k % 5000) as f64 * 2e-4).sin().abs(),
+        2.0 + (k % 7) as f64 * 0.1,
+    )
 }
 
 fn update(c: &mut Criterion) {
@@ -27,16 +30,58 @@ fn update(c: &mut Criterion) {
 }
 
 fn do_step(c: &mut Criterion) {
-    let callbacks = CallbackFunctions { logger: None, allocate_memory: None, free_memory: None, step_finished: None, component_environment: std::ptr::null_mut() };
+    let callbacks = CallbackFunctions {
+        logger: None,
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: std::ptr::null_mut(),
+    };
     // A NULL logger is refused at instantiation; any non-NULL one will do as nothing is logged.
-    extern "C" fn quiet(_: *mut std::ffi::c_void, _: *const std::ffi::c_char, _: u32, _: *const std::ffi::c_char, _: *const std::ffi::c_char) {}
+    extern "C" fn quiet(
+        _: *mut std::ffi::c_void,
+        _: *const std::ffi::c_char,
+        _: u32,
+        _: *const std::ffi::c_char,
+        _: *const std::ffi::c_char,
+    ) {
+    }
     // SAFETY: no variadic arguments are ever passed; on this ABI the calls are the same.
-    let logger = Some(unsafe { std::mem::transmute::<extern "C" fn(*mut std::ffi::c_void, *const std::ffi::c_char, u32, *const std::ffi::c_char, *const std::ffi::c_char), unsafe extern "C" fn(*mut std::ffi::c_void, *const std::ffi::c_char, u32, *const std::ffi::c_char, *const std::ffi::c_char, ...)>(quiet) });
-    let callbacks = CallbackFunctions { logger, ..callbacks };
+    let logger = Some(unsafe {
+        std::mem::transmute::<
+            extern "C" fn(
+                *mut std::ffi::c_void,
+                *const std::ffi::c_char,
+                u32,
+                *const std::ffi::c_char,
+                *const std::ffi::c_char,
+            ),
+            unsafe extern "C" fn(
+                *mut std::ffi::c_void,
+                *const std::ffi::c_char,
+                u32,
+                *const std::ffi::c_char,
+                *const std::ffi::c_char,
+                ...
+            ),
+        >(quiet)
+    });
+    let callbacks = CallbackFunctions {
+        logger,
+        ..callbacks
+    };
     let guid = std::ffi::CString::new(fmi2_glue::table::guid::<EstimatorFmu>()).unwrap();
     let vrs = [0u32, 1];
     unsafe {
-        let c_ = api::instantiate::<EstimatorFmu>(c"bench".as_ptr(), CO_SIMULATION, guid.as_ptr(), std::ptr::null(), &callbacks, 0, 0);
+        let c_ = api::instantiate::<EstimatorFmu>(
+            c"bench".as_ptr(),
+            CO_SIMULATION,
+            guid.as_ptr(),
+            std::ptr::null(),
+            &callbacks,
+            0,
+            0,
+        );
         api::setup_experiment::<EstimatorFmu>(c_, 0, 0.0, 0.0, 0, 0.0);
         api::enter_initialization_mode::<EstimatorFmu>(c_);
         api::exit_initialization_mode::<EstimatorFmu>(c_);

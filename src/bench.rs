@@ -22,7 +22,10 @@ pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams
     let mut sensor = VirtualSensor::new(estimator);
     for k in 0..n {
         let t = k as f64 * SAMPLE_INTERVAL;
-        let inputs = Inputs { force_demand: profile.demand(t), ..Inputs::default() };
+        let inputs = Inputs {
+            force_demand: profile.demand(t),
+            ..Inputs::default()
+        };
         let out = bench.outputs();
         let e = *sensor.update(estimator, out.motor_angle, out.motor_current_q);
         let row = [
@@ -34,18 +37,29 @@ pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams
             out.clamp_force,
             out.clamp_force_sensor,
         ];
-        for (column, value) in columns.iter_mut().zip(row.into_iter().chain(estimate_row(&e))) {
+        for (column, value) in columns
+            .iter_mut()
+            .zip(row.into_iter().chain(estimate_row(&e)))
+        {
             column.push(value);
         }
         bench.advance(t + SAMPLE_INTERVAL, &inputs);
     }
-    Recording::new(format!("bench:{profile}"), Column::ALL.into_iter().zip(columns))
-        .expect("the bench records finite values on an increasing time grid of a whole profile")
+    Recording::new(
+        format!("bench:{profile}"),
+        Column::ALL.into_iter().zip(columns),
+    )
+    .expect("the bench records finite values on an increasing time grid of a whole profile")
 }
 
 /// Runs a fresh estimator over `motor_angle` and `motor_current_q`, one
 /// [`VirtualSensor::update`] per sample, and hands every sample's outputs to `each`.
-pub fn run_estimator(motor_angle: &[f64], motor_current_q: &[f64], p: &EstimatorParams, mut each: impl FnMut(usize, &Estimate)) {
+pub fn run_estimator(
+    motor_angle: &[f64],
+    motor_current_q: &[f64],
+    p: &EstimatorParams,
+    mut each: impl FnMut(usize, &Estimate),
+) {
     let mut sensor = VirtualSensor::new(p);
     for (k, (&angle, &current)) in motor_angle.iter().zip(motor_current_q).enumerate() {
         each(k, sensor.update(p, angle, current));
@@ -56,7 +70,9 @@ pub fn run_estimator(motor_angle: &[f64], motor_current_q: &[f64], p: &Estimator
 /// [`Estimate`] per sample, as the estimator FMU would have produced them.
 pub fn estimate(rec: &Recording, p: &EstimatorParams) -> Vec<Estimate> {
     let mut out = Vec::with_capacity(rec.len());
-    run_estimator(rec.motor_angle(), rec.motor_current_q(), p, |_, e| out.push(*e));
+    run_estimator(rec.motor_angle(), rec.motor_current_q(), p, |_, e| {
+        out.push(*e)
+    });
     out
 }
 
@@ -71,12 +87,25 @@ pub fn estimate_columns(estimates: &[Estimate]) -> impl Iterator<Item = (Column,
         Column::Innovation,
         Column::EstimatorStatus,
     ];
-    OUTPUTS.into_iter().enumerate().map(move |(i, column)| (column, estimates.iter().map(|e| estimate_row(e)[i]).collect()))
+    OUTPUTS.into_iter().enumerate().map(move |(i, column)| {
+        (
+            column,
+            estimates.iter().map(|e| estimate_row(e)[i]).collect(),
+        )
+    })
 }
 
 /// The estimator outputs of one sample in [`Column`] order.
 fn estimate_row(e: &Estimate) -> [f64; 7] {
-    [e.clamp_force, e.stiffness, e.torque, e.gain, e.covariance, e.innovation, f64::from(e.status as u8)]
+    [
+        e.clamp_force,
+        e.stiffness,
+        e.torque,
+        e.gain,
+        e.covariance,
+        e.innovation,
+        f64::from(e.status as u8),
+    ]
 }
 
 #[cfg(test)]
@@ -85,13 +114,20 @@ mod tests {
 
     #[test]
     fn offline_estimate_reproduces_the_recorded_outputs_bit_for_bit() {
-        let p = EstimatorParams { process_noise: 3.0, measurement_noise: 700.0, ..EstimatorParams::DOCUMENTED };
+        let p = EstimatorParams {
+            process_noise: 3.0,
+            measurement_noise: 700.0,
+            ..EstimatorParams::DOCUMENTED
+        };
         let rec = record(Profile::Panic, &PlantParams::default(), &p);
         assert_eq!(rec.len(), 30_000);
         assert_eq!(rec.time()[1], SAMPLE_INTERVAL);
         let recorded = rec.require(Column::ClampForceEstimate).unwrap();
         let offline = estimate(&rec, &p);
-        assert!(recorded.iter().zip(&offline).all(|(a, b)| a.to_bits() == b.clamp_force.to_bits()));
+        assert!(recorded
+            .iter()
+            .zip(&offline)
+            .all(|(a, b)| a.to_bits() == b.clamp_force.to_bits()));
         let force = rec.require(Column::ClampForce).unwrap();
         let peak = force.iter().copied().fold(0.0, f64::max);
         assert!((9_000.0..10_500.0).contains(&peak), "peak {peak}");

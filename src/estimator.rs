@@ -32,16 +32,23 @@ pub struct EstimatorParams {
 }
 
 impl EstimatorParams {
-    /// Documented defaults: constants identified on the virtual bench (`./build-fmu`) and the
-    /// plant's datasheet values, rounded, with the untuned filter of the method (Q = R = P0 = 1).
+    /// Documented defaults: the constants `emb-calibrate all` identifies on the virtual bench
+    /// (Eq. 14 and the friction half-band, rounded) and the plant's datasheet values, with the
+    /// untuned filter of the method (Q = R = P0 = 1).
     pub const DOCUMENTED: EstimatorParams = EstimatorParams {
-        stiffness: StiffnessParams { a3: 0.0229, a2: 0.0, a1: 3.02, a0: 0.98, contact_angle: 15.88 },
+        stiffness: StiffnessParams {
+            a3: 1.27,
+            a2: 1.36,
+            a1: 147.8,
+            a0: 0.0,
+            contact_angle: 16.375,
+        },
         torque_balance: TorqueBalanceParams {
             torque_constant: 21.7e-3,
             inertia: 4.6e-6,
             gear_gain: 1.889e-5,
-            friction_torque: 10.4e-3,
-            friction_load_coefficient: 2.3e-6,
+            friction_torque: 10.84e-3,
+            friction_load_coefficient: 2.64e-6,
             standstill_speed: 5.0,
         },
         differentiator_bandwidth: 300.0,
@@ -64,17 +71,30 @@ impl EstimatorParams {
         let tb = &self.torque_balance;
         let checks = [
             (self.sample_period > 0.0, "sample_period must be > 0"),
-            (self.measurement_noise > 0.0, "measurement_noise (R) must be > 0"),
+            (
+                self.measurement_noise > 0.0,
+                "measurement_noise (R) must be > 0",
+            ),
             (self.process_noise >= 0.0, "process_noise (Q) must be >= 0"),
-            (self.initial_covariance >= 0.0, "initial_covariance (P0) must be >= 0"),
-            (tb.gear_gain > tb.friction_load_coefficient, "gear_gain must exceed friction_load_coefficient"),
+            (
+                self.initial_covariance >= 0.0,
+                "initial_covariance (P0) must be >= 0",
+            ),
+            (
+                tb.gear_gain > tb.friction_load_coefficient,
+                "gear_gain must exceed friction_load_coefficient",
+            ),
             (tb.standstill_speed > 0.0, "standstill_speed must be > 0"),
             (
                 self.differentiator_bandwidth > 0.0
-                    && self.differentiator_bandwidth * self.sample_period <= Differentiator::MAX_BANDWIDTH_SAMPLES,
+                    && self.differentiator_bandwidth * self.sample_period
+                        <= Differentiator::MAX_BANDWIDTH_SAMPLES,
                 "differentiator_bandwidth * sample_period must be in (0, 0.5]",
             ),
-            (self.angle_limit > 0.0 && self.current_limit > 0.0, "angle_limit and current_limit must be > 0"),
+            (
+                self.angle_limit > 0.0 && self.current_limit > 0.0,
+                "angle_limit and current_limit must be > 0",
+            ),
         ];
         let values = [
             self.stiffness.a3,
@@ -141,8 +161,15 @@ impl VirtualSensor {
     /// At rest: force 0, P = P0.
     pub fn new(params: &EstimatorParams) -> Self {
         let filter = KalmanFilter::new(Vector1::new(0.0), Matrix1::new(params.initial_covariance));
-        let last = Estimate { covariance: params.initial_covariance, ..Estimate::default() };
-        VirtualSensor { filter, differentiator: Differentiator::default(), last }
+        let last = Estimate {
+            covariance: params.initial_covariance,
+            ..Estimate::default()
+        };
+        VirtualSensor {
+            filter,
+            differentiator: Differentiator::default(),
+            last,
+        }
     }
 
     /// The outputs of the last sample (held over rejected samples, with their status).
@@ -161,20 +188,17 @@ impl VirtualSensor {
             return &self.last;
         }
         let stiffness = p.stiffness.force(motor_angle, self.last.stiffness);
-        let (speed, acceleration) = self.differentiator.update(motor_angle, p.differentiator_bandwidth, p.sample_period);
+        let (speed, acceleration) =
+            self.differentiator
+                .update(motor_angle, p.differentiator_bandwidth, p.sample_period);
         let torque = p.torque_balance.force(current_q, speed, acceleration);
 
-        // Eq. (20): A = a0, B*u = a3*th^3 + a2*th^2 + a1*th; Eq. (21): H = 1, z = Eq. (8).
-        let one = Matrix1::new(1.0);
-        self.filter.predict(
-            &Matrix1::new(p.stiffness.a0),
-            &Vector1::new(p.stiffness.input_force(motor_angle)),
-            &Matrix1::new(p.process_noise),
+        let (gain, innovation, status) = fuse(
+            &mut self.filter,
+            p,
+            p.stiffness.input_force(motor_angle),
+            torque,
         );
-        let (gain, innovation, status) = match self.filter.update(&Vector1::new(torque), &one, &Matrix1::new(p.measurement_noise)) {
-            Some(u) => (u.gain[0], u.innovation[0], SampleStatus::Ok),
-            None => (0.0, 0.0, SampleStatus::SingularUpdate),
-        };
         self.last = Estimate {
             clamp_force: self.filter.x[0],
             stiffness,
@@ -188,12 +212,42 @@ impl VirtualSensor {
     }
 }
 
+/// One step of the Kalman filter that fuses the two models, Eq. (15)-(21): the prediction with
+/// `A = a0` and `B*u = input_force` (Eq. 20), then the update with `H = 1` and `z = torque`
+/// (Eq. 21). Returns `(K, innovation, status)`. [`VirtualSensor::update`] and the GA's objective
+/// ([`crate::calibration::tune`]) both run the filter through this function.
+#[inline]
+pub fn fuse(
+    filter: &mut KalmanFilter<U1>,
+    p: &EstimatorParams,
+    input_force: f64,
+    torque: f64,
+) -> (f64, f64, SampleStatus) {
+    filter.predict(
+        &Matrix1::new(p.stiffness.a0),
+        &Vector1::new(input_force),
+        &Matrix1::new(p.process_noise),
+    );
+    match filter.update(
+        &Vector1::new(torque),
+        &Matrix1::new(1.0),
+        &Matrix1::new(p.measurement_noise),
+    ) {
+        Some(u) => (u.gain[0], u.innovation[0], SampleStatus::Ok),
+        None => (0.0, 0.0, SampleStatus::SingularUpdate),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn params() -> EstimatorParams {
-        EstimatorParams { process_noise: 4.0, measurement_noise: 100.0, ..EstimatorParams::DOCUMENTED }
+        EstimatorParams {
+            process_noise: 4.0,
+            measurement_noise: 100.0,
+            ..EstimatorParams::DOCUMENTED
+        }
     }
 
     #[test]
@@ -205,7 +259,10 @@ mod tests {
         let bu = p.stiffness.input_force(angle);
         assert_eq!(e.stiffness, bu);
         // First sample: differentiator at rest, speed 0 => torque = km*iq/gamma.
-        assert_eq!(e.torque, p.torque_balance.torque_constant / p.torque_balance.gear_gain);
+        assert_eq!(
+            e.torque,
+            p.torque_balance.torque_constant / p.torque_balance.gear_gain
+        );
         let p_prior = p.stiffness.a0 * p.initial_covariance * p.stiffness.a0 + p.process_noise;
         let k = p_prior / (p_prior + p.measurement_noise);
         assert_eq!(e.gain, k);
@@ -236,20 +293,35 @@ mod tests {
                     assert_eq!(dirty.update(&p, bad_a, bad_i).status, why);
                     assert_eq!(dirty.filter, before.filter);
                     assert_eq!(dirty.differentiator, before.differentiator);
-                    assert_eq!(dirty.last.clamp_force.to_bits(), before.last.clamp_force.to_bits());
+                    assert_eq!(
+                        dirty.last.clamp_force.to_bits(),
+                        before.last.clamp_force.to_bits()
+                    );
                 }
             }
         }
         assert_eq!(clean.filter, dirty.filter);
-        assert_eq!(clean.estimate().clamp_force.to_bits(), dirty.estimate().clamp_force.to_bits());
+        assert_eq!(
+            clean.estimate().clamp_force.to_bits(),
+            dirty.estimate().clamp_force.to_bits()
+        );
     }
 
     #[test]
     fn documented_defaults_are_valid_and_bad_ones_are_named() {
         EstimatorParams::DOCUMENTED.validate().unwrap();
-        let bad = EstimatorParams { differentiator_bandwidth: 1e4, ..EstimatorParams::DOCUMENTED };
-        assert!(bad.validate().unwrap_err().contains("differentiator_bandwidth"));
-        let bad = EstimatorParams { measurement_noise: 0.0, ..EstimatorParams::DOCUMENTED };
+        let bad = EstimatorParams {
+            differentiator_bandwidth: 1e4,
+            ..EstimatorParams::DOCUMENTED
+        };
+        assert!(bad
+            .validate()
+            .unwrap_err()
+            .contains("differentiator_bandwidth"));
+        let bad = EstimatorParams {
+            measurement_noise: 0.0,
+            ..EstimatorParams::DOCUMENTED
+        };
         assert!(bad.validate().unwrap_err().contains("measurement_noise"));
     }
 }

@@ -42,7 +42,14 @@ pub struct EstimatorFmu {
 impl Default for EstimatorFmu {
     fn default() -> Self {
         let params = EstimatorParams::start();
-        EstimatorFmu { motor_angle: 0.0, motor_current_q: 0.0, params, sensor: VirtualSensor::new(&params), start_time: 0.0, samples: 0 }
+        EstimatorFmu {
+            motor_angle: 0.0,
+            motor_current_q: 0.0,
+            params,
+            sensor: VirtualSensor::new(&params),
+            start_time: 0.0,
+            samples: 0,
+        }
     }
 }
 
@@ -122,14 +129,16 @@ impl Model for EstimatorFmu {
         let end = time + step - 1e-6 * ts;
         let mut status = Status::Ok;
         while self.start_time + self.samples as f64 * ts < end {
-            let e = *self.sensor.update(&self.params, self.motor_angle, self.motor_current_q);
+            let e = *self
+                .sensor
+                .update(&self.params, self.motor_angle, self.motor_current_q);
             if e.status != SampleStatus::Ok {
                 status = Status::Warning;
                 let t = self.start_time + self.samples as f64 * ts;
                 log.log(
                     Status::Warning,
                     format_args!(
-                        "fmi2DoStep: sample {} at t = {t} s rejected ({:?}): motor_angle = {}, motor_current_q = {}; estimate held",
+                        "fmi2DoStep: sample {} at t = {t} s rejected ({:?}): motor_angle = {:e}, motor_current_q = {:e}; estimate held",
                         self.samples, e.status, self.motor_angle, self.motor_current_q
                     ),
                 );

@@ -11,7 +11,9 @@ use serde::{Deserialize, Serialize};
 /// State estimate `x(k|k)` and its covariance `P(k|k)`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(bound(serialize = "OVector<f64, N>: Serialize, OMatrix<f64, N, N>: Serialize"))]
-#[serde(bound(deserialize = "OVector<f64, N>: Deserialize<'de>, OMatrix<f64, N, N>: Deserialize<'de>"))]
+#[serde(bound(
+    deserialize = "OVector<f64, N>: Deserialize<'de>, OMatrix<f64, N, N>: Deserialize<'de>"
+))]
 pub struct KalmanFilter<N: DimName>
 where
     DefaultAllocator: Allocator<N> + Allocator<N, N>,
@@ -42,7 +44,12 @@ where
 
     /// Prediction: Eq. (15) without noise, `x(k|k-1) = A x(k-1|k-1) + B u(k)`, and
     /// Eq. (18), `P(k|k-1) = A P(k-1|k-1) A^T + Q`.
-    pub fn predict(&mut self, a: &OMatrix<f64, N, N>, bu: &OVector<f64, N>, q: &OMatrix<f64, N, N>) {
+    pub fn predict(
+        &mut self,
+        a: &OMatrix<f64, N, N>,
+        bu: &OVector<f64, N>,
+        q: &OMatrix<f64, N, N>,
+    ) {
         self.x = a * &self.x + bu;
         self.p = a * &self.p * a.transpose() + q;
     }
@@ -71,7 +78,7 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::{Matrix1, Matrix2, Matrix1x2, Vector1, Vector2, U1, U2};
+    use nalgebra::{Matrix1, Matrix1x2, Matrix2, Vector1, Vector2, U1, U2};
 
     /// Steady state of the scalar filter: the positive root of the Riccati equation
     /// `P- = a^2 P- R/(P- + R) + Q`, i.e. `P-^2 + ((1 - a^2) R - Q) P- - Q R = 0`.
@@ -83,15 +90,26 @@ mod tests {
 
     #[test]
     fn scalar_gain_converges_to_the_riccati_solution() {
-        for (a, q, r) in [(0.98, 1e-3, 0.05), (1.0, 0.1, 1e-4), (0.5, 1.0, 1.0), (0.999, 1e-4, 0.1)] {
+        for (a, q, r) in [
+            (0.98, 1e-3, 0.05),
+            (1.0, 0.1, 1e-4),
+            (0.5, 1.0, 1.0),
+            (0.999, 1e-4, 0.1),
+        ] {
             let mut kf = KalmanFilter::<U1>::new(Vector1::new(0.0), Matrix1::new(1.0));
             let mut gain = 0.0;
             for k in 0..200_000 {
                 kf.predict(&Matrix1::new(a), &Vector1::new(k as f64), &Matrix1::new(q));
-                gain = kf.update(&Vector1::new(1.0), &Matrix1::new(1.0), &Matrix1::new(r)).unwrap().gain[0];
+                gain = kf
+                    .update(&Vector1::new(1.0), &Matrix1::new(1.0), &Matrix1::new(r))
+                    .unwrap()
+                    .gain[0];
             }
             let expected = riccati_gain(a, q, r);
-            assert!((gain - expected).abs() <= 1e-12 * expected.max(1.0), "a={a} q={q} r={r}: {gain} vs {expected}");
+            assert!(
+                (gain - expected).abs() <= 1e-12 * expected.max(1.0),
+                "a={a} q={q} r={r}: {gain} vs {expected}"
+            );
         }
     }
 
@@ -101,9 +119,14 @@ mod tests {
         kf.predict(&Matrix1::new(0.5), &Vector1::new(2.0), &Matrix1::new(0.75));
         // x- = 0.5*10 + 2 = 7, P- = 0.25 + 0.75 = 1.
         assert_eq!((kf.x[0], kf.p[0]), (7.0, 1.0));
-        let u = kf.update(&Vector1::new(11.0), &Matrix1::new(1.0), &Matrix1::new(3.0)).unwrap();
+        let u = kf
+            .update(&Vector1::new(11.0), &Matrix1::new(1.0), &Matrix1::new(3.0))
+            .unwrap();
         // K = 1/4, innovation 4, x = 8, P = 3/4.
-        assert_eq!((u.gain[0], u.innovation[0], kf.x[0], kf.p[0]), (0.25, 4.0, 8.0, 0.75));
+        assert_eq!(
+            (u.gain[0], u.innovation[0], kf.x[0], kf.p[0]),
+            (0.25, 4.0, 8.0, 0.75)
+        );
     }
 
     #[test]
@@ -114,7 +137,8 @@ mod tests {
         let mut kf = KalmanFilter::<U2>::new(Vector2::zeros(), Matrix2::identity() * 100.0);
         for k in 0..500 {
             kf.predict(&a, &Vector2::zeros(), &(Matrix2::identity() * 1e-6));
-            kf.update(&Vector1::new(3.0 * k as f64), &h, &Matrix1::new(1.0)).unwrap();
+            kf.update(&Vector1::new(3.0 * k as f64), &h, &Matrix1::new(1.0))
+                .unwrap();
         }
         assert!((kf.x[1] - 3.0).abs() < 1e-3, "{}", kf.x[1]);
     }
@@ -122,7 +146,9 @@ mod tests {
     #[test]
     fn singular_innovation_covariance_leaves_the_state_untouched() {
         let mut kf = KalmanFilter::<U1>::new(Vector1::new(1.0), Matrix1::new(0.0));
-        assert!(kf.update(&Vector1::new(5.0), &Matrix1::new(1.0), &Matrix1::new(0.0)).is_none());
+        assert!(kf
+            .update(&Vector1::new(5.0), &Matrix1::new(1.0), &Matrix1::new(0.0))
+            .is_none());
         assert_eq!((kf.x[0], kf.p[0]), (1.0, 0.0));
     }
 }

@@ -22,9 +22,13 @@ pub fn write_fmu<M: Model>(library: &Path, out: &Path, equations_html: &str) -> 
     let xml = model_description::generate::<M>()?;
     let doc = model_description::documentation::<M>(equations_html)?;
     let so = fs::read(library).map_err(|e| format!("{}: {e}", library.display()))?;
-    let dir = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let tmp =
+        tempfile::NamedTempFile::new_in(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut zip = ZipWriter::new(tmp.reopen().map_err(|e| e.to_string())?);
     let options = SimpleFileOptions::default()
         .compression_method(CompressionMethod::Deflated)
@@ -36,11 +40,13 @@ pub fn write_fmu<M: Model>(library: &Path, out: &Path, equations_html: &str) -> 
         ("documentation/index.html".into(), doc.as_bytes(), 0o644),
     ];
     for (name, bytes, mode) in entries {
-        zip.start_file(name.as_str(), options.unix_permissions(mode)).map_err(|e| e.to_string())?;
+        zip.start_file(name.as_str(), options.unix_permissions(mode))
+            .map_err(|e| e.to_string())?;
         zip.write_all(bytes).map_err(|e| e.to_string())?;
     }
     zip.finish().map_err(|e| e.to_string())?;
-    tmp.persist(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    tmp.persist(out)
+        .map_err(|e| format!("{}: {e}", out.display()))?;
     Ok(())
 }
 
@@ -51,10 +57,17 @@ pub fn check_fmu<M: Model>(fmu: &Path) -> Result<(), String> {
     let mut zip = ZipArchive::new(file).map_err(|e| format!("{}: {e}", fmu.display()))?;
     let mut names: Vec<String> = zip.file_names().map(str::to_owned).collect();
     names.sort();
-    let mut expected = vec!["documentation/index.html".to_string(), library_entry::<M>(), "modelDescription.xml".into()];
+    let mut expected = vec![
+        "documentation/index.html".to_string(),
+        library_entry::<M>(),
+        "modelDescription.xml".into(),
+    ];
     expected.sort();
     if names != expected {
-        return Err(format!("{}: entries {names:?}, expected {expected:?}", fmu.display()));
+        return Err(format!(
+            "{}: entries {names:?}, expected {expected:?}",
+            fmu.display()
+        ));
     }
     let mut xml = String::new();
     zip.by_name("modelDescription.xml")

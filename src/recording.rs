@@ -112,56 +112,131 @@ pub enum RecordingError {
     /// The file could not be opened, read or written.
     Io { origin: String, message: String },
     /// The CSV structure is broken (for example a row with the wrong number of fields).
-    Csv { origin: String, row: Option<usize>, message: String },
+    Csv {
+        origin: String,
+        row: Option<usize>,
+        message: String,
+    },
     /// A column the caller needs is not in the header.
-    MissingColumn { origin: String, column: &'static str },
+    MissingColumn {
+        origin: String,
+        column: &'static str,
+    },
     /// A known column appears twice in the header.
-    DuplicateColumn { origin: String, column: &'static str },
+    DuplicateColumn {
+        origin: String,
+        column: &'static str,
+    },
     /// A value is not a number, or is NaN or infinite.
-    BadValue { origin: String, row: usize, column: &'static str, text: String },
+    BadValue {
+        origin: String,
+        row: usize,
+        column: &'static str,
+        text: String,
+    },
     /// Time does not increase strictly from one row to the next.
-    Time { origin: String, row: usize, previous: f64, value: f64 },
+    Time {
+        origin: String,
+        row: usize,
+        previous: f64,
+        value: f64,
+    },
     /// A column has another length than the time column (in-memory recordings only).
-    Length { origin: String, column: &'static str, len: usize, expected: usize },
+    Length {
+        origin: String,
+        column: &'static str,
+        len: usize,
+        expected: usize,
+    },
     /// Fewer samples than [`Recording::MIN_SAMPLES`].
-    TooFewSamples { origin: String, samples: usize, min: usize },
+    TooFewSamples {
+        origin: String,
+        samples: usize,
+        min: usize,
+    },
 }
 
 impl fmt::Display for RecordingError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             Self::Io { origin, message } => write!(f, "{origin}: {message}"),
-            Self::Csv { origin, row: Some(row), message } => {
+            Self::Csv {
+                origin,
+                row: Some(row),
+                message,
+            } => {
                 write!(f, "{origin}: data row {row}: malformed CSV: {message}")
             }
-            Self::Csv { origin, row: None, message } => write!(f, "{origin}: malformed CSV: {message}"),
+            Self::Csv {
+                origin,
+                row: None,
+                message,
+            } => write!(f, "{origin}: malformed CSV: {message}"),
             Self::MissingColumn { origin, column } => {
-                write!(f, "{origin}: required column '{column}' is missing from the header")
+                write!(
+                    f,
+                    "{origin}: required column '{column}' is missing from the header"
+                )
             }
             Self::DuplicateColumn { origin, column } => {
-                write!(f, "{origin}: column '{column}' appears more than once in the header")
+                write!(
+                    f,
+                    "{origin}: column '{column}' appears more than once in the header"
+                )
             }
-            Self::BadValue { origin, row, column, text } => {
+            Self::BadValue {
+                origin,
+                row,
+                column,
+                text,
+            } => {
                 let why = match text.parse::<f64>() {
                     Ok(v) if v.is_nan() => "NaN is not allowed",
                     Ok(_) => "an infinite value is not allowed",
                     Err(_) => "not a number",
                 };
-                write!(f, "{origin}: data row {row}, column '{column}': '{text}': {why}")
+                write!(
+                    f,
+                    "{origin}: data row {row}, column '{column}': '{text}': {why}"
+                )
             }
-            Self::Time { origin, row, previous, value } => {
-                let what = if value == previous { "duplicates" } else { "is before" };
+            Self::Time {
+                origin,
+                row,
+                previous,
+                value,
+            } => {
+                let what = if value == previous {
+                    "duplicates"
+                } else {
+                    "is before"
+                };
                 write!(
                     f,
                     "{origin}: data row {row}, column 'time': {value:?} {what} the previous row's {previous:?}; \
                      time must increase strictly"
                 )
             }
-            Self::Length { origin, column, len, expected } => {
-                write!(f, "{origin}: column '{column}' has {len} samples, the time column {expected}")
+            Self::Length {
+                origin,
+                column,
+                len,
+                expected,
+            } => {
+                write!(
+                    f,
+                    "{origin}: column '{column}' has {len} samples, the time column {expected}"
+                )
             }
-            Self::TooFewSamples { origin, samples, min } => {
-                write!(f, "{origin}: {samples} data rows, at least {min} are needed")
+            Self::TooFewSamples {
+                origin,
+                samples,
+                min,
+            } => {
+                write!(
+                    f,
+                    "{origin}: {samples} data rows, at least {min} are needed"
+                )
             }
         }
     }
@@ -187,15 +262,24 @@ impl Recording {
     /// # Errors
     /// A missing [`Column::ALWAYS`] column, columns of unequal length, a non-finite value,
     /// time not strictly increasing, or too few samples.
-    pub fn new(origin: impl Into<String>, columns: impl IntoIterator<Item = (Column, Vec<f64>)>) -> Result<Self, RecordingError> {
+    pub fn new(
+        origin: impl Into<String>,
+        columns: impl IntoIterator<Item = (Column, Vec<f64>)>,
+    ) -> Result<Self, RecordingError> {
         let origin = origin.into();
         let mut slots: [Option<Vec<f64>>; Column::COUNT] = Default::default();
         for (column, values) in columns {
             if slots[column.index()].replace(values).is_some() {
-                return Err(RecordingError::DuplicateColumn { origin, column: column.name() });
+                return Err(RecordingError::DuplicateColumn {
+                    origin,
+                    column: column.name(),
+                });
             }
         }
-        let recording = Recording { origin, columns: slots };
+        let recording = Recording {
+            origin,
+            columns: slots,
+        };
         recording.validate()?;
         Ok(recording)
     }
@@ -207,24 +291,48 @@ impl Recording {
     /// The [`RecordingError`] naming the file and, where it applies, the data row and column.
     pub fn read(path: &Path, required: &[Column]) -> Result<Self, RecordingError> {
         let origin = path.display().to_string();
-        let io = |e: &dyn fmt::Display| RecordingError::Io { origin: origin.clone(), message: e.to_string() };
+        let io = |e: &dyn fmt::Display| RecordingError::Io {
+            origin: origin.clone(),
+            message: e.to_string(),
+        };
         let file = File::open(path).map_err(|e| io(&e))?;
-        let mut reader = csv::ReaderBuilder::new().trim(csv::Trim::All).from_reader(io::BufReader::new(file));
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(io::BufReader::new(file));
         let csv_error = |row: Option<usize>, e: csv::Error| match e.kind() {
             csv::ErrorKind::Io(e) => io(e),
-            _ => RecordingError::Csv { origin: origin.clone(), row, message: e.to_string() },
+            _ => RecordingError::Csv {
+                origin: origin.clone(),
+                row,
+                message: e.to_string(),
+            },
         };
-        let header = reader.byte_headers().map_err(|e| csv_error(None, e))?.clone();
+        let header = reader
+            .byte_headers()
+            .map_err(|e| csv_error(None, e))?
+            .clone();
         let mut fields: Vec<(Column, usize)> = Vec::new();
         for (i, name) in header.iter().enumerate() {
-            let Some(column) = std::str::from_utf8(name).ok().and_then(Column::from_name) else { continue };
+            let Some(column) = std::str::from_utf8(name).ok().and_then(Column::from_name) else {
+                continue;
+            };
             if fields.iter().any(|&(c, _)| c == column) {
-                return Err(RecordingError::DuplicateColumn { origin, column: column.name() });
+                return Err(RecordingError::DuplicateColumn {
+                    origin,
+                    column: column.name(),
+                });
             }
             fields.push((column, i));
         }
-        if let Some(missing) = Column::ALWAYS.iter().chain(required).find(|c| !fields.iter().any(|(f, _)| f == *c)) {
-            return Err(RecordingError::MissingColumn { origin, column: missing.name() });
+        if let Some(missing) = Column::ALWAYS
+            .iter()
+            .chain(required)
+            .find(|c| !fields.iter().any(|(f, _)| f == *c))
+        {
+            return Err(RecordingError::MissingColumn {
+                origin,
+                column: missing.name(),
+            });
         }
 
         let mut columns: [Option<Vec<f64>>; Column::COUNT] = Default::default();
@@ -233,14 +341,25 @@ impl Recording {
         }
         let mut record = csv::ByteRecord::new();
         let mut row = 0;
-        while reader.read_byte_record(&mut record).map_err(|e| csv_error(Some(row + 1), e))? {
+        while reader
+            .read_byte_record(&mut record)
+            .map_err(|e| csv_error(Some(row + 1), e))?
+        {
             row += 1;
             for &(column, i) in &fields {
                 let text = record.get(i).unwrap_or_default();
-                let value = std::str::from_utf8(text).ok().and_then(|s| s.parse::<f64>().ok()).filter(|v| v.is_finite());
+                let value = std::str::from_utf8(text)
+                    .ok()
+                    .and_then(|s| s.parse::<f64>().ok())
+                    .filter(|v| v.is_finite());
                 let Some(value) = value else {
                     let text = String::from_utf8_lossy(text).into_owned();
-                    return Err(RecordingError::BadValue { origin, row, column: column.name(), text });
+                    return Err(RecordingError::BadValue {
+                        origin,
+                        row,
+                        column: column.name(),
+                        text,
+                    });
                 };
                 if let Some(values) = columns[column.index()].as_mut() {
                     values.push(value);
@@ -258,8 +377,10 @@ impl Recording {
     /// # Errors
     /// [`RecordingError::Io`] naming `path`.
     pub fn write(&self, path: &Path) -> Result<(), RecordingError> {
-        let present: Vec<(Column, &[f64])> =
-            Column::ALL.into_iter().filter_map(|c| self.column(c).map(|values| (c, values))).collect();
+        let present: Vec<(Column, &[f64])> = Column::ALL
+            .into_iter()
+            .filter_map(|c| self.column(c).map(|values| (c, values)))
+            .collect();
         write_atomic(path, |out| {
             let mut writer = csv::Writer::from_writer(out);
             writer.write_record(present.iter().map(|(c, _)| c.name()))?;
@@ -268,13 +389,17 @@ impl Recording {
                 for (field, (_, values)) in fields.iter_mut().zip(&present) {
                     field.clear();
                     // `{:?}` is the shortest representation that parses back to the same bits.
-                    fmt::Write::write_fmt(field, format_args!("{:?}", values[k])).map_err(io::Error::other)?;
+                    fmt::Write::write_fmt(field, format_args!("{:?}", values[k]))
+                        .map_err(io::Error::other)?;
                 }
                 writer.write_record(&fields)?;
             }
             writer.flush()
         })
-        .map_err(|e| RecordingError::Io { origin: path.display().to_string(), message: e.to_string() })
+        .map_err(|e| RecordingError::Io {
+            origin: path.display().to_string(),
+            message: e.to_string(),
+        })
     }
 
     /// Where the recording came from (a file name, or the bench profile it was recorded on).
@@ -302,7 +427,11 @@ impl Recording {
     /// # Errors
     /// [`RecordingError::MissingColumn`].
     pub fn require(&self, column: Column) -> Result<&[f64], RecordingError> {
-        self.column(column).ok_or_else(|| RecordingError::MissingColumn { origin: self.origin.clone(), column: column.name() })
+        self.column(column)
+            .ok_or_else(|| RecordingError::MissingColumn {
+                origin: self.origin.clone(),
+                column: column.name(),
+            })
     }
 
     /// Sample times [s].
@@ -324,7 +453,10 @@ impl Recording {
     ///
     /// # Errors
     /// As [`Recording::new`].
-    pub fn with_columns(mut self, columns: impl IntoIterator<Item = (Column, Vec<f64>)>) -> Result<Self, RecordingError> {
+    pub fn with_columns(
+        mut self,
+        columns: impl IntoIterator<Item = (Column, Vec<f64>)>,
+    ) -> Result<Self, RecordingError> {
         for (column, values) in columns {
             self.columns[column.index()] = Some(values);
         }
@@ -339,14 +471,27 @@ impl Recording {
 
     fn validate(&self) -> Result<(), RecordingError> {
         let origin = || self.origin.clone();
-        if let Some(missing) = Column::ALWAYS.into_iter().find(|c| self.column(*c).is_none()) {
-            return Err(RecordingError::MissingColumn { origin: origin(), column: missing.name() });
+        if let Some(missing) = Column::ALWAYS
+            .into_iter()
+            .find(|c| self.column(*c).is_none())
+        {
+            return Err(RecordingError::MissingColumn {
+                origin: origin(),
+                column: missing.name(),
+            });
         }
         let expected = self.len();
         for column in Column::ALL {
-            let Some(values) = self.column(column) else { continue };
+            let Some(values) = self.column(column) else {
+                continue;
+            };
             if values.len() != expected {
-                return Err(RecordingError::Length { origin: origin(), column: column.name(), len: values.len(), expected });
+                return Err(RecordingError::Length {
+                    origin: origin(),
+                    column: column.name(),
+                    len: values.len(),
+                    expected,
+                });
             }
             if let Some(k) = values.iter().position(|v| !v.is_finite()) {
                 return Err(RecordingError::BadValue {
@@ -359,10 +504,19 @@ impl Recording {
         }
         if let Some(k) = self.time().windows(2).position(|w| w[1] <= w[0]) {
             let (previous, value) = (self.time()[k], self.time()[k + 1]);
-            return Err(RecordingError::Time { origin: origin(), row: k + 2, previous, value });
+            return Err(RecordingError::Time {
+                origin: origin(),
+                row: k + 2,
+                previous,
+                value,
+            });
         }
         if expected < Self::MIN_SAMPLES {
-            return Err(RecordingError::TooFewSamples { origin: origin(), samples: expected, min: Self::MIN_SAMPLES });
+            return Err(RecordingError::TooFewSamples {
+                origin: origin(),
+                samples: expected,
+                min: Self::MIN_SAMPLES,
+            });
         }
         Ok(())
     }
@@ -388,7 +542,23 @@ where
         write(&mut out)?;
         out.flush()?;
     }
+    publish(temp, path)
+}
+
+/// Completes an atomic write: syncs the complete temporary file (created in the target's
+/// directory), makes it an ordinary 0644 file (temporary files are private) and renames it
+/// onto `path`. On error the temporary file is removed.
+///
+/// # Errors
+/// The I/O error of syncing, changing the mode or renaming.
+pub fn publish(temp: tempfile::NamedTempFile, path: &Path) -> io::Result<()> {
     temp.as_file().sync_all()?;
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        temp.as_file()
+            .set_permissions(std::fs::Permissions::from_mode(0o644))?;
+    }
     temp.persist(path).map_err(|e| e.error)?;
     Ok(())
 }
@@ -397,25 +567,58 @@ where
 mod tests {
     use super::*;
 
-    fn ramp(n: usize) -> Recording {
+    fn ramp_columns(n: usize) -> [(Column, Vec<f64>); 3] {
         let time = (0..n).map(|k| k as f64 * 2e-4).collect();
         let angle = (0..n).map(|k| 0.1 * k as f64).collect();
-        Recording::new("memory", [(Column::Time, time), (Column::MotorAngle, angle), (Column::MotorCurrentQ, vec![0.5; n])]).unwrap()
+        [
+            (Column::Time, time),
+            (Column::MotorAngle, angle),
+            (Column::MotorCurrentQ, vec![0.5; n]),
+        ]
+    }
+
+    fn ramp(n: usize) -> Recording {
+        Recording::new("memory", ramp_columns(n)).unwrap()
     }
 
     #[test]
     fn in_memory_recordings_are_validated() {
         assert_eq!(ramp(100).len(), 100);
-        let err = ramp(100).with_columns([(Column::ClampForce, vec![1.0; 99])]).unwrap_err();
-        assert!(matches!(err, RecordingError::Length { column: "clamp_force", len: 99, expected: 100, .. }), "{err}");
+        let err = ramp(100)
+            .with_columns([(Column::ClampForce, vec![1.0; 99])])
+            .unwrap_err();
+        assert!(
+            matches!(
+                err,
+                RecordingError::Length {
+                    column: "clamp_force",
+                    len: 99,
+                    expected: 100,
+                    ..
+                }
+            ),
+            "{err}"
+        );
         let mut force = vec![1.0; 100];
         force[41] = f64::NAN;
-        let err = ramp(100).with_columns([(Column::ClampForce, force)]).unwrap_err();
-        assert!(matches!(err, RecordingError::BadValue { row: 42, column: "clamp_force", .. }), "{err}");
+        let err = ramp(100)
+            .with_columns([(Column::ClampForce, force)])
+            .unwrap_err();
+        assert!(
+            matches!(
+                err,
+                RecordingError::BadValue {
+                    row: 42,
+                    column: "clamp_force",
+                    ..
+                }
+            ),
+            "{err}"
+        );
         let err = Recording::new("memory", [(Column::Time, vec![0.0; 200])]).unwrap_err();
         assert!(err.to_string().contains("'motor_angle'"), "{err}");
         assert!(matches!(
-            Recording::new("memory", ramp(99).columns.into_iter().enumerate().filter_map(|(i, c)| Some((Column::ALL[i], c?)))),
+            Recording::new("memory", ramp_columns(99)),
             Err(RecordingError::TooFewSamples { samples: 99, .. })
         ));
     }
@@ -423,7 +626,10 @@ mod tests {
     #[test]
     fn require_names_the_recording_and_the_column() {
         let err = ramp(100).require(Column::ClampForceSensor).unwrap_err();
-        assert_eq!(err.to_string(), "memory: required column 'clamp_force_sensor' is missing from the header");
+        assert_eq!(
+            err.to_string(),
+            "memory: required column 'clamp_force_sensor' is missing from the header"
+        );
     }
 
     #[test]

@@ -41,7 +41,13 @@ impl StiffnessParams {
 mod tests {
     use super::*;
 
-    const P: StiffnessParams = StiffnessParams { a3: 2.0, a2: -3.0, a1: 5.0, a0: 0.5, contact_angle: 10.0 };
+    const P: StiffnessParams = StiffnessParams {
+        a3: 2.0,
+        a2: -3.0,
+        a1: 5.0,
+        a0: 0.5,
+        contact_angle: 10.0,
+    };
 
     #[test]
     fn eq14_by_hand() {

@@ -36,7 +36,8 @@ impl TorqueBalanceParams {
     /// given the motor speed `w` and acceleration `w_dot` from the encoder.
     pub fn force(&self, current_q: f64, w: f64, w_dot: f64) -> f64 {
         let s = (w / self.standstill_speed).clamp(-1.0, 1.0);
-        let drive = self.torque_constant * current_q - self.inertia * w_dot - s * self.friction_torque;
+        let drive =
+            self.torque_constant * current_q - self.inertia * w_dot - s * self.friction_torque;
         drive / (self.gear_gain + s * self.friction_load_coefficient)
     }
 }
@@ -58,7 +59,11 @@ impl Differentiator {
     /// filter at rest on it, so that a non-zero initial angle causes no transient.
     pub fn update(&mut self, angle: f64, bandwidth: f64, sample_period: f64) -> (f64, f64) {
         if !self.started {
-            *self = Differentiator { position: angle, started: true, ..Default::default() };
+            *self = Differentiator {
+                position: angle,
+                started: true,
+                ..Default::default()
+            };
         }
         self.acceleration = bandwidth * (bandwidth * (angle - self.position) - 2.0 * self.speed);
         self.speed += sample_period * self.acceleration;
@@ -111,7 +116,10 @@ mod tests {
         }
         let t_end = 19_999.0 * ts;
         // Speed lags by about 2/wc; acceleration settles on 10.
-        assert!((last.0 - 10.0 * (t_end - 2.0 / wc)).abs() < 0.05, "{last:?}");
+        assert!(
+            (last.0 - 10.0 * (t_end - 2.0 / wc)).abs() < 0.05,
+            "{last:?}"
+        );
         assert!((last.1 - 10.0).abs() < 1e-3, "{last:?}");
     }
 

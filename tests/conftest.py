@@ -1,5 +1,6 @@
 """Shared fixtures of the FMU suite: the built artefacts (nothing is skipped: a missing one
-fails with what to run) and the one full stepwise co-simulation of the session."""
+fails with what to run), the one full stepwise co-simulation of the session, and `report`,
+which collects measured figures that the terminal summary prints (visible without -s)."""
 
 import sys
 from pathlib import Path
@@ -13,6 +14,29 @@ def _built(path: Path, how: str = "run ./build-fmu") -> Path:
     if not path.exists():
         pytest.fail(f"{path} is missing: {how}", pytrace=False)
     return path
+
+
+_FIGURES = pytest.StashKey[list]()
+
+
+@pytest.fixture
+def report(request):
+    """`report(title, text)`: print `text` under `title` in the terminal summary."""
+
+    def add(title: str, text: str) -> None:
+        request.config.stash.setdefault(_FIGURES, []).append((title, text))
+
+    return add
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    figures = config.stash.get(_FIGURES, [])
+    if figures:
+        terminalreporter.write_sep("-", "measured figures")
+        for title, text in figures:
+            terminalreporter.write_line(f"{title}:")
+            for line in text.splitlines():
+                terminalreporter.write_line(f"    {line}")
 
 
 @pytest.fixture(scope="session")

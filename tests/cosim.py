@@ -1,14 +1,15 @@
 """Co-simulation harness: the plant FMU (EmbPlant) in closed loop with the estimator FMU
 (EmbForceEstimator) listening, both through fmpy's FMU2Slave.
 
-Every communication step h = 0.2 ms, in exactly this order (the native bench loop of
-`emb-calibrate record` reproduces it bit for bit):
+Every communication step h = 0.2 ms, in exactly this order (the native bench loop,
+`emb_force::bench::record` behind `emb-bench record`, reproduces it bit for bit):
 
     t = k*h; plant.setReal(force_demand(t)); read the plant outputs at t;
     estimator.setReal(motor_angle, motor_current_q); estimator.doStep(t, h);
     read the estimator outputs; record the row for t; plant.doStep(t, h)
 
 The braking profiles come from `emb-bench profile NAME` (one definition, in Rust).
+`run_plant` runs the plant FMU alone, in the same order.
 
     python -m tests.cosim PROFILE [--out FILE.csv] [--plot FILE.png]
         [--set-plant name=value ...] [--set-estimator name=value ...]
@@ -237,6 +238,31 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
     return {name: rows[:, i].copy() for i, name in enumerate(COLUMNS)}
 
 
+PLANT_COLUMNS = ("time", "force_demand") + PLANT_OUTPUTS
+"""Columns of a plant-only run."""
+
+
+def run_plant(demand, parameters=None, force_feedback=None) -> dict:
+    """The plant FMU alone over len(demand) communication steps, in the order of `cosimulate`
+    (set the demand, read the outputs at t, record, optionally set `force_feedback(k, row)`,
+    doStep); returns {column: array} of PLANT_COLUMNS."""
+    demand = np.asarray(demand, dtype=float)
+    n = len(demand)
+    with Slave(PLANT_FMU, "plant", parameters) as plant:
+        p_demand = plant.reals(["force_demand"])
+        p_feedback = plant.reals(["force_feedback"])
+        p_out = plant.reals(PLANT_OUTPUTS)
+        rows = np.empty((n, len(PLANT_COLUMNS)))
+        for k in range(n):
+            t = k * H
+            p_demand.set(demand[k])
+            rows[k] = [t, demand[k], *p_out.get()]
+            if force_feedback is not None:
+                p_feedback.set(force_feedback(k, rows[k]))
+            plant.do_step(t, H)
+    return {name: rows[:, i].copy() for i, name in enumerate(PLANT_COLUMNS)}
+
+
 def run_profile(name: str, plant_parameters=None, estimator_parameters=None) -> dict:
     return cosimulate(profile(name), plant_parameters, estimator_parameters)
 
@@ -264,37 +290,50 @@ def write_csv(recording: dict, path: Path) -> None:
 
 
 def read_csv(path: Path) -> dict:
-    """A recording CSV (this harness's or the native `emb-calibrate record`'s) as {column: array}."""
+    """A recording CSV (this harness's or the native `emb-bench record`'s) as {column: array}."""
     with open(path) as f:
         header = f.readline().strip().split(",")
         data = np.loadtxt(f, delimiter=",", ndmin=2)
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def plot(recording: dict, path: Path, title: str) -> None:
-    """Demand and exact force, motor angle and q-current over time (one PNG)."""
+def plot(recording: dict, path: Path, title: str, contact_angle: float | None = None) -> None:
+    """Demand and exact force, motor angle and measured q-current over time (one PNG);
+    `contact_angle` [rad], if given, is marked on the angle axis."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     t = recording["time"]
-    fig, axes = plt.subplots(3, 1, figsize=(11, 8), sharex=True)
-    axes[0].plot(t, recording["force_demand"] / 1e3, lw=0.8, label="demand")
-    axes[0].plot(t, recording["clamp_force"] / 1e3, lw=0.8, label="exact clamp force")
+    fig, axes = plt.subplots(3, 1, figsize=(12, 8.5), sharex=True, height_ratios=(1.3, 1, 1))
+    axes[0].plot(t, recording["force_demand"] / 1e3, lw=1.0, color="C0", label="force demand")
+    axes[0].plot(t, recording["clamp_force"] / 1e3, lw=0.8, color="C1", label="exact clamp force")
     axes[0].set_ylabel("force [kN]")
-    axes[0].legend(loc="upper right")
-    axes[1].plot(t, recording["motor_angle"], lw=0.8, color="C2")
+    axes[0].legend(loc="upper left", ncols=2, frameon=False)
+    axes[1].plot(t, recording["motor_angle"], lw=0.8, color="C2", label="encoder angle")
+    if contact_angle is not None:
+        axes[1].axhline(contact_angle, lw=0.8, ls="--", color="0.4", label=f"pad contact ({contact_angle:.2f} rad)")
     axes[1].set_ylabel("motor angle [rad]")
-    axes[2].plot(t, recording["motor_current_q"], lw=0.5, color="C3")
+    axes[1].legend(loc="upper left", ncols=2, frameon=False)
+    axes[2].plot(t, recording["motor_current_q"], lw=0.4, color="C3", label="measured q-axis current")
     axes[2].set_ylabel("q-axis current [A]")
     axes[2].set_xlabel("time [s]")
+    axes[2].legend(loc="upper left", frameon=False)
     for ax in axes:
         ax.grid(True, lw=0.3)
+        ax.margins(x=0)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def contact_angle(plant_parameters: dict | None = None) -> float:
+    """air_gap / gamma [rad] of the plant FMU: its start values with `plant_parameters` applied."""
+    starts = {v.name: v.start for v in read_model_description(str(require(PLANT_FMU))).modelVariables}
+    values = {**starts, **(plant_parameters or {})}
+    return float(values["air_gap"]) / float(values["gamma"])
 
 
 def main(argv=None) -> int:
@@ -305,11 +344,13 @@ def main(argv=None) -> int:
     parser.add_argument("--set-plant", action="append", metavar="NAME=VALUE", help="plant FMU parameter")
     parser.add_argument("--set-estimator", action="append", metavar="NAME=VALUE", help="estimator FMU parameter")
     args = parser.parse_args(argv)
-    recording = run_profile(args.profile, parse_assignments(args.set_plant), parse_assignments(args.set_estimator))
+    plant_parameters = parse_assignments(args.set_plant)
+    recording = run_profile(args.profile, plant_parameters, parse_assignments(args.set_estimator))
     if args.out:
         write_csv(recording, args.out)
     if args.plot:
-        plot(recording, args.plot, f"EmbPlant + EmbForceEstimator co-simulation: {args.profile} profile")
+        title = f"EmbPlant + EmbForceEstimator co-simulation through fmpy: {args.profile} profile"
+        plot(recording, args.plot, title, contact_angle(plant_parameters))
     print(f"{args.profile}: {len(recording['time'])} samples")
     print(rmse_table(recording))
     return 0

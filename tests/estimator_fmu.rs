@@ -21,8 +21,12 @@ const TS: f64 = 2e-4;
 fn input(k: usize) -> (f64, f64) {
     let t = k as f64 * TS;
     let angle = 16.0 + 12.0 * (1.0 - (t * 3.0).cos());
-    let angle = (angle / (std::f64::consts::TAU / 1000.0)).floor() * (std::f64::consts::TAU / 1000.0);
-    (angle, 2.0 + 6.0 * (t * 3.0).sin().abs() + 0.05 * ((k * 7919) % 13) as f64)
+    let angle =
+        (angle / (std::f64::consts::TAU / 1000.0)).floor() * (std::f64::consts::TAU / 1000.0);
+    (
+        angle,
+        2.0 + 6.0 * (t * 3.0).sin().abs() + 0.05 * ((k * 7919) % 13) as f64,
+    )
 }
 
 fn step(f: &Fmu, k: usize, (angle, current): (f64, f64)) -> (u32, Vec<f64>) {
@@ -43,8 +47,19 @@ fn outputs_equal_the_offline_library_bit_for_bit() {
         let (s, out) = step(&f, k, (a, i));
         assert_eq!(s, OK);
         let e = *sensor.update(&p, a, i);
-        let expected = [e.clamp_force, e.stiffness, e.torque, e.gain, e.covariance, e.innovation];
-        assert_eq!(out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), expected.map(f64::to_bits), "sample {k}");
+        let expected = [
+            e.clamp_force,
+            e.stiffness,
+            e.torque,
+            e.gain,
+            e.covariance,
+            e.innovation,
+        ];
+        assert_eq!(
+            out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            expected.map(f64::to_bits),
+            "sample {k}"
+        );
     }
 }
 
@@ -68,7 +83,12 @@ fn one_update_per_sample_period_whatever_the_communication_step() {
 fn illegal_calls_give_error_and_a_log_line_naming_the_call() {
     let f = Fmu::instantiate("illegal").unwrap();
     assert_eq!(f.do_step(0.0, TS), ERROR);
-    assert!(f.last_message().contains("fmi2DoStep: illegal call sequence"), "{}", f.last_message());
+    assert!(
+        f.last_message()
+            .contains("fmi2DoStep: illegal call sequence"),
+        "{}",
+        f.last_message()
+    );
     assert_eq!(f.reset(), OK);
     assert_eq!(f.exit_init(), ERROR);
     assert!(f.last_message().contains("fmi2ExitInitializationMode"));
@@ -85,7 +105,8 @@ fn illegal_calls_give_error_and_a_log_line_naming_the_call() {
 
 #[test]
 fn bad_arguments_give_error_naming_the_call() {
-    let cases: [(&str, fn(&Fmu) -> u32); 6] = [
+    type Call = fn(&Fmu) -> u32;
+    let cases: [(&str, Call); 6] = [
         ("value reference 999", |f| f.set_real(&[999], &[1.0])),
         ("is an output", |f| f.set_real(&[10], &[1.0])),
         ("fixed parameter", |f| f.set_real(&[A3], &[1.0])),
@@ -96,7 +117,11 @@ fn bad_arguments_give_error_naming_the_call() {
     for (needle, call) in cases {
         let f = Fmu::ready("bad");
         assert_eq!(call(&f), ERROR, "{needle}");
-        assert!(f.last_message().contains(needle), "{needle}: {}", f.last_message());
+        assert!(
+            f.last_message().contains(needle),
+            "{needle}: {}",
+            f.last_message()
+        );
         assert_eq!(f.log.last().unwrap().1, "logStatusError");
     }
     // A refused value is not applied, and a tunable parameter may change between steps.
@@ -117,7 +142,12 @@ fn nan_and_inf_inputs_skip_the_sample_and_the_next_good_one_continues() {
         let x = input(k);
         let a = step(&clean, k, x);
         if k % 100 == 50 {
-            for bad in [(f64::NAN, x.1), (x.0, f64::INFINITY), (f64::NEG_INFINITY, f64::NAN), (1e300, x.1)] {
+            for bad in [
+                (f64::NAN, x.1),
+                (x.0, f64::INFINITY),
+                (f64::NEG_INFINITY, f64::NAN),
+                (1e300, x.1),
+            ] {
                 let before = dirty.get_real(&OUTPUTS);
                 let (s, out) = step(&dirty, t_dirty, bad);
                 t_dirty += 1;
@@ -177,11 +207,20 @@ fn corrupt_state_blobs_give_error_and_leave_the_instance_usable() {
     flipped[blob.len() / 2] ^= 0x10;
     let mut wrong_version = blob.clone();
     wrong_version[6] ^= 1;
-    for (what, bad) in [("truncated", &blob[..blob.len() - 3]), ("bit flip", &flipped[..]), ("empty", &[][..]), ("version", &wrong_version[..])] {
+    for (what, bad) in [
+        ("truncated", &blob[..blob.len() - 3]),
+        ("bit flip", &flipped[..]),
+        ("empty", &[][..]),
+        ("version", &wrong_version[..]),
+    ] {
         let mut target = std::ptr::null_mut();
         assert_eq!(f.deserialize(bad, &mut target), ERROR, "{what}");
         assert!(target.is_null(), "{what}");
-        assert!(f.last_message().contains("fmi2DeSerializeFMUstate"), "{what}: {}", f.last_message());
+        assert!(
+            f.last_message().contains("fmi2DeSerializeFMUstate"),
+            "{what}: {}",
+            f.last_message()
+        );
         // Usable again: restore the good state and continue.
         assert_eq!(f.set_state(saved), OK);
         assert_eq!(step(&f, 100, input(100)).0, OK);
@@ -220,13 +259,57 @@ fn wrong_guid_and_fmu_type_give_no_instance() {
         component_environment: (&mut *log as *mut support::Log).cast(),
     };
     unsafe {
-        assert!(api::instantiate::<EstimatorFmu>(name.as_ptr(), 1, wrong.as_ptr(), std::ptr::null(), &cb, 0, 0).is_null());
+        assert!(api::instantiate::<EstimatorFmu>(
+            name.as_ptr(),
+            1,
+            wrong.as_ptr(),
+            std::ptr::null(),
+            &cb,
+            0,
+            0
+        )
+        .is_null());
         assert!(log.last().unwrap().2.contains("fmuGUID"));
-        assert!(api::instantiate::<EstimatorFmu>(name.as_ptr(), 0, guid.as_ptr(), std::ptr::null(), &cb, 0, 0).is_null());
+        assert!(api::instantiate::<EstimatorFmu>(
+            name.as_ptr(),
+            0,
+            guid.as_ptr(),
+            std::ptr::null(),
+            &cb,
+            0,
+            0
+        )
+        .is_null());
         assert!(log.last().unwrap().2.contains("fmuType"));
-        assert!(api::instantiate::<EstimatorFmu>(std::ptr::null(), 1, guid.as_ptr(), std::ptr::null(), &cb, 0, 0).is_null());
-        assert!(api::instantiate::<EstimatorFmu>(name.as_ptr(), 1, guid.as_ptr(), std::ptr::null(), std::ptr::null(), 0, 0).is_null());
-        let c = api::instantiate::<EstimatorFmu>(name.as_ptr(), 1, guid.as_ptr(), c"file:///tmp/with%20space/resources".as_ptr(), &cb, 0, 1);
+        assert!(api::instantiate::<EstimatorFmu>(
+            std::ptr::null(),
+            1,
+            guid.as_ptr(),
+            std::ptr::null(),
+            &cb,
+            0,
+            0
+        )
+        .is_null());
+        assert!(api::instantiate::<EstimatorFmu>(
+            name.as_ptr(),
+            1,
+            guid.as_ptr(),
+            std::ptr::null(),
+            std::ptr::null(),
+            0,
+            0
+        )
+        .is_null());
+        let c = api::instantiate::<EstimatorFmu>(
+            name.as_ptr(),
+            1,
+            guid.as_ptr(),
+            c"file:///tmp/with%20space/resources".as_ptr(),
+            &cb,
+            0,
+            1,
+        );
         assert!(!c.is_null());
         assert!(log.last().unwrap().2.contains("/tmp/with space/resources"));
         api::free_instance::<EstimatorFmu>(c);

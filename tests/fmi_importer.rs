@@ -17,8 +17,14 @@ use fmi::traits::FmiInstance;
 use fmi2_glue::{Kind, Model};
 
 fn fmu(name: &str) -> PathBuf {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("target/fmu").join(format!("{name}.fmu"));
-    assert!(path.exists(), "{} is missing: run ./build-fmu first", path.display());
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("target/fmu")
+        .join(format!("{name}.fmu"));
+    assert!(
+        path.exists(),
+        "{} is missing: run ./build-fmu first",
+        path.display()
+    );
     path
 }
 
@@ -27,11 +33,22 @@ fn fmu(name: &str) -> PathBuf {
 fn start_parameters(path: &Path) -> EstimatorParams {
     let mut zip = zip::ZipArchive::new(std::fs::File::open(path).unwrap()).unwrap();
     let mut xml = String::new();
-    zip.by_name("modelDescription.xml").unwrap().read_to_string(&mut xml).unwrap();
+    zip.by_name("modelDescription.xml")
+        .unwrap()
+        .read_to_string(&mut xml)
+        .unwrap();
     let md = model_description::parse(&xml).unwrap();
     let mut model = EstimatorFmu::default();
-    for sv in md.model_variables.variables.iter().filter(|v| v.causality == "parameter") {
-        let var = EstimatorFmu::VARIABLES.iter().find(|v| v.name == sv.name).expect("known parameter");
+    for sv in md
+        .model_variables
+        .variables
+        .iter()
+        .filter(|v| v.causality == "parameter")
+    {
+        let var = EstimatorFmu::VARIABLES
+            .iter()
+            .find(|v| v.name == sv.name)
+            .expect("known parameter");
         if let (Kind::Real { set: Some(set), .. }, Some(r)) = (&var.kind, &sv.real) {
             set(&mut model, r.start.as_deref().unwrap().parse().unwrap());
         }
@@ -41,7 +58,12 @@ fn start_parameters(path: &Path) -> EstimatorParams {
 
 fn vr(import: &Fmi2Import, name: &str) -> u32 {
     let md = import.model_description();
-    md.model_variables.variables.iter().find(|v| v.name == name).unwrap_or_else(|| panic!("{name}")).value_reference
+    md.model_variables
+        .variables
+        .iter()
+        .find(|v| v.name == name)
+        .unwrap_or_else(|| panic!("{name}"))
+        .value_reference
 }
 
 #[test]
@@ -54,14 +76,24 @@ fn fmi_crate_cosimulation_equals_the_native_bench() {
     let plant_import: Fmi2Import = fmi::import::from_path(&plant_fmu).unwrap();
     let est_import: Fmi2Import = fmi::import::from_path(&estimator_fmu).unwrap();
     let mut plant = plant_import.instantiate_cs("plant", false, false).unwrap();
-    let mut est = est_import.instantiate_cs("estimator", false, false).unwrap();
+    let mut est = est_import
+        .instantiate_cs("estimator", false, false)
+        .unwrap();
     for inst in [&mut plant as &mut dyn Init, &mut est] {
         inst.init();
     }
     let demand = vr(&plant_import, "force_demand");
-    let plant_out = ["motor_angle", "motor_current_q", "motor_speed", "clamp_force", "clamp_force_sensor"].map(|n| vr(&plant_import, n));
+    let plant_out = [
+        "motor_angle",
+        "motor_current_q",
+        "motor_speed",
+        "clamp_force",
+        "clamp_force_sensor",
+    ]
+    .map(|n| vr(&plant_import, n));
     let est_in = ["motor_angle", "motor_current_q"].map(|n| vr(&est_import, n));
-    let est_out = ["clamp_force", "clamp_force_stiffness", "clamp_force_torque"].map(|n| vr(&est_import, n));
+    let est_out =
+        ["clamp_force", "clamp_force_stiffness", "clamp_force_torque"].map(|n| vr(&est_import, n));
 
     let columns = [
         Column::MotorAngle,
@@ -76,15 +108,24 @@ fn fmi_crate_cosimulation_equals_the_native_bench() {
     .map(|c| native.column(c).unwrap());
     let h = emb_plant::profiles::SAMPLE_INTERVAL;
     let (mut p, mut e) = ([0.0; 5], [0.0; 3]);
+    #[allow(clippy::needless_range_loop)]
+    // k is the sample index of the time grid and of every column
     for k in 0..native.len() {
         let t = k as f64 * h;
-        plant.set_real(&[demand], &[Profile::Stepwise.demand(t)]).unwrap();
+        plant
+            .set_real(&[demand], &[Profile::Stepwise.demand(t)])
+            .unwrap();
         plant.get_real(&plant_out, &mut p).unwrap();
         est.set_real(&est_in, &p[..2]).unwrap();
         est.do_step(t, h, true).unwrap();
         est.get_real(&est_out, &mut e).unwrap();
         for (i, got) in p.iter().chain(e.iter()).enumerate() {
-            assert_eq!(f64::to_bits(*got), columns[i][k].to_bits(), "sample {k}, column {i}: {got} vs {}", columns[i][k]);
+            assert_eq!(
+                f64::to_bits(*got),
+                columns[i][k].to_bits(),
+                "sample {k}, column {i}: {got} vs {}",
+                columns[i][k]
+            );
         }
         plant.do_step(t, h, true).unwrap();
     }

@@ -1,8 +1,10 @@
 //! Seeded property test of the FMI API of both FMUs: random call sequences with random
 //! arguments, and random or mutated bytes fed to fmi2DeSerializeFMUstate. Invariants: no panic
 //! ever reaches the boundary (no fmi2Fatal), every status is one the standard allows for the
-//! call, and with default parameters no NaN reaches an output. The budget is fixed (and can be
-//! raised with EMB_FUZZ_CASES for a long run).
+//! call, and with default parameters no NaN reaches an output. The budget is fixed: 300 random
+//! sequences on the estimator, 100 on the plant and 20,000 random blobs (well under a second in
+//! release); `EMB_FUZZ_CASES=N` sets all three to N for a long run, and `--nocapture` prints
+//! the counts.
 
 mod support;
 
@@ -13,7 +15,10 @@ use rand_chacha::ChaCha8Rng;
 use support::{Slave, ERROR, OK};
 
 fn cases(default: usize) -> usize {
-    std::env::var("EMB_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(default)
+    std::env::var("EMB_FUZZ_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
 }
 
 fn value(rng: &mut ChaCha8Rng) -> f64 {
@@ -30,11 +35,19 @@ fn value(rng: &mut ChaCha8Rng) -> f64 {
 /// The calls, weighted so that sequences get far: 0 setup, 1 enter, 2 exit, 3 doStep, 6 set
 /// an input, 8 set a parameter, 9 get outputs, 10 terminate, 11 reset, 12 get state, 13 set
 /// state, 14 deserialize, 15 getInteger.
-const OPS: [u8; 33] = [0, 1, 2, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 6, 6, 6, 6, 6, 8, 9, 9, 9, 10, 11, 11, 11, 12, 13, 14, 15, 15];
+const OPS: [u8; 33] = [
+    0, 1, 2, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 6, 6, 6, 6, 6, 8, 9, 9, 9, 10, 11, 11, 11, 12, 13,
+    14, 15, 15,
+];
 
 /// One random sequence of calls on one instance, mostly started with a legal initialization;
 /// returns the number of calls and of steps that succeeded.
-fn sequence<M: Model>(rng: &mut ChaCha8Rng, inputs: &[u32], outputs: &[u32], parameters: &[u32]) -> (usize, usize) {
+fn sequence<M: Model>(
+    rng: &mut ChaCha8Rng,
+    inputs: &[u32],
+    outputs: &[u32],
+    parameters: &[u32],
+) -> (usize, usize) {
     let s = Slave::<M>::instantiate("fuzz").expect("instantiate");
     if rng.random_range(0..4) > 0 {
         assert_eq!((s.setup(0.0), s.enter_init(), s.exit_init()), (OK, OK, OK));
@@ -58,7 +71,11 @@ fn sequence<M: Model>(rng: &mut ChaCha8Rng, inputs: &[u32], outputs: &[u32], par
                     3..=5 => rng.random_range(1e-5..2e-3),
                     _ => 2e-4,
                 };
-                let t = if rng.random_range(0..30) == 0 { time + 1.0 } else { time };
+                let t = if rng.random_range(0..30) == 0 {
+                    time + 1.0
+                } else {
+                    time
+                };
                 let st = s.do_step(t, h);
                 if st <= 1 {
                     time = t + h;
@@ -71,7 +88,11 @@ fn sequence<M: Model>(rng: &mut ChaCha8Rng, inputs: &[u32], outputs: &[u32], par
                 s.set_real(&[vr], &[value(rng)])
             }
             8 => {
-                let vr = if rng.random() { parameters[rng.random_range(0..parameters.len())] } else { rng.random_range(0..400) };
+                let vr = if rng.random() {
+                    parameters[rng.random_range(0..parameters.len())]
+                } else {
+                    rng.random_range(0..400)
+                };
                 touched_parameters = true;
                 s.set_real(&[vr], &[value(rng)])
             }
@@ -119,7 +140,11 @@ fn sequence<M: Model>(rng: &mut ChaCha8Rng, inputs: &[u32], outputs: &[u32], par
                         bad[i] ^= 1 << rng.random_range(0..8);
                     }
                     1 => bad.truncate(rng.random_range(0..=bad.len())),
-                    2 => bad = (0..rng.random_range(0..300)).map(|_| rng.random()).collect(),
+                    2 => {
+                        bad = (0..rng.random_range(0..300))
+                            .map(|_| rng.random())
+                            .collect()
+                    }
                     _ => {}
                 }
                 let mut state = std::ptr::null_mut();
@@ -137,7 +162,10 @@ fn sequence<M: Model>(rng: &mut ChaCha8Rng, inputs: &[u32], outputs: &[u32], par
                 api::get_integer::<M>(s.c, [rng.random_range(0..200u32)].as_ptr(), 1, &mut v)
             },
         };
-        assert!(status <= ERROR, "status {status}: a panic or worse reached the boundary");
+        assert!(
+            status <= ERROR,
+            "status {status}: a panic or worse reached the boundary"
+        );
         if time.is_nan() {
             // After fmi2SetFMUstate the time is the saved one: ask the FMU.
             let mut t = 0.0;
@@ -152,20 +180,47 @@ fn sequence<M: Model>(rng: &mut ChaCha8Rng, inputs: &[u32], outputs: &[u32], par
 }
 
 /// `n` sequences; returns the calls made and the steps that succeeded.
-fn run<M: Model>(seed: u64, n: usize, inputs: &[u32], outputs: &[u32], parameters: &[u32]) -> (usize, usize) {
+fn run<M: Model>(
+    seed: u64,
+    n: usize,
+    inputs: &[u32],
+    outputs: &[u32],
+    parameters: &[u32],
+) -> (usize, usize) {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    (0..n).map(|_| sequence::<M>(&mut rng, inputs, outputs, parameters)).fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+    (0..n)
+        .map(|_| sequence::<M>(&mut rng, inputs, outputs, parameters))
+        .fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
 }
 
 #[test]
 fn random_call_sequences_never_crash_the_estimator() {
-    let (calls, steps) = run::<emb_force::fmu::EstimatorFmu>(1, cases(300), &[0, 1], &[10, 11, 12, 13, 14, 15], &[100, 103, 116, 120, 121, 123]);
-    assert!(calls > 20_000 && steps > 1_000, "{calls} calls, {steps} steps");
+    let n = cases(300);
+    let (calls, steps) = run::<emb_force::fmu::EstimatorFmu>(
+        1,
+        n,
+        &[0, 1],
+        &[10, 11, 12, 13, 14, 15],
+        &[100, 103, 116, 120, 121, 123],
+    );
+    println!("estimator: {n} sequences, {calls} calls, {steps} steps, no crash");
+    assert!(
+        calls > 20_000 && steps > 1_000,
+        "{calls} calls, {steps} steps"
+    );
 }
 
 #[test]
 fn random_call_sequences_never_crash_the_plant() {
-    let (calls, steps) = run::<emb_plant::fmu::PlantFmu>(2, cases(100), &[0, 1], &[10, 11, 12, 13, 14], &[110, 111, 119, 131, 140]);
+    let n = cases(100);
+    let (calls, steps) = run::<emb_plant::fmu::PlantFmu>(
+        2,
+        n,
+        &[0, 1],
+        &[10, 11, 12, 13, 14],
+        &[110, 111, 119, 131, 140],
+    );
+    println!("plant: {n} sequences, {calls} calls, {steps} steps, no crash");
     assert!(calls > 7_000 && steps > 300, "{calls} calls, {steps} steps");
 }
 
@@ -173,7 +228,8 @@ fn random_call_sequences_never_crash_the_plant() {
 fn random_bytes_never_deserialize() {
     let s = Slave::<emb_force::fmu::EstimatorFmu>::ready("bytes");
     let mut rng = ChaCha8Rng::seed_from_u64(3);
-    for _ in 0..cases(20_000) {
+    let n = cases(20_000);
+    for _ in 0..n {
         let len = rng.random_range(0..600);
         let mut bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
         if rng.random() && bytes.len() >= 4 {
@@ -183,4 +239,5 @@ fn random_bytes_never_deserialize() {
         assert_eq!(s.deserialize(&bytes, &mut state), ERROR);
         assert!(state.is_null());
     }
+    println!("deserialize: {n} random blobs, all refused");
 }

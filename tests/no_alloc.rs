@@ -42,22 +42,60 @@ fn allocations_during(f: impl FnOnce()) -> u64 {
     COUNT.with(Cell::get)
 }
 
-extern "C" fn silent(_: *mut c_void, _: *const c_char, _: CStatus, _: *const c_char, _: *const c_char) {}
+extern "C" fn silent(
+    _: *mut c_void,
+    _: *const c_char,
+    _: CStatus,
+    _: *const c_char,
+    _: *const c_char,
+) {
+}
 
 fn logger() -> CallbackLogger {
     // SAFETY: the FMU passes no variadic arguments; on this ABI the calls are the same.
-    Some(unsafe { std::mem::transmute::<extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char), unsafe extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char, ...)>(silent) })
+    Some(unsafe {
+        std::mem::transmute::<
+            extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char),
+            unsafe extern "C" fn(
+                *mut c_void,
+                *const c_char,
+                CStatus,
+                *const c_char,
+                *const c_char,
+                ...
+            ),
+        >(silent)
+    })
 }
 
 /// Runs `steps` communication steps of 0.2 ms, setting `inputs` (a NaN every 50th step)
 /// and reading `outputs` each step; returns the allocations counted and the worst status.
-fn count_steps<M: Model>(inputs: [u32; 2], outputs: &[u32], value: impl Fn(usize) -> [f64; 2], steps: usize) -> (u64, CStatus) {
-    let callbacks = CallbackFunctions { logger: logger(), allocate_memory: None, free_memory: None, step_finished: None, component_environment: std::ptr::null_mut() };
+fn count_steps<M: Model>(
+    inputs: [u32; 2],
+    outputs: &[u32],
+    value: impl Fn(usize) -> [f64; 2],
+    steps: usize,
+) -> (u64, CStatus) {
+    let callbacks = CallbackFunctions {
+        logger: logger(),
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: std::ptr::null_mut(),
+    };
     let guid = std::ffi::CString::new(table::guid::<M>()).unwrap();
     let mut out = vec![0.0; outputs.len()];
     let mut worst = 0;
     unsafe {
-        let c = api::instantiate::<M>(c"rt".as_ptr(), CO_SIMULATION, guid.as_ptr(), std::ptr::null(), &callbacks, 0, 0);
+        let c = api::instantiate::<M>(
+            c"rt".as_ptr(),
+            CO_SIMULATION,
+            guid.as_ptr(),
+            std::ptr::null(),
+            &callbacks,
+            0,
+            0,
+        );
         assert!(!c.is_null());
         assert_eq!(api::setup_experiment::<M>(c, 0, 0.0, 0.0, 0, 0.0), 0);
         assert_eq!(api::enter_initialization_mode::<M>(c), 0);
@@ -70,7 +108,12 @@ fn count_steps<M: Model>(inputs: [u32; 2], outputs: &[u32], value: impl Fn(usize
                 }
                 worst = worst.max(api::set_real::<M>(c, inputs.as_ptr(), 2, v.as_ptr()));
                 worst = worst.max(api::do_step::<M>(c, k as f64 * 2e-4, 2e-4, 1));
-                worst = worst.max(api::get_real::<M>(c, outputs.as_ptr(), outputs.len(), out.as_mut_ptr()));
+                worst = worst.max(api::get_real::<M>(
+                    c,
+                    outputs.as_ptr(),
+                    outputs.len(),
+                    out.as_mut_ptr(),
+                ));
             }
         });
         api::free_instance::<M>(c);
@@ -82,11 +125,21 @@ fn count_steps<M: Model>(inputs: [u32; 2], outputs: &[u32], value: impl Fn(usize
 fn do_step_and_per_step_get_set_never_allocate() {
     let probe = allocations_during(|| drop(std::hint::black_box(Vec::<u8>::with_capacity(8))));
     assert_eq!(probe, 1, "the counter sees allocations");
-    let (n, worst) = count_steps::<EstimatorFmu>([0, 1], &[10, 11, 12, 13, 14, 15], |k| [16.0 + k as f64 * 1e-3, 3.0], 5_000);
+    let (n, worst) = count_steps::<EstimatorFmu>(
+        [0, 1],
+        &[10, 11, 12, 13, 14, 15],
+        |k| [16.0 + k as f64 * 1e-3, 3.0],
+        5_000,
+    );
     assert_eq!(worst, 1, "NaN samples give fmi2Warning, nothing worse");
     assert_eq!(n, 0, "estimator allocated {n} times in 5,000 steps");
 
-    let (n, worst) = count_steps::<PlantFmu>([0, 1], &[10, 11, 12, 13, 14], |k| [if k > 100 { 5000.0 } else { 0.0 }, 0.0], 5_000);
+    let (n, worst) = count_steps::<PlantFmu>(
+        [0, 1],
+        &[10, 11, 12, 13, 14],
+        |k| [if k > 100 { 5000.0 } else { 0.0 }, 0.0],
+        5_000,
+    );
     assert_eq!(worst, 1);
     assert_eq!(n, 0, "plant allocated {n} times in 5,000 steps");
 }

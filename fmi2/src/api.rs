@@ -7,6 +7,8 @@
 //! returned by `fmi2Instantiate` of the same model and not yet freed, and array arguments must
 //! hold at least the given number of elements, as the standard requires of the master.
 
+#![allow(clippy::missing_safety_doc)] // One contract for every function: the module's # Safety section.
+
 use std::ffi::{c_char, CStr};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::slice;
@@ -17,7 +19,11 @@ use crate::machine::{Function, State};
 use crate::{table, uri, Logger, Model, Status};
 
 /// Runs `body` on the instance behind `c` if `f` is legal in its state.
-unsafe fn call<M: Model>(c: Component, f: Function, body: impl FnOnce(&mut Instance<M>) -> Status) -> CStatus {
+unsafe fn call<M: Model>(
+    c: Component,
+    f: Function,
+    body: impl FnOnce(&mut Instance<M>) -> Status,
+) -> CStatus {
     if c.is_null() {
         return Status::Error.to_c();
     }
@@ -57,7 +63,10 @@ unsafe fn array_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
 }
 
 fn null_argument<M: Model>(instance: &mut Instance<M>, f: Function, what: &str) -> Status {
-    instance.fail(format_args!("{}: argument {what} must not be NULL", f.name()))
+    instance.fail(format_args!(
+        "{}: argument {what} must not be NULL",
+        f.name()
+    ))
 }
 
 pub fn get_types_platform() -> *const c_char {
@@ -79,7 +88,9 @@ pub unsafe fn instantiate<M: Model>(
 ) -> Component {
     catch_unwind(|| {
         // SAFETY: a non-NULL callback structure is valid per the standard.
-        let Some(functions) = (unsafe { functions.as_ref() }) else { return std::ptr::null_mut() };
+        let Some(functions) = (unsafe { functions.as_ref() }) else {
+            return std::ptr::null_mut();
+        };
         if functions.logger.is_none() {
             return std::ptr::null_mut();
         }
@@ -92,28 +103,46 @@ pub unsafe fn instantiate<M: Model>(
             logging_on != FMI2_FALSE,
         );
         let refuse = |why: std::fmt::Arguments| {
-            logger.log(Status::Error, format_args!("fmi2Instantiate: {why}; no instance created"));
+            logger.log(
+                Status::Error,
+                format_args!("fmi2Instantiate: {why}; no instance created"),
+            );
             std::ptr::null_mut()
         };
-        if name.is_none_or(|n| n.is_empty()) {
-            return refuse(format_args!("instanceName must not be NULL or empty"));
+        // The standard asks for at least one character that is not white space.
+        if name.is_none_or(|n| n.to_bytes().iter().all(u8::is_ascii_whitespace)) {
+            return refuse(format_args!(
+                "instanceName must not be NULL, empty or white space only"
+            ));
         }
         if fmu_type != CO_SIMULATION {
-            return refuse(format_args!("fmuType {fmu_type} is not fmi2CoSimulation; {} is a Co-Simulation FMU", M::INFO.model_identifier));
+            return refuse(format_args!(
+                "fmuType {fmu_type} is not fmi2CoSimulation; {} is a Co-Simulation FMU",
+                M::INFO.model_identifier
+            ));
         }
         let expected = table::guid::<M>();
         // SAFETY: as for the instance name.
         let given = (!guid.is_null()).then(|| unsafe { CStr::from_ptr(guid) }.to_string_lossy());
         if given.as_deref() != Some(expected.as_str()) {
-            return refuse(format_args!("fmuGUID {given:?} does not match this binary's {expected}"));
+            let given = given.map_or_else(|| "NULL".to_owned(), |g| format!("{g:?}"));
+            return refuse(format_args!(
+                "fmuGUID {given} does not match this binary's {expected}"
+            ));
         }
         if !resource_location.is_null() {
             // SAFETY: as for the instance name.
             let location = unsafe { CStr::from_ptr(resource_location) }.to_string_lossy();
             match uri::resource_directory(&location) {
-                Ok(dir) => logger.log(Status::Ok, format_args!("fmi2Instantiate: resources in {}", dir.display())),
+                Ok(dir) => logger.log(
+                    Status::Ok,
+                    format_args!("fmi2Instantiate: resources in {}", dir.display()),
+                ),
                 // The models need no resources, so an unusable location is only worth a note.
-                Err(e) => logger.log(Status::Warning, format_args!("fmi2Instantiate: {e}; ignored, this FMU needs no resources")),
+                Err(e) => logger.log(
+                    Status::Warning,
+                    format_args!("fmi2Instantiate: {e}; ignored, this FMU needs no resources"),
+                ),
             }
         }
         Box::into_raw(Box::new(Instance::<M>::new(logger, expected))).cast()
@@ -128,11 +157,18 @@ pub unsafe fn free_instance<M: Model>(c: Component) {
     }
 }
 
-pub unsafe fn set_debug_logging<M: Model>(c: Component, on: Boolean, n: usize, categories: *const FmiString) -> CStatus {
+pub unsafe fn set_debug_logging<M: Model>(
+    c: Component,
+    on: Boolean,
+    n: usize,
+    categories: *const FmiString,
+) -> CStatus {
     let f = Function::SetDebugLogging;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(categories) = array(categories, n) else { return null_argument(i, f, "categories") };
+            let Some(categories) = array(categories, n) else {
+                return null_argument(i, f, "categories");
+            };
             if categories.iter().any(|p| p.is_null()) {
                 return null_argument(i, f, "categories[i]");
             }
@@ -145,8 +181,19 @@ pub unsafe fn set_debug_logging<M: Model>(c: Component, on: Boolean, n: usize, c
     }
 }
 
-pub unsafe fn setup_experiment<M: Model>(c: Component, _tol_defined: Boolean, _tol: Real, start: Real, stop_defined: Boolean, stop: Real) -> CStatus {
-    unsafe { call::<M>(c, Function::SetupExperiment, |i| i.setup_experiment(start, (stop_defined != FMI2_FALSE).then_some(stop))) }
+pub unsafe fn setup_experiment<M: Model>(
+    c: Component,
+    _tol_defined: Boolean,
+    _tol: Real,
+    start: Real,
+    stop_defined: Boolean,
+    stop: Real,
+) -> CStatus {
+    unsafe {
+        call::<M>(c, Function::SetupExperiment, |i| {
+            i.setup_experiment(start, (stop_defined != FMI2_FALSE).then_some(stop))
+        })
+    }
 }
 
 pub unsafe fn enter_initialization_mode<M: Model>(c: Component) -> CStatus {
@@ -159,7 +206,11 @@ pub unsafe fn enter_initialization_mode<M: Model>(c: Component) -> CStatus {
 }
 
 pub unsafe fn exit_initialization_mode<M: Model>(c: Component) -> CStatus {
-    unsafe { call::<M>(c, Function::ExitInitializationMode, |i| i.exit_initialization_mode()) }
+    unsafe {
+        call::<M>(c, Function::ExitInitializationMode, |i| {
+            i.exit_initialization_mode()
+        })
+    }
 }
 
 pub unsafe fn terminate<M: Model>(c: Component) -> CStatus {
@@ -175,40 +226,79 @@ pub unsafe fn reset<M: Model>(c: Component) -> CStatus {
     unsafe { call::<M>(c, Function::Reset, |i| i.reset()) }
 }
 
-unsafe fn get<M: Model, T: ScalarType>(c: Component, f: Function, vr: *const ValueReference, n: usize, out: *mut T) -> CStatus {
+unsafe fn get<M: Model, T: ScalarType>(
+    c: Component,
+    f: Function,
+    vr: *const ValueReference,
+    n: usize,
+    out: *mut T,
+) -> CStatus {
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(vrs) = array(vr, n) else { return null_argument(i, f, "vr") };
-            let Some(values) = array_mut(out, n) else { return null_argument(i, f, "value") };
+            let Some(vrs) = array(vr, n) else {
+                return null_argument(i, f, "vr");
+            };
+            let Some(values) = array_mut(out, n) else {
+                return null_argument(i, f, "value");
+            };
             i.get(f, vrs, values)
         })
     }
 }
 
-unsafe fn set<M: Model, T: ScalarType>(c: Component, f: Function, vr: *const ValueReference, n: usize, values: *const T) -> CStatus {
+unsafe fn set<M: Model, T: ScalarType>(
+    c: Component,
+    f: Function,
+    vr: *const ValueReference,
+    n: usize,
+    values: *const T,
+) -> CStatus {
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(vrs) = array(vr, n) else { return null_argument(i, f, "vr") };
-            let Some(values) = array(values, n) else { return null_argument(i, f, "value") };
+            let Some(vrs) = array(vr, n) else {
+                return null_argument(i, f, "vr");
+            };
+            let Some(values) = array(values, n) else {
+                return null_argument(i, f, "value");
+            };
             i.set(f, vrs, values)
         })
     }
 }
 
-pub unsafe fn get_real<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut Real) -> CStatus {
+pub unsafe fn get_real<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *mut Real,
+) -> CStatus {
     unsafe { get::<M, f64>(c, Function::GetReal, vr, n, value) }
 }
 
-pub unsafe fn get_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut Integer) -> CStatus {
+pub unsafe fn get_integer<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *mut Integer,
+) -> CStatus {
     unsafe { get::<M, i32>(c, Function::GetInteger, vr, n, value) }
 }
 
-pub unsafe fn get_boolean<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut Boolean) -> CStatus {
+pub unsafe fn get_boolean<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *mut Boolean,
+) -> CStatus {
     let f = Function::GetBoolean;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(vrs) = array(vr, n) else { return null_argument(i, f, "vr") };
-            let Some(out) = array_mut(value, n) else { return null_argument(i, f, "value") };
+            let Some(vrs) = array(vr, n) else {
+                return null_argument(i, f, "vr");
+            };
+            let Some(out) = array_mut(value, n) else {
+                return null_argument(i, f, "value");
+            };
             for (vr, out) in vrs.iter().zip(out.iter_mut()) {
                 let mut b = [false];
                 let status = i.get(f, slice::from_ref(vr), &mut b);
@@ -222,20 +312,39 @@ pub unsafe fn get_boolean<M: Model>(c: Component, vr: *const ValueReference, n: 
     }
 }
 
-pub unsafe fn set_real<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const Real) -> CStatus {
+pub unsafe fn set_real<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *const Real,
+) -> CStatus {
     unsafe { set::<M, f64>(c, Function::SetReal, vr, n, value) }
 }
 
-pub unsafe fn set_integer<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const Integer) -> CStatus {
+pub unsafe fn set_integer<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *const Integer,
+) -> CStatus {
     unsafe { set::<M, i32>(c, Function::SetInteger, vr, n, value) }
 }
 
-pub unsafe fn set_boolean<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const Boolean) -> CStatus {
+pub unsafe fn set_boolean<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *const Boolean,
+) -> CStatus {
     let f = Function::SetBoolean;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(vrs) = array(vr, n) else { return null_argument(i, f, "vr") };
-            let Some(values) = array(value, n) else { return null_argument(i, f, "value") };
+            let Some(vrs) = array(vr, n) else {
+                return null_argument(i, f, "vr");
+            };
+            let Some(values) = array(value, n) else {
+                return null_argument(i, f, "value");
+            };
             let bools: Vec<bool> = values.iter().map(|&b| b != FMI2_FALSE).collect();
             i.set(f, vrs, &bools)
         })
@@ -243,26 +352,47 @@ pub unsafe fn set_boolean<M: Model>(c: Component, vr: *const ValueReference, n: 
 }
 
 /// The models have no String variables: any value reference is unknown.
-unsafe fn no_strings<M: Model>(c: Component, f: Function, vr: *const ValueReference, n: usize, value_is_null: bool) -> CStatus {
+unsafe fn no_strings<M: Model>(
+    c: Component,
+    f: Function,
+    vr: *const ValueReference,
+    n: usize,
+    value_is_null: bool,
+) -> CStatus {
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(vrs) = array(vr, n) else { return null_argument(i, f, "vr") };
+            let Some(vrs) = array(vr, n) else {
+                return null_argument(i, f, "vr");
+            };
             if n > 0 && value_is_null {
                 return null_argument(i, f, "value");
             }
             match vrs.first() {
                 None => Status::Ok,
-                Some(vr) => i.fail(format_args!("{}: value reference {vr} is not a String variable of this model", f.name())),
+                Some(vr) => i.fail(format_args!(
+                    "{}: value reference {vr} is not a String variable of this model",
+                    f.name()
+                )),
             }
         })
     }
 }
 
-pub unsafe fn get_string<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *mut FmiString) -> CStatus {
+pub unsafe fn get_string<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *mut FmiString,
+) -> CStatus {
     unsafe { no_strings::<M>(c, Function::GetString, vr, n, value.is_null()) }
 }
 
-pub unsafe fn set_string<M: Model>(c: Component, vr: *const ValueReference, n: usize, value: *const FmiString) -> CStatus {
+pub unsafe fn set_string<M: Model>(
+    c: Component,
+    vr: *const ValueReference,
+    n: usize,
+    value: *const FmiString,
+) -> CStatus {
     unsafe { no_strings::<M>(c, Function::SetString, vr, n, value.is_null()) }
 }
 
@@ -270,7 +400,9 @@ pub unsafe fn get_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> CSt
     let f = Function::GetFmuState;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(slot) = state.as_mut() else { return null_argument(i, f, "FMUstate") };
+            let Some(slot) = state.as_mut() else {
+                return null_argument(i, f, "FMUstate");
+            };
             match slot.cast::<Core<M>>().as_mut() {
                 Some(existing) => existing.clone_from(&i.core),
                 None => *slot = Box::into_raw(Box::new(i.core.clone())).cast(),
@@ -297,7 +429,9 @@ pub unsafe fn free_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> CS
     let f = Function::FreeFmuState;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(slot) = state.as_mut() else { return null_argument(i, f, "FMUstate") };
+            let Some(slot) = state.as_mut() else {
+                return null_argument(i, f, "FMUstate");
+            };
             if !slot.is_null() {
                 drop(Box::from_raw(slot.cast::<Core<M>>()));
                 *slot = std::ptr::null_mut();
@@ -307,40 +441,70 @@ pub unsafe fn free_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> CS
     }
 }
 
-pub unsafe fn serialized_fmu_state_size<M: Model>(c: Component, state: FmuState, size: *mut usize) -> CStatus {
+pub unsafe fn serialized_fmu_state_size<M: Model>(
+    c: Component,
+    state: FmuState,
+    size: *mut usize,
+) -> CStatus {
     let f = Function::SerializedFmuStateSize;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(saved) = state.cast::<Core<M>>().as_ref() else { return null_argument(i, f, "FMUstate") };
-            let Some(size) = size.as_mut() else { return null_argument(i, f, "size") };
+            let Some(saved) = state.cast::<Core<M>>().as_ref() else {
+                return null_argument(i, f, "FMUstate");
+            };
+            let Some(size) = size.as_mut() else {
+                return null_argument(i, f, "size");
+            };
             *size = i.serialize(saved).len();
             Status::Ok
         })
     }
 }
 
-pub unsafe fn serialize_fmu_state<M: Model>(c: Component, state: FmuState, bytes: *mut Byte, size: usize) -> CStatus {
+pub unsafe fn serialize_fmu_state<M: Model>(
+    c: Component,
+    state: FmuState,
+    bytes: *mut Byte,
+    size: usize,
+) -> CStatus {
     let f = Function::SerializeFmuState;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(saved) = state.cast::<Core<M>>().as_ref() else { return null_argument(i, f, "FMUstate") };
+            let Some(saved) = state.cast::<Core<M>>().as_ref() else {
+                return null_argument(i, f, "FMUstate");
+            };
             let blob = i.serialize(saved);
             if size < blob.len() {
-                return i.fail(format_args!("{}: buffer of {size} bytes is smaller than the {} bytes needed", f.name(), blob.len()));
+                return i.fail(format_args!(
+                    "{}: buffer of {size} bytes is smaller than the {} bytes needed",
+                    f.name(),
+                    blob.len()
+                ));
             }
-            let Some(out) = array_mut(bytes.cast::<u8>(), blob.len()) else { return null_argument(i, f, "serializedState") };
+            let Some(out) = array_mut(bytes.cast::<u8>(), blob.len()) else {
+                return null_argument(i, f, "serializedState");
+            };
             out.copy_from_slice(&blob);
             Status::Ok
         })
     }
 }
 
-pub unsafe fn deserialize_fmu_state<M: Model>(c: Component, bytes: *const Byte, size: usize, state: *mut FmuState) -> CStatus {
+pub unsafe fn deserialize_fmu_state<M: Model>(
+    c: Component,
+    bytes: *const Byte,
+    size: usize,
+    state: *mut FmuState,
+) -> CStatus {
     let f = Function::DeSerializeFmuState;
     unsafe {
         call::<M>(c, f, |i| {
-            let Some(blob) = array(bytes.cast::<u8>(), size) else { return null_argument(i, f, "serializedState") };
-            let Some(slot) = state.as_mut() else { return null_argument(i, f, "FMUstate") };
+            let Some(blob) = array(bytes.cast::<u8>(), size) else {
+                return null_argument(i, f, "serializedState");
+            };
+            let Some(slot) = state.as_mut() else {
+                return null_argument(i, f, "FMUstate");
+            };
             let core = match i.deserialize(blob) {
                 Ok(core) => core,
                 Err(status) => return status,
@@ -355,7 +519,10 @@ pub unsafe fn deserialize_fmu_state<M: Model>(c: Component, bytes: *const Byte, 
 }
 
 fn unsupported<M: Model>(i: &mut Instance<M>, f: Function, capability: &str) -> Status {
-    i.fail(format_args!("{}: not supported by this FMU ({capability})", f.name()))
+    i.fail(format_args!(
+        "{}: not supported by this FMU ({capability})",
+        f.name()
+    ))
 }
 
 pub unsafe fn get_directional_derivative<M: Model>(
@@ -368,20 +535,49 @@ pub unsafe fn get_directional_derivative<M: Model>(
     _dv_unknown: *mut Real,
 ) -> CStatus {
     let f = Function::GetDirectionalDerivative;
-    unsafe { call::<M>(c, f, |i| unsupported(i, f, "providesDirectionalDerivative=\"false\"")) }
+    unsafe {
+        call::<M>(c, f, |i| {
+            unsupported(i, f, "providesDirectionalDerivative=\"false\"")
+        })
+    }
 }
 
-pub unsafe fn set_real_input_derivatives<M: Model>(c: Component, _vr: *const ValueReference, _n: usize, _order: *const Integer, _value: *const Real) -> CStatus {
+pub unsafe fn set_real_input_derivatives<M: Model>(
+    c: Component,
+    _vr: *const ValueReference,
+    _n: usize,
+    _order: *const Integer,
+    _value: *const Real,
+) -> CStatus {
     let f = Function::SetRealInputDerivatives;
-    unsafe { call::<M>(c, f, |i| unsupported(i, f, "canInterpolateInputs=\"false\"")) }
+    unsafe {
+        call::<M>(c, f, |i| {
+            unsupported(i, f, "canInterpolateInputs=\"false\"")
+        })
+    }
 }
 
-pub unsafe fn get_real_output_derivatives<M: Model>(c: Component, _vr: *const ValueReference, _n: usize, _order: *const Integer, _value: *mut Real) -> CStatus {
+pub unsafe fn get_real_output_derivatives<M: Model>(
+    c: Component,
+    _vr: *const ValueReference,
+    _n: usize,
+    _order: *const Integer,
+    _value: *mut Real,
+) -> CStatus {
     let f = Function::GetRealOutputDerivatives;
-    unsafe { call::<M>(c, f, |i| unsupported(i, f, "maxOutputDerivativeOrder=\"0\"")) }
+    unsafe {
+        call::<M>(c, f, |i| {
+            unsupported(i, f, "maxOutputDerivativeOrder=\"0\"")
+        })
+    }
 }
 
-pub unsafe fn do_step<M: Model>(c: Component, time: Real, step: Real, _no_set_prior: Boolean) -> CStatus {
+pub unsafe fn do_step<M: Model>(
+    c: Component,
+    time: Real,
+    step: Real,
+    _no_set_prior: Boolean,
+) -> CStatus {
     unsafe { call::<M>(c, Function::DoStep, |i| i.do_step(time, step)) }
 }
 
@@ -392,11 +588,21 @@ pub unsafe fn cancel_step<M: Model>(c: Component) -> CStatus {
 
 /// Status kinds that only exist after an asynchronous or discarded step, which never happen.
 fn no_such_status<M: Model>(i: &Instance<M>, f: Function, kind: CStatusKind) -> Status {
-    i.logger.log(Status::Discard, format_args!("{}: status kind {kind} is not available (steps are synchronous and never discarded)", f.name()));
+    i.logger.log(
+        Status::Discard,
+        format_args!(
+            "{}: status kind {kind} is not available (steps are synchronous and never discarded)",
+            f.name()
+        ),
+    );
     Status::Discard
 }
 
-pub unsafe fn get_status<M: Model>(c: Component, kind: CStatusKind, value: *mut CStatus) -> CStatus {
+pub unsafe fn get_status<M: Model>(
+    c: Component,
+    kind: CStatusKind,
+    value: *mut CStatus,
+) -> CStatus {
     let f = Function::GetStatus;
     unsafe {
         call::<M>(c, f, |i| match value.as_mut() {
@@ -406,7 +612,11 @@ pub unsafe fn get_status<M: Model>(c: Component, kind: CStatusKind, value: *mut 
     }
 }
 
-pub unsafe fn get_real_status<M: Model>(c: Component, kind: CStatusKind, value: *mut Real) -> CStatus {
+pub unsafe fn get_real_status<M: Model>(
+    c: Component,
+    kind: CStatusKind,
+    value: *mut Real,
+) -> CStatus {
     let f = Function::GetRealStatus;
     unsafe {
         call::<M>(c, f, |i| match (kind, value.as_mut()) {
@@ -420,7 +630,11 @@ pub unsafe fn get_real_status<M: Model>(c: Component, kind: CStatusKind, value: 
     }
 }
 
-pub unsafe fn get_integer_status<M: Model>(c: Component, kind: CStatusKind, value: *mut Integer) -> CStatus {
+pub unsafe fn get_integer_status<M: Model>(
+    c: Component,
+    kind: CStatusKind,
+    value: *mut Integer,
+) -> CStatus {
     let f = Function::GetIntegerStatus;
     unsafe {
         call::<M>(c, f, |i| match value.as_mut() {
@@ -430,7 +644,11 @@ pub unsafe fn get_integer_status<M: Model>(c: Component, kind: CStatusKind, valu
     }
 }
 
-pub unsafe fn get_boolean_status<M: Model>(c: Component, kind: CStatusKind, value: *mut Boolean) -> CStatus {
+pub unsafe fn get_boolean_status<M: Model>(
+    c: Component,
+    kind: CStatusKind,
+    value: *mut Boolean,
+) -> CStatus {
     let f = Function::GetBooleanStatus;
     unsafe {
         call::<M>(c, f, |i| match (kind, value.as_mut()) {
@@ -444,7 +662,11 @@ pub unsafe fn get_boolean_status<M: Model>(c: Component, kind: CStatusKind, valu
     }
 }
 
-pub unsafe fn get_string_status<M: Model>(c: Component, kind: CStatusKind, value: *mut FmiString) -> CStatus {
+pub unsafe fn get_string_status<M: Model>(
+    c: Component,
+    kind: CStatusKind,
+    value: *mut FmiString,
+) -> CStatus {
     let f = Function::GetStringStatus;
     unsafe {
         call::<M>(c, f, |i| match value.as_mut() {

@@ -35,9 +35,11 @@ pub type CallbackLogger = Option<
         ...
     ),
 >;
-pub type CallbackAllocateMemory = Option<unsafe extern "C" fn(nobj: usize, size: usize) -> *mut c_void>;
+pub type CallbackAllocateMemory =
+    Option<unsafe extern "C" fn(nobj: usize, size: usize) -> *mut c_void>;
 pub type CallbackFreeMemory = Option<unsafe extern "C" fn(obj: *mut c_void)>;
-pub type StepFinished = Option<unsafe extern "C" fn(component_environment: ComponentEnvironment, status: CStatus)>;
+pub type StepFinished =
+    Option<unsafe extern "C" fn(component_environment: ComponentEnvironment, status: CStatus)>;
 
 /// `fmi2CallbackFunctions`.
 #[repr(C)]

@@ -20,7 +20,12 @@ pub struct Core<M> {
 impl<M: Model> Core<M> {
     /// The state right after `fmi2Instantiate`: start values, time 0.
     pub(crate) fn new() -> Self {
-        Core { state: State::Instantiated, time: 0.0, stop_time: None, model: M::default() }
+        Core {
+            state: State::Instantiated,
+            time: 0.0,
+            stop_time: None,
+            model: M::default(),
+        }
     }
 }
 
@@ -38,7 +43,11 @@ pub(crate) trait ScalarType: Copy + fmt::Debug {
     const NAME: &'static str;
     fn get<M>(kind: &Kind<M>, model: &M) -> Option<Self>;
     /// The setter after a range check, `Err` naming the problem.
-    fn setter<M>(kind: &Kind<M>, value: Self, checked: bool) -> Result<fn(&mut M, Self), &'static str>;
+    fn setter<M>(
+        kind: &Kind<M>,
+        value: Self,
+        checked: bool,
+    ) -> Result<fn(&mut M, Self), &'static str>;
 }
 
 impl ScalarType for f64 {
@@ -49,10 +58,23 @@ impl ScalarType for f64 {
             _ => None,
         }
     }
-    fn setter<M>(kind: &Kind<M>, value: f64, checked: bool) -> Result<fn(&mut M, f64), &'static str> {
+    fn setter<M>(
+        kind: &Kind<M>,
+        value: f64,
+        checked: bool,
+    ) -> Result<fn(&mut M, f64), &'static str> {
         match kind {
-            Kind::Real { set: Some(set), min, max, .. } => {
-                if checked && (!value.is_finite() || min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m)) {
+            Kind::Real {
+                set: Some(set),
+                min,
+                max,
+                ..
+            } => {
+                if checked
+                    && (!value.is_finite()
+                        || min.is_some_and(|m| value < m)
+                        || max.is_some_and(|m| value > m))
+                {
                     Err("is not finite or outside [min, max]")
                 } else {
                     Ok(*set)
@@ -72,9 +94,18 @@ impl ScalarType for i32 {
             _ => None,
         }
     }
-    fn setter<M>(kind: &Kind<M>, value: i32, checked: bool) -> Result<fn(&mut M, i32), &'static str> {
+    fn setter<M>(
+        kind: &Kind<M>,
+        value: i32,
+        checked: bool,
+    ) -> Result<fn(&mut M, i32), &'static str> {
         match kind {
-            Kind::Integer { set: Some(set), min, max, .. } => {
+            Kind::Integer {
+                set: Some(set),
+                min,
+                max,
+                ..
+            } => {
                 if checked && (min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m)) {
                     Err("is outside [min, max]")
                 } else {
@@ -95,7 +126,11 @@ impl ScalarType for bool {
             _ => None,
         }
     }
-    fn setter<M>(kind: &Kind<M>, _value: bool, _checked: bool) -> Result<fn(&mut M, bool), &'static str> {
+    fn setter<M>(
+        kind: &Kind<M>,
+        _value: bool,
+        _checked: bool,
+    ) -> Result<fn(&mut M, bool), &'static str> {
         match kind {
             Kind::Boolean { set: Some(set), .. } => Ok(*set),
             Kind::Boolean { .. } => Err("is not settable"),
@@ -106,7 +141,11 @@ impl ScalarType for bool {
 
 impl<M: Model> Instance<M> {
     pub(crate) fn new(logger: Logger, guid: String) -> Self {
-        Instance { logger, guid, core: Core::new() }
+        Instance {
+            logger,
+            guid,
+            core: Core::new(),
+        }
     }
 
     /// Logs an error, enters the error state and returns `fmi2Error`.
@@ -121,7 +160,12 @@ impl<M: Model> Instance<M> {
     /// Enters the fatal state after a caught panic.
     pub(crate) fn fatal(&mut self, function: &str) -> Status {
         self.core.state = State::Fatal;
-        self.logger.log(Status::Fatal, format_args!("{function}: internal error (panic caught); the instance can only be freed"));
+        self.logger.log(
+            Status::Fatal,
+            format_args!(
+                "{function}: internal error (panic caught); the instance can only be freed"
+            ),
+        );
         Status::Fatal
     }
 
@@ -131,13 +175,18 @@ impl<M: Model> Instance<M> {
             Ok(())
         } else {
             let state = self.core.state;
-            Err(self.fail(format_args!("{}: illegal call sequence (not allowed in state {state:?})", f.name())))
+            Err(self.fail(format_args!(
+                "{}: illegal call sequence (not allowed in state {state:?})",
+                f.name()
+            )))
         }
     }
 
     pub(crate) fn setup_experiment(&mut self, start_time: f64, stop_time: Option<f64>) -> Status {
-        if !start_time.is_finite() || stop_time.is_some_and(|s| !(s >= start_time)) {
-            return self.fail(format_args!("fmi2SetupExperiment: start time {start_time} / stop time {stop_time:?} is invalid"));
+        if !start_time.is_finite() || stop_time.is_some_and(|s| s.is_nan() || s < start_time) {
+            return self.fail(format_args!(
+                "fmi2SetupExperiment: start time {start_time} / stop time {stop_time:?} is invalid"
+            ));
         }
         self.core.time = start_time;
         self.core.stop_time = stop_time;
@@ -156,11 +205,17 @@ impl<M: Model> Instance<M> {
 
     pub(crate) fn reset(&mut self) -> Status {
         self.core = Core::new();
-        self.logger.log(Status::Ok, format_args!("fmi2Reset: back to start values"));
+        self.logger
+            .log(Status::Ok, format_args!("fmi2Reset: back to start values"));
         Status::Ok
     }
 
-    pub(crate) fn get<T: ScalarType>(&mut self, f: Function, vrs: &[u32], values: &mut [T]) -> Status {
+    pub(crate) fn get<T: ScalarType>(
+        &mut self,
+        f: Function,
+        vrs: &[u32],
+        values: &mut [T],
+    ) -> Status {
         for (vr, out) in vrs.iter().zip(values.iter_mut()) {
             match table::find::<M>(*vr).and_then(|v| T::get(&v.kind, &self.core.model)) {
                 Some(value) => *out = value,
@@ -177,11 +232,19 @@ impl<M: Model> Instance<M> {
                 return self.unknown(f, vr, T::NAME);
             };
             if let Err(why) = self.settable(var) {
-                return self.fail(format_args!("{}: {} (value reference {vr}) {why}", f.name(), var.name));
+                return self.fail(format_args!(
+                    "{}: {} (value reference {vr}) {why}",
+                    f.name(),
+                    var.name
+                ));
             }
             let checked = var.causality == Causality::Parameter;
             if let Err(why) = T::setter(&var.kind, value, checked) {
-                return self.fail(format_args!("{}: {} (value reference {vr}) {why}: {value:?} refused", f.name(), var.name));
+                return self.fail(format_args!(
+                    "{}: {} (value reference {vr}) {why}: {value:?} refused",
+                    f.name(),
+                    var.name
+                ));
             }
         }
         for (&vr, &value) in vrs.iter().zip(values) {
@@ -203,21 +266,34 @@ impl<M: Model> Instance<M> {
     }
 
     fn unknown(&mut self, f: Function, vr: u32, type_name: &str) -> Status {
-        self.fail(format_args!("{}: value reference {vr} is not a {type_name} variable of this model", f.name()))
+        let article = if type_name.starts_with(['A', 'E', 'I', 'O', 'U']) {
+            "an"
+        } else {
+            "a"
+        };
+        self.fail(format_args!(
+            "{}: value reference {vr} is not {article} {type_name} variable of this model",
+            f.name()
+        ))
     }
 
     pub(crate) fn do_step(&mut self, time: f64, step: f64) -> Status {
         if !(step > 0.0 && step.is_finite()) {
-            return self.fail(format_args!("fmi2DoStep: communication step size must be > 0 but was {step}"));
+            return self.fail(format_args!(
+                "fmi2DoStep: communication step size must be > 0 but was {step}"
+            ));
         }
         let now = self.core.time;
         let tolerance = TIME_TOLERANCE * now.abs().max(1.0);
-        if !((time - now).abs() <= tolerance) {
+        if (time - now).is_nan() || (time - now).abs() > tolerance {
             return self.fail(format_args!("fmi2DoStep: currentCommunicationPoint {time} does not match the end of the last step {now}"));
         }
         if let Some(stop) = self.core.stop_time {
             if time + step > stop + tolerance {
-                return self.fail(format_args!("fmi2DoStep: step to {} goes past the stop time {stop}", time + step));
+                return self.fail(format_args!(
+                    "fmi2DoStep: step to {} goes past the stop time {stop}",
+                    time + step
+                ));
             }
         }
         let status = self.core.model.do_step(time, step, &self.logger);

@@ -43,7 +43,12 @@ macro_rules! export_fmi2 {
                 api::get_version()
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetDebugLogging(c: Component, on: Boolean, n: usize, categories: *const FmiString) -> CStatus {
+            pub unsafe extern "C" fn fmi2SetDebugLogging(
+                c: Component,
+                on: Boolean,
+                n: usize,
+                categories: *const FmiString,
+            ) -> CStatus {
                 unsafe { api::set_debug_logging::<M>(c, on, n, categories) }
             }
             #[no_mangle]
@@ -56,15 +61,28 @@ macro_rules! export_fmi2 {
                 visible: Boolean,
                 logging_on: Boolean,
             ) -> Component {
-                unsafe { api::instantiate::<M>(name, fmu_type, guid, resources, functions, visible, logging_on) }
+                unsafe {
+                    api::instantiate::<M>(
+                        name, fmu_type, guid, resources, functions, visible, logging_on,
+                    )
+                }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2FreeInstance(c: Component) {
                 unsafe { api::free_instance::<M>(c) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetupExperiment(c: Component, tol_defined: Boolean, tol: Real, start: Real, stop_defined: Boolean, stop: Real) -> CStatus {
-                unsafe { api::setup_experiment::<M>(c, tol_defined, tol, start, stop_defined, stop) }
+            pub unsafe extern "C" fn fmi2SetupExperiment(
+                c: Component,
+                tol_defined: Boolean,
+                tol: Real,
+                start: Real,
+                stop_defined: Boolean,
+                stop: Real,
+            ) -> CStatus {
+                unsafe {
+                    api::setup_experiment::<M>(c, tol_defined, tol, start, stop_defined, stop)
+                }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Component) -> CStatus {
@@ -83,39 +101,82 @@ macro_rules! export_fmi2 {
                 unsafe { api::reset::<M>(c) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetReal(c: Component, vr: *const ValueReference, n: usize, value: *mut Real) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetReal(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *mut Real,
+            ) -> CStatus {
                 unsafe { api::get_real::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetInteger(c: Component, vr: *const ValueReference, n: usize, value: *mut Integer) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetInteger(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *mut Integer,
+            ) -> CStatus {
                 unsafe { api::get_integer::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetBoolean(c: Component, vr: *const ValueReference, n: usize, value: *mut Boolean) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetBoolean(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *mut Boolean,
+            ) -> CStatus {
                 unsafe { api::get_boolean::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetString(c: Component, vr: *const ValueReference, n: usize, value: *mut FmiString) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetString(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *mut FmiString,
+            ) -> CStatus {
                 unsafe { api::get_string::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetReal(c: Component, vr: *const ValueReference, n: usize, value: *const Real) -> CStatus {
+            pub unsafe extern "C" fn fmi2SetReal(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *const Real,
+            ) -> CStatus {
                 unsafe { api::set_real::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetInteger(c: Component, vr: *const ValueReference, n: usize, value: *const Integer) -> CStatus {
+            pub unsafe extern "C" fn fmi2SetInteger(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *const Integer,
+            ) -> CStatus {
                 unsafe { api::set_integer::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetBoolean(c: Component, vr: *const ValueReference, n: usize, value: *const Boolean) -> CStatus {
+            pub unsafe extern "C" fn fmi2SetBoolean(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *const Boolean,
+            ) -> CStatus {
                 unsafe { api::set_boolean::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetString(c: Component, vr: *const ValueReference, n: usize, value: *const FmiString) -> CStatus {
+            pub unsafe extern "C" fn fmi2SetString(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                value: *const FmiString,
+            ) -> CStatus {
                 unsafe { api::set_string::<M>(c, vr, n, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetFMUstate(c: Component, state: *mut FmuState) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetFMUstate(
+                c: Component,
+                state: *mut FmuState,
+            ) -> CStatus {
                 unsafe { api::get_fmu_state::<M>(c, state) }
             }
             #[no_mangle]
@@ -123,19 +184,36 @@ macro_rules! export_fmi2 {
                 unsafe { api::set_fmu_state::<M>(c, state) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2FreeFMUstate(c: Component, state: *mut FmuState) -> CStatus {
+            pub unsafe extern "C" fn fmi2FreeFMUstate(
+                c: Component,
+                state: *mut FmuState,
+            ) -> CStatus {
                 unsafe { api::free_fmu_state::<M>(c, state) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: Component, state: FmuState, size: *mut usize) -> CStatus {
+            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+                c: Component,
+                state: FmuState,
+                size: *mut usize,
+            ) -> CStatus {
                 unsafe { api::serialized_fmu_state_size::<M>(c, state, size) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SerializeFMUstate(c: Component, state: FmuState, bytes: *mut Byte, size: usize) -> CStatus {
+            pub unsafe extern "C" fn fmi2SerializeFMUstate(
+                c: Component,
+                state: FmuState,
+                bytes: *mut Byte,
+                size: usize,
+            ) -> CStatus {
                 unsafe { api::serialize_fmu_state::<M>(c, state, bytes, size) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Component, bytes: *const Byte, size: usize, state: *mut FmuState) -> CStatus {
+            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+                c: Component,
+                bytes: *const Byte,
+                size: usize,
+                state: *mut FmuState,
+            ) -> CStatus {
                 unsafe { api::deserialize_fmu_state::<M>(c, bytes, size, state) }
             }
             #[no_mangle]
@@ -148,18 +226,39 @@ macro_rules! export_fmi2 {
                 dv_known: *const Real,
                 dv_unknown: *mut Real,
             ) -> CStatus {
-                unsafe { api::get_directional_derivative::<M>(c, unknowns, n_unknowns, knowns, n_knowns, dv_known, dv_unknown) }
+                unsafe {
+                    api::get_directional_derivative::<M>(
+                        c, unknowns, n_unknowns, knowns, n_knowns, dv_known, dv_unknown,
+                    )
+                }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(c: Component, vr: *const ValueReference, n: usize, order: *const Integer, value: *const Real) -> CStatus {
+            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                order: *const Integer,
+                value: *const Real,
+            ) -> CStatus {
                 unsafe { api::set_real_input_derivatives::<M>(c, vr, n, order, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(c: Component, vr: *const ValueReference, n: usize, order: *const Integer, value: *mut Real) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+                c: Component,
+                vr: *const ValueReference,
+                n: usize,
+                order: *const Integer,
+                value: *mut Real,
+            ) -> CStatus {
                 unsafe { api::get_real_output_derivatives::<M>(c, vr, n, order, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2DoStep(c: Component, time: Real, step: Real, no_set_prior: Boolean) -> CStatus {
+            pub unsafe extern "C" fn fmi2DoStep(
+                c: Component,
+                time: Real,
+                step: Real,
+                no_set_prior: Boolean,
+            ) -> CStatus {
                 unsafe { api::do_step::<M>(c, time, step, no_set_prior) }
             }
             #[no_mangle]
@@ -167,23 +266,43 @@ macro_rules! export_fmi2 {
                 unsafe { api::cancel_step::<M>(c) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetStatus(c: Component, kind: CStatusKind, value: *mut CStatus) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetStatus(
+                c: Component,
+                kind: CStatusKind,
+                value: *mut CStatus,
+            ) -> CStatus {
                 unsafe { api::get_status::<M>(c, kind, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetRealStatus(c: Component, kind: CStatusKind, value: *mut Real) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetRealStatus(
+                c: Component,
+                kind: CStatusKind,
+                value: *mut Real,
+            ) -> CStatus {
                 unsafe { api::get_real_status::<M>(c, kind, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Component, kind: CStatusKind, value: *mut Integer) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetIntegerStatus(
+                c: Component,
+                kind: CStatusKind,
+                value: *mut Integer,
+            ) -> CStatus {
                 unsafe { api::get_integer_status::<M>(c, kind, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetBooleanStatus(c: Component, kind: CStatusKind, value: *mut Boolean) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetBooleanStatus(
+                c: Component,
+                kind: CStatusKind,
+                value: *mut Boolean,
+            ) -> CStatus {
                 unsafe { api::get_boolean_status::<M>(c, kind, value) }
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetStringStatus(c: Component, kind: CStatusKind, value: *mut FmiString) -> CStatus {
+            pub unsafe extern "C" fn fmi2GetStringStatus(
+                c: Component,
+                kind: CStatusKind,
+                value: *mut FmiString,
+            ) -> CStatus {
                 unsafe { api::get_string_status::<M>(c, kind, value) }
             }
 
@@ -197,8 +316,10 @@ macro_rules! export_fmi2 {
                 const _: h::fmi2SetDebugLoggingTYPE = Some(super::fmi2SetDebugLogging);
                 const _: h::fmi2FreeInstanceTYPE = Some(super::fmi2FreeInstance);
                 const _: h::fmi2SetupExperimentTYPE = Some(super::fmi2SetupExperiment);
-                const _: h::fmi2EnterInitializationModeTYPE = Some(super::fmi2EnterInitializationMode);
-                const _: h::fmi2ExitInitializationModeTYPE = Some(super::fmi2ExitInitializationMode);
+                const _: h::fmi2EnterInitializationModeTYPE =
+                    Some(super::fmi2EnterInitializationMode);
+                const _: h::fmi2ExitInitializationModeTYPE =
+                    Some(super::fmi2ExitInitializationMode);
                 const _: h::fmi2TerminateTYPE = Some(super::fmi2Terminate);
                 const _: h::fmi2ResetTYPE = Some(super::fmi2Reset);
                 const _: h::fmi2GetRealTYPE = Some(super::fmi2GetReal);
@@ -212,12 +333,16 @@ macro_rules! export_fmi2 {
                 const _: h::fmi2GetFMUstateTYPE = Some(super::fmi2GetFMUstate);
                 const _: h::fmi2SetFMUstateTYPE = Some(super::fmi2SetFMUstate);
                 const _: h::fmi2FreeFMUstateTYPE = Some(super::fmi2FreeFMUstate);
-                const _: h::fmi2SerializedFMUstateSizeTYPE = Some(super::fmi2SerializedFMUstateSize);
+                const _: h::fmi2SerializedFMUstateSizeTYPE =
+                    Some(super::fmi2SerializedFMUstateSize);
                 const _: h::fmi2SerializeFMUstateTYPE = Some(super::fmi2SerializeFMUstate);
                 const _: h::fmi2DeSerializeFMUstateTYPE = Some(super::fmi2DeSerializeFMUstate);
-                const _: h::fmi2GetDirectionalDerivativeTYPE = Some(super::fmi2GetDirectionalDerivative);
-                const _: h::fmi2SetRealInputDerivativesTYPE = Some(super::fmi2SetRealInputDerivatives);
-                const _: h::fmi2GetRealOutputDerivativesTYPE = Some(super::fmi2GetRealOutputDerivatives);
+                const _: h::fmi2GetDirectionalDerivativeTYPE =
+                    Some(super::fmi2GetDirectionalDerivative);
+                const _: h::fmi2SetRealInputDerivativesTYPE =
+                    Some(super::fmi2SetRealInputDerivatives);
+                const _: h::fmi2GetRealOutputDerivativesTYPE =
+                    Some(super::fmi2GetRealOutputDerivatives);
                 const _: h::fmi2DoStepTYPE = Some(super::fmi2DoStep);
                 const _: h::fmi2CancelStepTYPE = Some(super::fmi2CancelStep);
                 const _: h::fmi2GetStatusTYPE = Some(super::fmi2GetStatus);
@@ -234,15 +359,46 @@ macro_rules! export_fmi2 {
                     use $crate::ffi::CallbackFunctions as Ours;
                     assert_eq!(size_of::<Ours>(), size_of::<h::fmi2CallbackFunctions>());
                     assert_eq!(align_of::<Ours>(), align_of::<h::fmi2CallbackFunctions>());
-                    assert_eq!(offset_of!(Ours, logger), offset_of!(h::fmi2CallbackFunctions, logger));
-                    assert_eq!(offset_of!(Ours, allocate_memory), offset_of!(h::fmi2CallbackFunctions, allocateMemory));
-                    assert_eq!(offset_of!(Ours, free_memory), offset_of!(h::fmi2CallbackFunctions, freeMemory));
-                    assert_eq!(offset_of!(Ours, step_finished), offset_of!(h::fmi2CallbackFunctions, stepFinished));
-                    assert_eq!(offset_of!(Ours, component_environment), offset_of!(h::fmi2CallbackFunctions, componentEnvironment));
+                    assert_eq!(
+                        offset_of!(Ours, logger),
+                        offset_of!(h::fmi2CallbackFunctions, logger)
+                    );
+                    assert_eq!(
+                        offset_of!(Ours, allocate_memory),
+                        offset_of!(h::fmi2CallbackFunctions, allocateMemory)
+                    );
+                    assert_eq!(
+                        offset_of!(Ours, free_memory),
+                        offset_of!(h::fmi2CallbackFunctions, freeMemory)
+                    );
+                    assert_eq!(
+                        offset_of!(Ours, step_finished),
+                        offset_of!(h::fmi2CallbackFunctions, stepFinished)
+                    );
+                    assert_eq!(
+                        offset_of!(Ours, component_environment),
+                        offset_of!(h::fmi2CallbackFunctions, componentEnvironment)
+                    );
                     let logger: CallbackLogger = None;
                     let _: h::fmi2CallbackLogger = logger;
-                    let ours: unsafe extern "C" fn(FmiString, CType, FmiString, FmiString, *const Ours, Boolean, Boolean) -> Component = super::fmi2Instantiate;
-                    let theirs: unsafe extern "C" fn(h::fmi2String, h::fmi2Type, h::fmi2String, h::fmi2String, *const Ours, h::fmi2Boolean, h::fmi2Boolean) -> h::fmi2Component = ours;
+                    let ours: unsafe extern "C" fn(
+                        FmiString,
+                        CType,
+                        FmiString,
+                        FmiString,
+                        *const Ours,
+                        Boolean,
+                        Boolean,
+                    ) -> Component = super::fmi2Instantiate;
+                    let theirs: unsafe extern "C" fn(
+                        h::fmi2String,
+                        h::fmi2Type,
+                        h::fmi2String,
+                        h::fmi2String,
+                        *const Ours,
+                        h::fmi2Boolean,
+                        h::fmi2Boolean,
+                    ) -> h::fmi2Component = ours;
                     let _ = theirs;
                 }
             }

@@ -70,8 +70,18 @@ unsafe impl Send for Logger {}
 
 impl Logger {
     /// Status categories are on from the start; events only when `logging_on`.
-    pub fn new(callback: CallbackLogger, environment: ComponentEnvironment, instance_name: CString, logging_on: bool) -> Self {
-        let mut logger = Logger { callback, environment, instance_name, enabled: 0 };
+    pub fn new(
+        callback: CallbackLogger,
+        environment: ComponentEnvironment,
+        instance_name: CString,
+        logging_on: bool,
+    ) -> Self {
+        let mut logger = Logger {
+            callback,
+            environment,
+            instance_name,
+            enabled: 0,
+        };
         for category in Category::ALL {
             logger.enable(category, category != Category::Events || logging_on);
         }
@@ -87,7 +97,11 @@ impl Logger {
     }
 
     /// `fmi2SetDebugLogging`: no categories means all of them; `logAll` too.
-    pub fn set_debug_logging<'a>(&mut self, on: bool, categories: impl IntoIterator<Item = &'a CStr>) -> Result<(), String> {
+    pub fn set_debug_logging<'a>(
+        &mut self,
+        on: bool,
+        categories: impl IntoIterator<Item = &'a CStr>,
+    ) -> Result<(), String> {
         let mut any = false;
         for name in categories {
             any = true;
@@ -97,7 +111,11 @@ impl Logger {
             }
             match Category::ALL.iter().find(|c| c.name() == name) {
                 Some(&c) => self.enable(c, on),
-                None => return Err(format!("fmi2SetDebugLogging: unknown log category {name:?}")),
+                None => {
+                    return Err(format!(
+                        "fmi2SetDebugLogging: unknown log category {name:?}"
+                    ))
+                }
             }
         }
         if !any {
@@ -109,7 +127,9 @@ impl Logger {
     /// Sends one message in the category of `status`, if that category is enabled.
     pub fn log(&self, status: Status, args: fmt::Arguments) {
         let category = Category::for_status(status);
-        let Some(callback) = self.callback else { return };
+        let Some(callback) = self.callback else {
+            return;
+        };
         if self.enabled & category.bit() == 0 {
             return;
         }
@@ -120,7 +140,13 @@ impl Logger {
         // The message is the format string itself (masters such as fmpy print it as is) with
         // every '%' doubled, so that a master that does format it prints the same text.
         unsafe {
-            callback(self.environment, self.instance_name.as_ptr(), status.to_c(), category.name().as_ptr(), message.as_c_str());
+            callback(
+                self.environment,
+                self.instance_name.as_ptr(),
+                status.to_c(),
+                category.name().as_ptr(),
+                message.as_c_str(),
+            );
         }
     }
 }
@@ -136,7 +162,10 @@ struct MessageBuffer {
 
 impl MessageBuffer {
     fn new() -> Self {
-        MessageBuffer { bytes: [0; MESSAGE_CAPACITY], len: 0 }
+        MessageBuffer {
+            bytes: [0; MESSAGE_CAPACITY],
+            len: 0,
+        }
     }
 
     fn as_c_str(&mut self) -> *const c_char {

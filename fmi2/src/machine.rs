@@ -34,7 +34,13 @@ const fn mask(states: &[State]) -> u8 {
 }
 
 use State::*;
-const ALL_BUT_FATAL: u8 = mask(&[Instantiated, InitializationMode, StepComplete, Terminated, Error]);
+const ALL_BUT_FATAL: u8 = mask(&[
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    Terminated,
+    Error,
+]);
 const GETTERS: u8 = mask(&[InitializationMode, StepComplete, Terminated, Error]);
 const SETTERS: u8 = mask(&[Instantiated, InitializationMode, StepComplete]);
 const STATUS: u8 = mask(&[StepComplete, Terminated]);
@@ -115,8 +121,14 @@ impl Function {
     fn legal_states(self) -> u8 {
         use Function::*;
         match self {
-            SetDebugLogging | Reset | GetFmuState | SetFmuState | FreeFmuState | SerializedFmuStateSize
-            | SerializeFmuState | DeSerializeFmuState => ALL_BUT_FATAL,
+            SetDebugLogging
+            | Reset
+            | GetFmuState
+            | SetFmuState
+            | FreeFmuState
+            | SerializedFmuStateSize
+            | SerializeFmuState
+            | DeSerializeFmuState => ALL_BUT_FATAL,
             SetupExperiment | EnterInitializationMode => mask(&[Instantiated]),
             ExitInitializationMode => mask(&[InitializationMode]),
             Terminate | DoStep => mask(&[StepComplete]),
@@ -125,7 +137,9 @@ impl Function {
             GetRealOutputDerivatives => mask(&[StepComplete, Terminated, Error]),
             // Legal only while a step is in progress, which never happens.
             CancelStep => 0,
-            GetStatus | GetRealStatus | GetIntegerStatus | GetBooleanStatus | GetStringStatus => STATUS,
+            GetStatus | GetRealStatus | GetIntegerStatus | GetBooleanStatus | GetStringStatus => {
+                STATUS
+            }
         }
     }
 
@@ -148,8 +162,15 @@ mod tests {
         assert!(!Function::SetReal.is_legal_in(Terminated));
         assert!(Function::Reset.is_legal_in(Error));
         assert!(!Function::Reset.is_legal_in(Fatal));
-        assert!([Instantiated, InitializationMode, StepComplete, Terminated, Error, Fatal]
-            .iter()
-            .all(|&s| !Function::CancelStep.is_legal_in(s)));
+        assert!([
+            Instantiated,
+            InitializationMode,
+            StepComplete,
+            Terminated,
+            Error,
+            Fatal
+        ]
+        .iter()
+        .all(|&s| !Function::CancelStep.is_legal_in(s)));
     }
 }

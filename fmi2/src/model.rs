@@ -59,14 +59,53 @@ pub struct Variable<M> {
 }
 
 impl<M> Variable<M> {
-    pub const fn real_input(value_reference: u32, name: &'static str, unit: &'static str, description: &'static str, get: fn(&M) -> f64, set: fn(&mut M, f64)) -> Self {
-        let kind = Kind::Real { unit, min: None, max: None, get, set: Some(set) };
-        Variable { name, value_reference, description, causality: Causality::Input, variability: Variability::Continuous, kind }
+    pub const fn real_input(
+        value_reference: u32,
+        name: &'static str,
+        unit: &'static str,
+        description: &'static str,
+        get: fn(&M) -> f64,
+        set: fn(&mut M, f64),
+    ) -> Self {
+        let kind = Kind::Real {
+            unit,
+            min: None,
+            max: None,
+            get,
+            set: Some(set),
+        };
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Input,
+            variability: Variability::Continuous,
+            kind,
+        }
     }
 
-    pub const fn real_output(value_reference: u32, name: &'static str, unit: &'static str, description: &'static str, get: fn(&M) -> f64) -> Self {
-        let kind = Kind::Real { unit, min: None, max: None, get, set: None };
-        Variable { name, value_reference, description, causality: Causality::Output, variability: Variability::Continuous, kind }
+    pub const fn real_output(
+        value_reference: u32,
+        name: &'static str,
+        unit: &'static str,
+        description: &'static str,
+        get: fn(&M) -> f64,
+    ) -> Self {
+        let kind = Kind::Real {
+            unit,
+            min: None,
+            max: None,
+            get,
+            set: None,
+        };
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Output,
+            variability: Variability::Continuous,
+            kind,
+        }
     }
 
     /// A parameter with optional bounds `[min, max]` that the glue enforces on every set.
@@ -81,13 +120,43 @@ impl<M> Variable<M> {
         get: fn(&M) -> f64,
         set: fn(&mut M, f64),
     ) -> Self {
-        let kind = Kind::Real { unit, min, max, get, set: Some(set) };
-        Variable { name, value_reference, description, causality: Causality::Parameter, variability, kind }
+        let kind = Kind::Real {
+            unit,
+            min,
+            max,
+            get,
+            set: Some(set),
+        };
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Parameter,
+            variability,
+            kind,
+        }
     }
 
-    pub const fn integer_output(value_reference: u32, name: &'static str, description: &'static str, get: fn(&M) -> i32) -> Self {
-        let kind = Kind::Integer { min: None, max: None, get, set: None };
-        Variable { name, value_reference, description, causality: Causality::Output, variability: Variability::Discrete, kind }
+    pub const fn integer_output(
+        value_reference: u32,
+        name: &'static str,
+        description: &'static str,
+        get: fn(&M) -> i32,
+    ) -> Self {
+        let kind = Kind::Integer {
+            min: None,
+            max: None,
+            get,
+            set: None,
+        };
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Output,
+            variability: Variability::Discrete,
+            kind,
+        }
     }
 
     pub const fn integer_parameter(
@@ -98,8 +167,20 @@ impl<M> Variable<M> {
         get: fn(&M) -> i32,
         set: fn(&mut M, i32),
     ) -> Self {
-        let kind = Kind::Integer { min: Some(min), max: Some(max), get, set: Some(set) };
-        Variable { name, value_reference, description, causality: Causality::Parameter, variability: Variability::Fixed, kind }
+        let kind = Kind::Integer {
+            min: Some(min),
+            max: Some(max),
+            get,
+            set: Some(set),
+        };
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality: Causality::Parameter,
+            variability: Variability::Fixed,
+            kind,
+        }
     }
 }
 

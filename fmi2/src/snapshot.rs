@@ -24,15 +24,28 @@ pub enum BlobError {
 impl std::fmt::Display for BlobError {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            BlobError::TooShort(n) => write!(f, "blob of {n} bytes is too short to be an FMU state"),
-            BlobError::BadMagic => write!(f, "blob is not a serialized FMU state of this glue (bad magic)"),
-            BlobError::FormatVersion(v) => write!(f, "blob format version {v} is not {FORMAT_VERSION}"),
+            BlobError::TooShort(n) => {
+                write!(f, "blob of {n} bytes is too short to be an FMU state")
+            }
+            BlobError::BadMagic => write!(
+                f,
+                "blob is not a serialized FMU state of this glue (bad magic)"
+            ),
+            BlobError::FormatVersion(v) => {
+                write!(f, "blob format version {v} is not {FORMAT_VERSION}")
+            }
             BlobError::StateVersion { found, expected } => {
-                write!(f, "model state version {found} does not match this FMU's {expected}")
+                write!(
+                    f,
+                    "model state version {found} does not match this FMU's {expected}"
+                )
             }
             BlobError::ForeignModel(g) => write!(f, "blob belongs to another model (GUID {g})"),
             BlobError::Length { declared, actual } => {
-                write!(f, "blob declares {declared} bytes of payload but has {actual}")
+                write!(
+                    f,
+                    "blob declares {declared} bytes of payload but has {actual}"
+                )
             }
             BlobError::Checksum => write!(f, "blob checksum mismatch (corrupted state)"),
             BlobError::Payload(e) => write!(f, "blob payload does not decode: {e}"),
@@ -42,7 +55,8 @@ impl std::fmt::Display for BlobError {
 
 /// Writes `value` as a blob of the model with `guid` and `state_version`.
 pub fn serialize<T: Serialize>(value: &T, guid: &str, state_version: u16) -> Vec<u8> {
-    let payload = postcard::to_allocvec(value).expect("serializing plain data into a Vec cannot fail");
+    let payload =
+        postcard::to_allocvec(value).expect("serializing plain data into a Vec cannot fail");
     let mut out = Vec::with_capacity(payload.len() + guid.len() + 20);
     out.extend_from_slice(MAGIC);
     out.extend_from_slice(&FORMAT_VERSION.to_le_bytes());
@@ -57,8 +71,15 @@ pub fn serialize<T: Serialize>(value: &T, guid: &str, state_version: u16) -> Vec
 }
 
 /// Reads a blob written by [`serialize`] for the same model, refusing anything else.
-pub fn deserialize<T: DeserializeOwned>(blob: &[u8], guid: &str, state_version: u16) -> Result<T, BlobError> {
-    let mut r = Reader { rest: blob, total: blob.len() };
+pub fn deserialize<T: DeserializeOwned>(
+    blob: &[u8],
+    guid: &str,
+    state_version: u16,
+) -> Result<T, BlobError> {
+    let mut r = Reader {
+        rest: blob,
+        total: blob.len(),
+    };
     if r.take(4)? != MAGIC {
         return Err(BlobError::BadMagic);
     }
@@ -71,22 +92,33 @@ pub fn deserialize<T: DeserializeOwned>(blob: &[u8], guid: &str, state_version: 
     let blob_guid = r.take(guid_len)?;
     let payload_len = r.u32()? as usize;
     if r.rest.len() != payload_len + 4 {
-        return Err(BlobError::Length { declared: payload_len, actual: r.rest.len().saturating_sub(4) });
+        return Err(BlobError::Length {
+            declared: payload_len,
+            actual: r.rest.len().saturating_sub(4),
+        });
     }
     let (body, crc) = blob.split_at(blob.len() - 4);
     if crc32fast::hash(body).to_le_bytes() != crc {
         return Err(BlobError::Checksum);
     }
     if blob_guid != guid.as_bytes() {
-        return Err(BlobError::ForeignModel(String::from_utf8_lossy(blob_guid).into_owned()));
+        return Err(BlobError::ForeignModel(
+            String::from_utf8_lossy(blob_guid).into_owned(),
+        ));
     }
     if found != state_version {
-        return Err(BlobError::StateVersion { found, expected: state_version });
+        return Err(BlobError::StateVersion {
+            found,
+            expected: state_version,
+        });
     }
     let payload = r.take(payload_len)?;
     match postcard::take_from_bytes::<T>(payload) {
         Ok((value, [])) => Ok(value),
-        Ok((_, extra)) => Err(BlobError::Payload(format!("{} trailing bytes", extra.len()))),
+        Ok((_, extra)) => Err(BlobError::Payload(format!(
+            "{} trailing bytes",
+            extra.len()
+        ))),
         Err(e) => Err(BlobError::Payload(e.to_string())),
     }
 }
@@ -106,10 +138,14 @@ impl<'a> Reader<'a> {
         Ok(head)
     }
     fn u16(&mut self) -> Result<u16, BlobError> {
-        Ok(u16::from_le_bytes(self.take(2)?.try_into().expect("two bytes")))
+        Ok(u16::from_le_bytes(
+            self.take(2)?.try_into().expect("two bytes"),
+        ))
     }
     fn u32(&mut self) -> Result<u32, BlobError> {
-        Ok(u32::from_le_bytes(self.take(4)?.try_into().expect("four bytes")))
+        Ok(u32::from_le_bytes(
+            self.take(4)?.try_into().expect("four bytes"),
+        ))
     }
 }
 
@@ -133,20 +169,35 @@ mod tests {
     fn every_truncation_and_every_bit_flip_is_refused() {
         let blob = serialize(&(1.5f64, 2u32), GUID, 1);
         for n in 0..blob.len() {
-            assert!(deserialize::<(f64, u32)>(&blob[..n], GUID, 1).is_err(), "truncated to {n}");
+            assert!(
+                deserialize::<(f64, u32)>(&blob[..n], GUID, 1).is_err(),
+                "truncated to {n}"
+            );
         }
         for i in 0..blob.len() * 8 {
             let mut bad = blob.clone();
             bad[i / 8] ^= 1 << (i % 8);
-            assert!(deserialize::<(f64, u32)>(&bad, GUID, 1).is_err(), "bit {i} flipped");
+            assert!(
+                deserialize::<(f64, u32)>(&bad, GUID, 1).is_err(),
+                "bit {i} flipped"
+            );
         }
     }
 
     #[test]
     fn foreign_and_old_blobs_are_named() {
         let blob = serialize(&1u8, "{other}", 1);
-        assert_eq!(deserialize::<u8>(&blob, GUID, 1), Err(BlobError::ForeignModel("{other}".into())));
+        assert_eq!(
+            deserialize::<u8>(&blob, GUID, 1),
+            Err(BlobError::ForeignModel("{other}".into()))
+        );
         let blob = serialize(&1u8, GUID, 1);
-        assert_eq!(deserialize::<u8>(&blob, GUID, 2), Err(BlobError::StateVersion { found: 1, expected: 2 }));
+        assert_eq!(
+            deserialize::<u8>(&blob, GUID, 2),
+            Err(BlobError::StateVersion {
+                found: 1,
+                expected: 2
+            })
+        );
     }
 }

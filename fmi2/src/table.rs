@@ -13,12 +13,30 @@ pub fn find<M: Model>(vr: u32) -> Option<&'static Variable<M>> {
 /// values included, so that the XML and the binary built from the same table always agree and
 /// any change of the table gives a new GUID.
 pub fn guid<M: Model>() -> String {
-    let mut text = format!("{}|{}|{}", M::INFO.model_identifier, M::INFO.version, M::INFO.state_version);
+    let mut text = format!(
+        "{}|{}|{}",
+        M::INFO.model_identifier,
+        M::INFO.version,
+        M::INFO.state_version
+    );
     for v in M::VARIABLES {
-        let _ = write!(text, "|{}:{}:{:?}:{:?}:{:?}", v.name, v.value_reference, v.causality, v.variability, start(v));
+        let _ = write!(
+            text,
+            "|{}:{}:{:?}:{:?}:{:?}",
+            v.name,
+            v.value_reference,
+            v.causality,
+            v.variability,
+            start(v)
+        );
         let _ = match &v.kind {
             Kind::Real { unit, min, max, .. } => {
-                write!(text, ":R:{unit}:{:?}:{:?}", min.map(f64::to_bits), max.map(f64::to_bits))
+                write!(
+                    text,
+                    ":R:{unit}:{:?}:{:?}",
+                    min.map(f64::to_bits),
+                    max.map(f64::to_bits)
+                )
             }
             Kind::Integer { min, max, .. } => write!(text, ":I:{min:?}:{max:?}"),
             Kind::Boolean { .. } => write!(text, ":B"),
@@ -37,7 +55,9 @@ pub fn guid<M: Model>() -> String {
 }
 
 fn fnv1a64(bytes: &[u8], offset: u64) -> u64 {
-    bytes.iter().fold(offset, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3))
+    bytes.iter().fold(offset, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
 }
 
 /// A start value, exactly as the XML writes it.
@@ -53,9 +73,15 @@ pub enum Start {
 pub fn start<M: Model>(v: &Variable<M>) -> Option<Start> {
     let model = M::default();
     match v.kind {
-        Kind::Real { get, set: Some(_), .. } => Some(Start::Real(get(&model))),
-        Kind::Integer { get, set: Some(_), .. } => Some(Start::Integer(get(&model))),
-        Kind::Boolean { get, set: Some(_), .. } => Some(Start::Boolean(get(&model))),
+        Kind::Real {
+            get, set: Some(_), ..
+        } => Some(Start::Real(get(&model))),
+        Kind::Integer {
+            get, set: Some(_), ..
+        } => Some(Start::Integer(get(&model))),
+        Kind::Boolean {
+            get, set: Some(_), ..
+        } => Some(Start::Boolean(get(&model))),
         _ => None,
     }
 }
@@ -66,8 +92,14 @@ pub fn start<M: Model>(v: &Variable<M>) -> Option<Start> {
 pub fn validate<M: Model>() -> Result<(), String> {
     let vars = M::VARIABLES;
     for (i, v) in vars.iter().enumerate() {
-        if vars[..i].iter().any(|w| w.name == v.name || w.value_reference == v.value_reference) {
-            return Err(format!("{}: name or value reference {} declared twice", v.name, v.value_reference));
+        if vars[..i]
+            .iter()
+            .any(|w| w.name == v.name || w.value_reference == v.value_reference)
+        {
+            return Err(format!(
+                "{}: name or value reference {} declared twice",
+                v.name, v.value_reference
+            ));
         }
         let settable = matches!(v.causality, Causality::Parameter | Causality::Input);
         let has_set = match &v.kind {
@@ -76,21 +108,35 @@ pub fn validate<M: Model>() -> Result<(), String> {
             Kind::Boolean { set, .. } => set.is_some(),
         };
         if has_set != settable {
-            return Err(format!("{}: parameters and inputs need a setter, outputs none", v.name));
+            return Err(format!(
+                "{}: parameters and inputs need a setter, outputs none",
+                v.name
+            ));
         }
         if let (Some(Start::Real(s)), Kind::Real { min, max, .. }) = (start(v), &v.kind) {
             let below = min.is_some_and(|m| s < m);
             let above = max.is_some_and(|m| s > m);
             if (v.causality == Causality::Parameter && !s.is_finite()) || below || above {
-                return Err(format!("{}: start value {s} is not finite or outside [{min:?}, {max:?}]", v.name));
+                return Err(format!(
+                    "{}: start value {s} is not finite or outside [{min:?}, {max:?}]",
+                    v.name
+                ));
             }
         }
         let variability_ok = match v.causality {
-            Causality::Parameter => matches!(v.variability, Variability::Fixed | Variability::Tunable),
-            Causality::Input | Causality::Output => matches!(v.variability, Variability::Discrete | Variability::Continuous),
+            Causality::Parameter => {
+                matches!(v.variability, Variability::Fixed | Variability::Tunable)
+            }
+            Causality::Input | Causality::Output => matches!(
+                v.variability,
+                Variability::Discrete | Variability::Continuous
+            ),
         };
         if !variability_ok {
-            return Err(format!("{}: variability {:?} does not fit causality {:?}", v.name, v.variability, v.causality));
+            return Err(format!(
+                "{}: variability {:?} does not fit causality {:?}",
+                v.name, v.variability, v.causality
+            ));
         }
     }
     Ok(())

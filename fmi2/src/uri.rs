@@ -7,11 +7,13 @@ use url::Url;
 
 /// The local directory a resource location URI names.
 pub fn resource_directory(location: &str) -> Result<PathBuf, String> {
-    let url = Url::parse(location).map_err(|e| format!("resource location {location:?} is not a URI: {e}"))?;
+    let url = Url::parse(location)
+        .map_err(|e| format!("resource location {location:?} is not a URI: {e}"))?;
     if url.scheme() != "file" {
         return Err(format!("resource location {location:?} is not a file: URI"));
     }
-    url.to_file_path().map_err(|()| format!("resource location {location:?} names no local path"))
+    url.to_file_path()
+        .map_err(|()| format!("resource location {location:?} names no local path"))
 }
 
 #[cfg(test)]

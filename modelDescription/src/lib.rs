@@ -91,7 +91,10 @@ pub fn describe<M: Model>() -> Result<FmiModelDescription, String> {
         .collect();
     unit_names.sort_unstable();
     unit_names.dedup();
-    let units = unit_names.iter().map(|u| units::unit(u)).collect::<Result<Vec<_>, _>>()?;
+    let units = unit_names
+        .iter()
+        .map(|u| units::unit(u))
+        .collect::<Result<Vec<_>, _>>()?;
     let outputs: Vec<schema::Unknown> = vars
         .iter()
         .enumerate()
@@ -135,9 +138,13 @@ pub fn describe<M: Model>() -> Result<FmiModelDescription, String> {
             stop_time: Some(real(info.default_experiment.stop_time)),
             step_size: Some(real(info.default_experiment.step_size)),
         }),
-        model_variables: schema::ModelVariables { variables: vars.iter().map(scalar_variable).collect() },
+        model_variables: schema::ModelVariables {
+            variables: vars.iter().map(scalar_variable).collect(),
+        },
         model_structure: schema::ModelStructure {
-            outputs: Some(schema::Unknowns { unknowns: outputs.clone() }),
+            outputs: Some(schema::Unknowns {
+                unknowns: outputs.clone(),
+            }),
             initial_unknowns: Some(schema::Unknowns { unknowns: outputs }),
         },
     })
@@ -147,10 +154,13 @@ pub fn describe<M: Model>() -> Result<FmiModelDescription, String> {
 pub fn generate<M: Model>() -> Result<String, String> {
     let md = describe::<M>()?;
     let mut body = String::new();
-    let mut ser = quick_xml::se::Serializer::with_root(&mut body, Some("fmiModelDescription")).map_err(|e| e.to_string())?;
+    let mut ser = quick_xml::se::Serializer::with_root(&mut body, Some("fmiModelDescription"))
+        .map_err(|e| e.to_string())?;
     ser.indent(' ', 2);
     serde::Serialize::serialize(&md, ser).map_err(|e| e.to_string())?;
-    Ok(format!("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n{body}\n"))
+    Ok(format!(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n{body}\n"
+    ))
 }
 
 /// Reads a `modelDescription.xml`.
@@ -164,31 +174,36 @@ pub fn check<M: Model>(xml: &str) -> Result<(), String> {
     let found = parse(xml)?;
     let expected = describe::<M>()?;
     if found.guid != expected.guid {
-        return Err(format!("guid {} in the XML, {} in the code", found.guid, expected.guid));
+        return Err(format!(
+            "guid {} in the XML, {} in the code",
+            found.guid, expected.guid
+        ));
     }
-    let (f, e) = (&found.model_variables.variables, &expected.model_variables.variables);
+    let (f, e) = (
+        &found.model_variables.variables,
+        &expected.model_variables.variables,
+    );
     if f.len() != e.len() {
-        return Err(format!("{} variables in the XML, {} in the code", f.len(), e.len()));
+        return Err(format!(
+            "{} variables in the XML, {} in the code",
+            f.len(),
+            e.len()
+        ));
     }
     for (x, c) in f.iter().zip(e) {
         if x != c {
-            return Err(format!("variable {} differs: XML {x:?}, code {c:?}", c.name));
+            return Err(format!(
+                "variable {} differs: XML {x:?}, code {c:?}",
+                c.name
+            ));
         }
     }
     if found != expected {
-        return Err("model attributes, capabilities, units or model structure differ from the code".into());
+        return Err(
+            "model attributes, capabilities, units or model structure differ from the code".into(),
+        );
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn doubles_are_written_to_round_trip() {
-        for x in [2e-4, 0.1, 1.0 / 3.0, f64::MIN_POSITIVE, -1.5e300, 0.0] {
-            assert_eq!(super::real(x).parse::<f64>().unwrap().to_bits(), x.to_bits());
-        }
-    }
 }
 
 /// `documentation/index.html`: the model's description, its variable table and `body_html`
@@ -199,7 +214,10 @@ pub fn documentation<M: Model>(body_html: &str) -> Result<String, String> {
     let mut rows = String::new();
     for v in &md.model_variables.variables {
         let (unit, start) = match (&v.real, &v.integer, &v.boolean) {
-            (Some(r), _, _) => (r.unit.clone().unwrap_or_default(), r.start.clone().unwrap_or_default()),
+            (Some(r), _, _) => (
+                r.unit.clone().unwrap_or_default(),
+                r.start.clone().unwrap_or_default(),
+            ),
             (_, Some(i), _) => (String::new(), i.start.clone().unwrap_or_default()),
             (_, _, Some(b)) => (String::new(), b.start.clone().unwrap_or_default()),
             _ => (String::new(), String::new()),
@@ -224,4 +242,17 @@ pub fn documentation<M: Model>(body_html: &str) -> Result<String, String> {
         escape(md.description.as_deref().unwrap_or_default()),
         escape(&md.guid),
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn doubles_are_written_to_round_trip() {
+        for x in [2e-4, 0.1, 1.0 / 3.0, f64::MIN_POSITIVE, -1.5e300, 0.0] {
+            assert_eq!(
+                super::real(x).parse::<f64>().unwrap().to_bits(),
+                x.to_bits()
+            );
+        }
+    }
 }

@@ -18,9 +18,15 @@ pub struct FmiModelDescription {
     pub version: Option<String>,
     #[serde(rename = "@generationTool", skip_serializing_if = "Option::is_none")]
     pub generation_tool: Option<String>,
-    #[serde(rename = "@variableNamingConvention", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        rename = "@variableNamingConvention",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub variable_naming_convention: Option<String>,
-    #[serde(rename = "@numberOfEventIndicators", skip_serializing_if = "Option::is_none")]
+    #[serde(
+        rename = "@numberOfEventIndicators",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub number_of_event_indicators: Option<u32>,
     #[serde(rename = "CoSimulation")]
     pub co_simulation: CoSimulation,

@@ -33,8 +33,21 @@ pub fn unit(name: &str) -> Result<Unit, String> {
         "V.s/rad" => (1, 2, -2, -1, -1),
         "(rad/s)/(N.s)" => (-1, -1, 0, 0, 1),
         "A/rad" => (0, 0, 0, 1, -1),
-        _ => return Err(format!("unit {name:?} has no SI decomposition in model-description's unit table")),
+        _ => {
+            return Err(format!(
+                "unit {name:?} has no SI decomposition in model-description's unit table"
+            ))
+        }
     };
     let nz = |e: i32| (e != 0).then_some(e);
-    Ok(Unit { name: name.into(), base_unit: Some(BaseUnit { kg: nz(kg), m: nz(m), s: nz(s), a: nz(a), rad: nz(rad) }) })
+    Ok(Unit {
+        name: name.into(),
+        base_unit: Some(BaseUnit {
+            kg: nz(kg),
+            m: nz(m),
+            s: nz(s),
+            a: nz(a),
+            rad: nz(rad),
+        }),
+    })
 }

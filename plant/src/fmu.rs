@@ -1,7 +1,9 @@
 //! The plant as an FMU model: its variable table and its step. The C side is the shared glue
 //! (`fmi2_glue`); the cdylib in `fmus/plant` exports it as `EmbPlant`.
 
-use fmi2_glue::{DefaultExperiment, Logger, Model, ModelInfo, Status, Variability, Variable};
+use fmi2_glue::{
+    Causality, DefaultExperiment, Kind, Logger, Model, ModelInfo, Status, Variability, Variable,
+};
 use serde::{Deserialize, Serialize};
 
 use crate::{Inputs, Plant, PlantParams};
@@ -146,20 +148,100 @@ impl Model for PlantFmu {
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
         let mut status = Status::Ok;
         for (name, value, held) in [
-            ("force_demand", self.force_demand, &mut self.held.force_demand),
-            ("force_feedback", self.force_feedback, &mut self.held.force_feedback),
+            (
+                "force_demand",
+                self.force_demand,
+                &mut self.held.force_demand,
+            ),
+            (
+                "force_feedback",
+                self.force_feedback,
+                &mut self.held.force_feedback,
+            ),
         ] {
             if value.is_finite() {
                 *held = value;
             } else {
                 status = Status::Warning;
-                log.log(Status::Warning, format_args!("fmi2DoStep: {name} = {value} at t = {time} s refused; holding {held}"));
+                log.log(
+                    Status::Warning,
+                    format_args!(
+                        "fmi2DoStep: {name} = {value} at t = {time} s refused; holding {held}"
+                    ),
+                );
             }
         }
         self.held.use_external_feedback = self.feedback_source == 1;
-        self.plant.advance(time + step - self.start_time, &self.held);
+        self.plant
+            .advance(time + step - self.start_time, &self.held);
         status
     }
+}
+
+/// The plant parameters after `name=value` assignments (the `--set-plant` option of the bench
+/// tools), each checked against [`PlantFmu`]'s variable table as `fmi2SetReal`/`fmi2SetInteger`
+/// would check it (name, type, bounds). `feedback_source` is refused: the native bench closes
+/// the force loop on the plant's force sensor.
+///
+/// # Errors
+/// A message naming the assignment.
+pub fn plant_params(assignments: &[impl AsRef<str>]) -> Result<PlantParams, String> {
+    let mut model = PlantFmu::default();
+    for item in assignments {
+        let item = item.as_ref();
+        let bad = |why: &str| format!("--set-plant {item}: {why}");
+        let (name, value) = item
+            .split_once('=')
+            .ok_or_else(|| bad("expected NAME=VALUE"))?;
+        let (name, value) = (name.trim(), value.trim());
+        if name == "feedback_source" {
+            return Err(bad(
+                "the native bench closes the force loop on the plant's force sensor",
+            ));
+        }
+        let variable = PlantFmu::VARIABLES
+            .iter()
+            .find(|v| v.name == name && v.causality == Causality::Parameter)
+            .ok_or_else(|| bad(&format!("EmbPlant has no parameter '{name}'")))?;
+        let range = |min: Option<String>, max: Option<String>| {
+            let (min, max) = (min.unwrap_or("-inf".into()), max.unwrap_or("inf".into()));
+            bad(&format!("outside the parameter's range [{min}, {max}]"))
+        };
+        match variable.kind {
+            Kind::Real {
+                min,
+                max,
+                set: Some(set),
+                ..
+            } => {
+                let v: f64 = value.parse().map_err(|_| bad("not a number"))?;
+                if !v.is_finite() || min.is_some_and(|m| v < m) || max.is_some_and(|m| v > m) {
+                    return Err(range(
+                        min.map(|m| m.to_string()),
+                        max.map(|m| m.to_string()),
+                    ));
+                }
+                set(&mut model, v);
+            }
+            Kind::Integer {
+                min,
+                max,
+                set: Some(set),
+                ..
+            } => {
+                let v: i32 = value.parse().map_err(|_| bad("not an integer"))?;
+                if min.is_some_and(|m| v < m) || max.is_some_and(|m| v > m) {
+                    return Err(range(
+                        min.map(|m| m.to_string()),
+                        max.map(|m| m.to_string()),
+                    ));
+                }
+                set(&mut model, v);
+            }
+            _ => return Err(bad("not a settable Real or Integer parameter")),
+        }
+    }
+    Ok(model.params)
 }
 
 #[cfg(test)]
@@ -169,5 +251,29 @@ mod tests {
     #[test]
     fn variable_table_is_consistent() {
         fmi2_glue::table::validate::<PlantFmu>().unwrap();
+    }
+
+    #[test]
+    fn plant_params_sets_through_the_variable_table_and_names_bad_assignments() {
+        let p = plant_params(&["friction_scale = 0.25", "noise_seed=7"]).unwrap();
+        assert_eq!((p.friction_scale, p.noise_seed), (0.25, 7));
+        assert_eq!(plant_params::<&str>(&[]).unwrap(), PlantParams::default());
+        for (item, why) in [
+            ("friction_scale", "expected NAME=VALUE"),
+            ("no_such=1", "EmbPlant has no parameter 'no_such'"),
+            ("feedback_source=1", "closes the force loop"),
+            (
+                "friction_scale=-1",
+                "outside the parameter's range [0, inf]",
+            ),
+            ("noise_seed=0.5", "not an integer"),
+            ("motor_angle=1", "no parameter 'motor_angle'"),
+        ] {
+            let err = plant_params(&[item]).unwrap_err();
+            assert!(
+                err.starts_with(&format!("--set-plant {item}: ")) && err.contains(why),
+                "{err}"
+            );
+        }
     }
 }

@@ -11,8 +11,8 @@
 
 mod caliper;
 mod controller;
-mod friction;
 pub mod fmu;
+mod friction;
 mod motor;
 mod params;
 pub mod profiles;
@@ -32,8 +32,10 @@ use serde::{Deserialize, Serialize};
 
 /// Accepted range of the internal step \[s\]; `params.dt` is clamped into it.
 const DT_RANGE: (f64, f64) = (1e-7, 1e-4);
-/// Tolerance of the grid rule, in internal steps.
-const GRID_TOLERANCE: f64 = 1e-6;
+/// Tolerance of the grid rule, in internal steps: wide enough for a master that accumulates
+/// its communication time (`t += h` drifts by ~1e-10 s over 32 s of 0.2 ms steps), narrow
+/// enough that no sensible communication point is rounded up to the next internal step.
+const GRID_TOLERANCE: f64 = 1e-3;
 
 /// Inputs, held constant over one [`Plant::advance`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

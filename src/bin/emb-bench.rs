@@ -1,19 +1,24 @@
-//! Bench helpers for the FMU test suite: the braking profiles as CSV, and the estimator library
-//! run offline over a recording (the reference of the bit-exact FMU comparison).
+//! Bench helpers for the FMU test suite: the braking profiles as CSV, the native co-simulation
+//! of plant and estimator (the reference of the bit-exact comparison with the fmpy harness), and
+//! the estimator library run offline over a recording (the reference of the bit-exact estimator
+//! FMU comparison).
 
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::time::Instant;
 
 use clap::{Parser, Subcommand};
+use emb_force::bench;
 use emb_force::estimator::{EstimatorParams, VirtualSensor};
+use emb_plant::fmu::plant_params;
 use emb_plant::profiles::SAMPLE_INTERVAL;
 use emb_plant::Profile;
 
 #[derive(Parser)]
 #[command(
-    about = "Braking profiles and offline estimator runs as CSV (numbers in shortest round-trip form)"
+    about = "Braking profiles, native co-simulations and offline estimator runs as CSV (numbers in shortest round-trip form)"
 )]
 struct Cli {
     #[command(subcommand)]
@@ -29,6 +34,19 @@ enum Command {
         /// Output file (default: standard output).
         #[arg(long)]
         out: Option<PathBuf>,
+    },
+    /// Co-simulate a profile natively: the plant in closed loop on its force sensor, the
+    /// estimator with the FMU's start values listening, in the order of tests/cosim.py (the
+    /// same numbers, bit for bit). Writes every recording column as CSV.
+    Record {
+        /// stepwise, ramp, abs, panic or random.
+        name: Profile,
+        /// Output CSV file.
+        #[arg(long)]
+        out: PathBuf,
+        /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml); repeatable.
+        #[arg(long = "set-plant", value_name = "NAME=VALUE")]
+        set_plant: Vec<String>,
     },
     /// Run the estimator with the FMU's start values once per row of the `motor_angle` and
     /// `motor_current_q` columns; write time, the 6 real outputs and estimator_status.
@@ -52,6 +70,24 @@ fn profile(name: Profile, out: &mut dyn Write) -> Result<(), String> {
     Ok(())
 }
 
+fn record(name: Profile, out: &Path, set_plant: &[String]) -> Result<(), String> {
+    let plant = plant_params(set_plant)?;
+    let start = Instant::now();
+    let recording = bench::record(name, &plant, &EstimatorParams::start());
+    let simulated = start.elapsed();
+    recording.write(out).map_err(|e| e.to_string())?;
+    eprintln!(
+        "{name}: {} samples, co-simulated in {:.3} s, written in {:.3} s",
+        recording.len(),
+        simulated.as_secs_f64(),
+        (start.elapsed() - simulated).as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Reads its input with its own parser, not `Recording::read`: the estimator FMU's bit-exact
+/// test feeds NaN and infinite samples (to check how they are rejected), and a recording
+/// refuses non-finite values by design.
 fn estimate(input: &Path, out: &mut dyn Write) -> Result<(), String> {
     let origin = input.display();
     let mut reader = csv::Reader::from_path(input).map_err(|e| format!("{origin}: {e}"))?;
@@ -107,6 +143,11 @@ fn output(path: Option<PathBuf>) -> Result<BufWriter<Box<dyn Write>>, String> {
 
 fn run(command: Command) -> Result<(), String> {
     let mut out = match command {
+        Command::Record {
+            name,
+            out,
+            set_plant,
+        } => return record(name, &out, &set_plant),
         Command::Profile { name, out } => {
             let mut w = output(out)?;
             profile(name, &mut w)?;

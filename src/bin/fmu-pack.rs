@@ -43,10 +43,24 @@ fn main() -> ExitCode {
     use emb_force::fmu::{EstimatorFmu, EQUATIONS_HTML as ESTIMATOR};
     use emb_plant::fmu::{PlantFmu, EQUATIONS_HTML as PLANT};
     let result = match Cli::parse().command {
-        Command::Pack { model: Which::Estimator, library, out } => write_fmu::<EstimatorFmu>(&library, &out, ESTIMATOR),
-        Command::Pack { model: Which::Plant, library, out } => write_fmu::<PlantFmu>(&library, &out, PLANT),
-        Command::Check { model: Which::Estimator, fmu } => check_fmu::<EstimatorFmu>(&fmu),
-        Command::Check { model: Which::Plant, fmu } => check_fmu::<PlantFmu>(&fmu),
+        Command::Pack {
+            model: Which::Estimator,
+            library,
+            out,
+        } => write_fmu::<EstimatorFmu>(&library, &out, ESTIMATOR),
+        Command::Pack {
+            model: Which::Plant,
+            library,
+            out,
+        } => write_fmu::<PlantFmu>(&library, &out, PLANT),
+        Command::Check {
+            model: Which::Estimator,
+            fmu,
+        } => check_fmu::<EstimatorFmu>(&fmu),
+        Command::Check {
+            model: Which::Plant,
+            fmu,
+        } => check_fmu::<PlantFmu>(&fmu),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -140,8 +140,17 @@ pub fn identify(
     params.stiffness = stiffness_fit.params;
     params.torque_balance.friction_torque = friction.friction_torque;
     params.torque_balance.friction_load_coefficient = friction.friction_load_coefficient;
-    params.validate().map_err(|e| CalibrationError::data(stiffness.origin(), format!("identified parameters rejected: {e}")))?;
-    Ok(Identification { params, stiffness: stiffness_fit, friction })
+    params.validate().map_err(|e| {
+        CalibrationError::data(
+            stiffness.origin(),
+            format!("identified parameters rejected: {e}"),
+        )
+    })?;
+    Ok(Identification {
+        params,
+        stiffness: stiffness_fit,
+        friction,
+    })
 }
 
 /// Reference force above which a sample counts as in contact (see the module docs).
@@ -164,7 +173,11 @@ pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
 /// # Errors
 /// [`CalibrationError::Data`] if the force never crosses the contact threshold on apply or
 /// the regression is singular.
-pub fn identify_stiffness(angle: &[f64], force: &[f64], origin: &str) -> Result<StiffnessFit, CalibrationError> {
+pub fn identify_stiffness(
+    angle: &[f64],
+    force: &[f64],
+    origin: &str,
+) -> Result<StiffnessFit, CalibrationError> {
     let threshold = contact_threshold(angle, force);
     let threshold_angle = (1..force.len().min(angle.len()))
         .filter(|&k| force[k - 1] <= threshold && force[k] > threshold && angle[k] >= angle[k - 1])
@@ -177,7 +190,12 @@ pub fn identify_stiffness(angle: &[f64], force: &[f64], origin: &str) -> Result<
         ));
     }
     let fit = OutputErrorFit::new(angle, force, threshold, threshold_angle);
-    let singular = || CalibrationError::data(origin, "the Eq. (14) regression is singular: too few distinct angles in contact");
+    let singular = || {
+        CalibrationError::data(
+            origin,
+            "the Eq. (14) regression is singular: too few distinct angles in contact",
+        )
+    };
 
     // Fit with the samples past `contact`, move `contact` to the root of the fitted cubic, and
     // repeat until the samples past it stay the same; keep the best fit seen.
@@ -197,8 +215,15 @@ pub fn identify_stiffness(angle: &[f64], force: &[f64], origin: &str) -> Result<
     }
     let (contact, a0, c, sse) = best.ok_or_else(singular)?;
     let [a1, a2, a3] = fit.expand(&c, contact);
-    let params = StiffnessParams { a3, a2, a1, a0, contact_angle: contact };
-    let equation_error = equation_error_fit(angle, force, &fit.in_contact, contact).ok_or_else(singular)?;
+    let params = StiffnessParams {
+        a3,
+        a2,
+        a1,
+        a0,
+        contact_angle: contact,
+    };
+    let equation_error =
+        equation_error_fit(angle, force, &fit.in_contact, contact).ok_or_else(singular)?;
     Ok(StiffnessFit {
         params,
         contact_threshold: threshold,
@@ -226,9 +251,20 @@ impl<'a> OutputErrorFit<'a> {
         let n = angle.len().min(force.len());
         let in_contact: Vec<bool> = force[..n].iter().map(|&f| f > threshold).collect();
         let samples = in_contact.iter().filter(|&&c| c).count();
-        let scale =
-            angle[..n].iter().zip(&in_contact).filter(|(_, &c)| c).fold(0.0_f64, |m, (a, _)| m.max((a - origin).abs())).max(1e-9);
-        OutputErrorFit { angle: &angle[..n], force: &force[..n], in_contact, samples, origin, scale }
+        let scale = angle[..n]
+            .iter()
+            .zip(&in_contact)
+            .filter(|(_, &c)| c)
+            .fold(0.0_f64, |m, (a, _)| m.max((a - origin).abs()))
+            .max(1e-9);
+        OutputErrorFit {
+            angle: &angle[..n],
+            force: &force[..n],
+            in_contact,
+            samples,
+            origin,
+            scale,
+        }
     }
 
     /// Runs the filtered regressors `phi(k) = a0 phi(k-1) + [1, v, v^2, v^3]` (0 inside the air
@@ -270,10 +306,14 @@ impl<'a> OutputErrorFit<'a> {
                 gram += phi * phi.transpose();
                 rhs += phi * self.force[k];
             });
-            gram.cholesky().map(|ch| ch.solve(&rhs)).or_else(|| gram.lu().solve(&rhs))?
+            gram.cholesky()
+                .map(|ch| ch.solve(&rhs))
+                .or_else(|| gram.lu().solve(&rhs))?
         };
         let mut sse = 0.0;
-        self.regressors(a0, contact, |k, phi| sse += (self.force[k] - c.dot(phi)).powi(2));
+        self.regressors(a0, contact, |k, phi| {
+            sse += (self.force[k] - c.dot(phi)).powi(2)
+        });
         (c.iter().all(|x| x.is_finite()) && sse.is_finite()).then_some((c, sse))
     }
 
@@ -298,7 +338,9 @@ impl<'a> OutputErrorFit<'a> {
                 f2 = eval(x2)?;
             }
         }
-        let (a0, _, _) = [eval(0.0)?, eval(A0_MAX)?, f2].into_iter().fold(f1, |best, x| if x.2 < best.2 { x } else { best });
+        let (a0, _, _) = [eval(0.0)?, eval(A0_MAX)?, f2]
+            .into_iter()
+            .fold(f1, |best, x| if x.2 < best.2 { x } else { best });
         self.solve(a0, contact, true).map(|(c, sse)| (a0, c, sse))
     }
 
@@ -326,13 +368,22 @@ impl<'a> OutputErrorFit<'a> {
         let v = (contact - self.origin) / self.scale;
         let d1 = (3.0 * c[3] * v + 2.0 * c[2]) * v + c[1];
         let d2 = 3.0 * c[3] * v + c[2];
-        [d1 / self.scale, d2 / self.scale.powi(2), c[3] / self.scale.powi(3)]
+        [
+            d1 / self.scale,
+            d2 / self.scale.powi(2),
+            c[3] / self.scale.powi(3),
+        ]
     }
 }
 
 /// The one-step regression of `F(k)` on `th^3, th^2, th, F(k-1)` over the samples in contact:
 /// `[a3, a2, a1, a0]`.
-fn equation_error_fit(angle: &[f64], force: &[f64], in_contact: &[bool], contact: f64) -> Option<[f64; 4]> {
+fn equation_error_fit(
+    angle: &[f64],
+    force: &[f64],
+    in_contact: &[bool],
+    contact: f64,
+) -> Option<[f64; 4]> {
     let rows: Vec<usize> = (1..in_contact.len()).filter(|&k| in_contact[k]).collect();
     let x = DMatrix::from_fn(rows.len(), 4, |i, j| {
         let k = rows[i];
@@ -341,7 +392,10 @@ fn equation_error_fit(angle: &[f64], force: &[f64], in_contact: &[bool], contact
     });
     let y = DVector::from_iterator(rows.len(), rows.iter().map(|&k| force[k]));
     let solution = x.svd(true, true).solve(&y, 1e-15).ok()?;
-    solution.iter().all(|v| v.is_finite()).then(|| [solution[0], solution[1], solution[2], solution[3]])
+    solution
+        .iter()
+        .all(|v| v.is_finite())
+        .then(|| [solution[0], solution[1], solution[2], solution[3]])
 }
 
 /// Identifies the friction half-band from an apply/release ramp (see the module docs): `p`
@@ -357,7 +411,12 @@ pub fn identify_friction(
     p: &EstimatorParams,
     origin: &str,
 ) -> Result<FrictionFit, CalibrationError> {
-    let TorqueBalanceParams { torque_constant: km, inertia: j, gear_gain: gamma, .. } = p.torque_balance;
+    let TorqueBalanceParams {
+        torque_constant: km,
+        inertia: j,
+        gear_gain: gamma,
+        ..
+    } = p.torque_balance;
     let threshold = contact_threshold(angle, force);
     let mut differentiator = Differentiator::default();
     // (force, residual torque T - gamma F, +1 apply / -1 release) of the moving samples in contact.
@@ -368,7 +427,10 @@ pub fn identify_friction(
             moving.push((f, km * i - j * w_dot - gamma * f, w.signum()));
         }
     }
-    for (direction, name, sense) in [(1.0, "apply", "increasing"), (-1.0, "release", "decreasing")] {
+    for (direction, name, sense) in [
+        (1.0, "apply", "increasing"),
+        (-1.0, "release", "decreasing"),
+    ] {
         if !moving.iter().any(|m| m.2 == direction) {
             return Err(CalibrationError::data(
                 origin,
@@ -376,12 +438,20 @@ pub fn identify_friction(
             ));
         }
     }
-    let (lo, hi) = moving.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), m| (lo.min(m.0), hi.max(m.0)));
+    let (lo, hi) = moving
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), m| {
+            (lo.min(m.0), hi.max(m.0))
+        });
     let width = (hi - lo) / FRICTION_BINS as f64;
     // Per bin and direction (apply, release): [count, sum F, sum residual].
     let mut sums = vec![[[0.0; 3]; 2]; FRICTION_BINS];
     for &(f, r, d) in &moving {
-        let bin = if width > 0.0 { (((f - lo) / width) as usize).min(FRICTION_BINS - 1) } else { 0 };
+        let bin = if width > 0.0 {
+            (((f - lo) / width) as usize).min(FRICTION_BINS - 1)
+        } else {
+            0
+        };
         let s = &mut sums[bin][usize::from(d < 0.0)];
         s[0] += 1.0;
         s[1] += f;
@@ -390,7 +460,9 @@ pub fn identify_friction(
     // The half-band belongs to the mean of the two directions' mean forces.
     let bins: Vec<FrictionBin> = sums
         .iter()
-        .filter(|[apply, release]| apply[0] >= MIN_BIN_SAMPLES as f64 && release[0] >= MIN_BIN_SAMPLES as f64)
+        .filter(|[apply, release]| {
+            apply[0] >= MIN_BIN_SAMPLES as f64 && release[0] >= MIN_BIN_SAMPLES as f64
+        })
         .map(|[apply, release]| FrictionBin {
             force: (apply[1] / apply[0] + release[1] / release[0]) / 2.0,
             half_band: (apply[2] / apply[0] - release[2] / release[0]) / 2.0,
@@ -412,11 +484,24 @@ pub fn identify_friction(
     let mean_f = bins.iter().map(|b| b.force).sum::<f64>() / n;
     let mean_h = bins.iter().map(|b| b.half_band).sum::<f64>() / n;
     let sxx: f64 = bins.iter().map(|b| (b.force - mean_f).powi(2)).sum();
-    let sxy: f64 = bins.iter().map(|b| (b.force - mean_f) * (b.half_band - mean_h)).sum();
+    let sxy: f64 = bins
+        .iter()
+        .map(|b| (b.force - mean_f) * (b.half_band - mean_h))
+        .sum();
     let slope = sxy / sxx;
     let intercept = mean_h - slope * mean_f;
-    let rmse = (bins.iter().map(|b| (b.half_band - intercept - slope * b.force).powi(2)).sum::<f64>() / n).sqrt();
-    Ok(FrictionFit { friction_torque: intercept, friction_load_coefficient: slope, bins, rmse })
+    let rmse = (bins
+        .iter()
+        .map(|b| (b.half_band - intercept - slope * b.force).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    Ok(FrictionFit {
+        friction_torque: intercept,
+        friction_load_coefficient: slope,
+        bins,
+        rmse,
+    })
 }
 
 #[cfg(test)]
@@ -425,14 +510,28 @@ mod tests {
 
     /// An angle trajectory in and out of contact at several speeds.
     fn trajectory(n: usize) -> Vec<f64> {
-        (0..n).map(|k| 20.0 + 12.0 * (k as f64 * 7e-4).sin() + 3.0 * (k as f64 * 3.1e-3).sin()).collect()
+        (0..n)
+            .map(|k| 20.0 + 12.0 * (k as f64 * 7e-4).sin() + 3.0 * (k as f64 * 3.1e-3).sin())
+            .collect()
     }
 
     #[test]
     fn recovers_eq14_exactly_from_a_synthetic_series() {
         for truth in [
-            StiffnessParams { a3: 0.0229, a2: 0.37, a1: 3.02, a0: 0.98, contact_angle: 15.883 },
-            StiffnessParams { a3: 1.1, a2: 0.0, a1: 130.0, a0: 0.0, contact_angle: 12.5 },
+            StiffnessParams {
+                a3: 0.0229,
+                a2: 0.37,
+                a1: 3.02,
+                a0: 0.98,
+                contact_angle: 15.883,
+            },
+            StiffnessParams {
+                a3: 1.1,
+                a2: 0.0,
+                a1: 130.0,
+                a0: 0.0,
+                contact_angle: 12.5,
+            },
         ] {
             let angle = trajectory(40_000);
             let mut force = Vec::with_capacity(angle.len());
@@ -450,12 +549,18 @@ mod tests {
                 ("a0", got.a0, truth.a0),
                 ("contact", got.contact_angle, truth.contact_angle),
             ] {
-                assert!((g - t).abs() <= 1e-9 * t.abs().max(1.0), "{name}: {g} vs {t} ({fit:?})");
+                assert!(
+                    (g - t).abs() <= 1e-9 * t.abs().max(1.0),
+                    "{name}: {g} vs {t} ({fit:?})"
+                );
             }
             assert!(fit.rmse < 1e-6, "{fit:?}");
             // The equation-error regression is exact on such a series too.
             let ee = fit.equation_error;
-            assert!((ee[3] - truth.a0).abs() < 1e-9 && (ee[2] - truth.a1).abs() < 1e-8 * truth.a1, "{ee:?}");
+            assert!(
+                (ee[3] - truth.a0).abs() < 1e-9 && (ee[2] - truth.a1).abs() < 1e-8 * truth.a1,
+                "{ee:?}"
+            );
         }
     }
 
@@ -463,7 +568,11 @@ mod tests {
     fn no_contact_is_an_error() {
         let angle = trajectory(1000);
         let err = identify_stiffness(&angle, &vec![0.0; 1000], "flat.csv").unwrap_err();
-        assert!(err.to_string().starts_with("flat.csv: the force never rises above the contact threshold"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("flat.csv: the force never rises above the contact threshold"),
+            "{err}"
+        );
     }
 
     /// A synthetic ramp: torque = gamma F +- (t0 + t1 F) + J w' with the differentiator's
@@ -478,7 +587,11 @@ mod tests {
         for k in 0..3 * period {
             let phase = (k % period) as f64 / period as f64;
             // Triangles 16 -> 36 -> 16 rad, or (no release) one rise to 36 rad and a hold.
-            let a = if release { 16.0 + 20.0 * (1.0 - (2.0 * phase - 1.0).abs()) } else { 16.0 + 20.0 * (k as f64 / period as f64).min(1.0) };
+            let a = if release {
+                16.0 + 20.0 * (1.0 - (2.0 * phase - 1.0).abs())
+            } else {
+                16.0 + 20.0 * (k as f64 / period as f64).min(1.0)
+            };
             let f = 450.0 * (a - 16.0);
             let (w, w_dot) = d.update(a, p.differentiator_bandwidth, p.sample_period);
             let drive = tb.gear_gain * f + w.signum() * (t0 + t1 * f) + tb.inertia * w_dot;
@@ -494,7 +607,10 @@ mod tests {
         let (angle, current, force, p) = synthetic_ramp(true);
         let fit = identify_friction(&angle, &current, &force, &p, "ramp").unwrap();
         assert!((fit.friction_torque - 12.5e-3).abs() < 1e-9, "{fit:?}");
-        assert!((fit.friction_load_coefficient - 2.3e-6).abs() < 1e-12, "{fit:?}");
+        assert!(
+            (fit.friction_load_coefficient - 2.3e-6).abs() < 1e-12,
+            "{fit:?}"
+        );
         assert!(fit.bins.len() >= 10, "{fit:?}");
     }
 
@@ -502,6 +618,10 @@ mod tests {
     fn a_ramp_without_release_is_an_error() {
         let (angle, current, force, p) = synthetic_ramp(false);
         let err = identify_friction(&angle, &current, &force, &p, "apply-only.csv").unwrap_err();
-        assert!(err.to_string().starts_with("apply-only.csv: no release in the ramp"), "{err}");
+        assert!(
+            err.to_string()
+                .starts_with("apply-only.csv: no release in the ramp"),
+            "{err}"
+        );
     }
 }

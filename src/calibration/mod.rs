@@ -9,7 +9,9 @@
 //!    against the exact force, and the improvement) as Markdown, JSON and plots.
 //!
 //! Every step runs the very [`VirtualSensor`](crate::estimator::VirtualSensor) code of the FMU
-//! over the recorded encoder angle and q-axis current, one update per sample.
+//! over the recorded encoder angle and q-axis current, one update per sample; the GA's
+//! objective runs the sensor's models once and then only its filter step,
+//! [`fuse`](crate::estimator::fuse), per evaluation.
 
 pub mod identify;
 pub mod report;
@@ -57,11 +59,17 @@ pub enum CalibrationError {
 
 impl CalibrationError {
     pub(crate) fn data(origin: &str, message: impl Into<String>) -> Self {
-        CalibrationError::Data { origin: origin.to_owned(), message: message.into() }
+        CalibrationError::Data {
+            origin: origin.to_owned(),
+            message: message.into(),
+        }
     }
 
-    pub(crate) fn io(path: &Path, error: impl fmt::Display) -> Self {
-        CalibrationError::Io { path: path.display().to_string(), message: error.to_string() }
+    pub fn io(path: &Path, error: impl fmt::Display) -> Self {
+        CalibrationError::Io {
+            path: path.display().to_string(),
+            message: error.to_string(),
+        }
     }
 }
 
@@ -92,7 +100,8 @@ impl From<GaError> for CalibrationError {
 
 /// Root mean square of `a - b` (NaN for empty slices).
 pub fn rmse(a: &[f64], b: &[f64]) -> f64 {
-    (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / a.len().min(b.len()) as f64).sqrt()
+    (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / a.len().min(b.len()) as f64)
+        .sqrt()
 }
 
 /// Checks that a recording is sampled at the estimator's period: Eq. (14) and the
@@ -122,8 +131,11 @@ pub fn check_sample_period(rec: &Recording, p: &EstimatorParams) -> Result<(), C
 /// [`CalibrationError::Io`] naming the file for a read, parse or validation failure.
 pub fn read_params(path: &Path) -> Result<EstimatorParams, CalibrationError> {
     let text = std::fs::read_to_string(path).map_err(|e| CalibrationError::io(path, e))?;
-    let params: EstimatorParams = serde_json::from_str(&text).map_err(|e| CalibrationError::io(path, e))?;
-    params.validate().map_err(|e| CalibrationError::io(path, e))?;
+    let params: EstimatorParams =
+        serde_json::from_str(&text).map_err(|e| CalibrationError::io(path, e))?;
+    params
+        .validate()
+        .map_err(|e| CalibrationError::io(path, e))?;
     Ok(params)
 }
 
@@ -136,7 +148,10 @@ pub fn write_params(path: &Path, params: &EstimatorParams) -> Result<(), Calibra
 }
 
 /// Writes any serialisable value atomically as pretty JSON.
-pub(crate) fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<(), CalibrationError> {
+pub(crate) fn write_json<T: serde::Serialize>(
+    path: &Path,
+    value: &T,
+) -> Result<(), CalibrationError> {
     crate::recording::write_atomic(path, |out| {
         serde_json::to_writer_pretty(&mut *out, value).map_err(std::io::Error::other)?;
         std::io::Write::write_all(out, b"\n")

@@ -1,9 +1,17 @@
 //! Tuning of the Kalman filter's noise covariances by the method's real-coded GA
 //! (Section IV.B): two genes, the process noise Q of Eq. (18) and the measurement noise R of
 //! Eq. (17) of the scalar filter, minimising the RMSE of the fused estimate x(k|k) against the
-//! reference force over a recording. Each fitness evaluation runs the very
-//! [`VirtualSensor`](crate::estimator::VirtualSensor) of the FMU over the recording (P0 and
-//! every other constant as given); the evaluations of a generation run in parallel.
+//! reference force over a recording.
+//!
+//! # The objective
+//! The two models' outputs, `B*u` of Eq. (20) and the torque balance force `z` of Eq. (21), do
+//! not depend on Q and R. They are computed once per recording by the FMU's
+//! [`VirtualSensor`](crate::estimator::VirtualSensor) ([`ModelOutputs`]); each fitness
+//! evaluation then runs only the Kalman recursion, through the very
+//! [`fuse`](crate::estimator::fuse) step the sensor calls, so its estimate is bit for bit the
+//! sensor's ([`filter_rmse`]). The evaluations of a generation run in batches of [`LANES`]
+//! filters stepped in lock-step, which hides the latency of the recursion
+//! ([`filter_rmse_batch`]), and the batches run in parallel.
 //!
 //! # What the GA really chooses
 //! With `A = a0` and `H = 1` (Eq. 20-21), Eq. (17)-(19) give for the prior covariance
@@ -32,9 +40,11 @@ use serde::{Deserialize, Serialize};
 
 use super::{check_sample_period, CalibrationError, Reference};
 use crate::bench::run_estimator;
-use crate::estimator::EstimatorParams;
+use crate::estimator::{fuse, EstimatorParams, SampleStatus};
 use crate::ga::{self, GaOptions, GaResult, Generation};
+use crate::kalman::KalmanFilter;
 use crate::recording::Recording;
+use nalgebra::{Matrix1, Vector1, U1};
 
 /// How a gene maps onto Q or R.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -95,19 +105,96 @@ pub fn steady_state_gain(a0: f64, q: f64, r: f64) -> f64 {
     p / (p + 1.0)
 }
 
-/// RMSE of the fused estimate of the FMU's estimator, run over the recording's angle and
-/// current, against `reference`.
-pub fn filter_rmse(rec: &Recording, reference: &[f64], p: &EstimatorParams) -> f64 {
-    let mut sse = 0.0;
-    run_estimator(rec.motor_angle(), rec.motor_current_q(), p, |k, e| {
-        let d = e.clamp_force - reference[k];
-        sse += d * d;
+/// What the models of the estimator give over a recording, which the filter then fuses: per
+/// sample, `B*u` of Eq. (20) and `z` of Eq. (21), or `None` for a sample the sensor rejects.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelOutputs {
+    samples: Vec<Option<(f64, f64)>>,
+}
+
+impl ModelOutputs {
+    /// Runs the estimator's models over the recording's angle and current. Only the model
+    /// constants of `p` matter, not Q, R or P0.
+    pub fn new(rec: &Recording, p: &EstimatorParams) -> Self {
+        let mut samples = Vec::with_capacity(rec.len());
+        let angle = rec.motor_angle();
+        run_estimator(angle, rec.motor_current_q(), p, |k, e| {
+            let used = matches!(e.status, SampleStatus::Ok | SampleStatus::SingularUpdate);
+            samples.push(used.then(|| (p.stiffness.input_force(angle[k]), e.torque)));
+        });
+        ModelOutputs { samples }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+}
+
+/// RMSE against `reference` of the fused estimate x(k|k) that the estimator with the model
+/// constants of `models` and the Q, R, P0 of `p` produces: the filter alone, started as
+/// [`VirtualSensor::new`](crate::estimator::VirtualSensor::new) starts it, stepped by
+/// [`fuse`] on every sample the sensor uses; a rejected sample holds the estimate.
+pub fn filter_rmse(models: &ModelOutputs, reference: &[f64], p: &EstimatorParams) -> f64 {
+    filter_rmse_lanes(models, reference, &[*p])[0]
+}
+
+/// Filters run in lock-step by [`filter_rmse_batch`]: enough independent recursions to hide
+/// the latency of one filter step.
+pub const LANES: usize = 16;
+
+/// [`filter_rmse`] for every parameter set of `params`, [`LANES`] filters at a time in one pass
+/// over the samples. Each filter runs the very operations of [`filter_rmse`], so each RMSE is
+/// bit for bit the one [`filter_rmse`] gives.
+pub fn filter_rmse_batch(
+    models: &ModelOutputs,
+    reference: &[f64],
+    params: &[EstimatorParams],
+) -> Vec<f64> {
+    params
+        .chunks(LANES)
+        .flat_map(|chunk| {
+            let lanes: [EstimatorParams; LANES] =
+                std::array::from_fn(|j| chunk[j.min(chunk.len() - 1)]);
+            filter_rmse_lanes(models, reference, &lanes)
+                .into_iter()
+                .take(chunk.len())
+        })
+        .collect()
+}
+
+/// `L` independent filters stepped sample by sample (the compiler interleaves their steps).
+fn filter_rmse_lanes<const L: usize>(
+    models: &ModelOutputs,
+    reference: &[f64],
+    p: &[EstimatorParams; L],
+) -> [f64; L] {
+    let mut filters: [KalmanFilter<U1>; L] = std::array::from_fn(|j| {
+        KalmanFilter::new(Vector1::new(0.0), Matrix1::new(p[j].initial_covariance))
     });
-    (sse / rec.len() as f64).sqrt()
+    let mut sse = [0.0; L];
+    for (sample, &f) in models.samples.iter().zip(reference) {
+        if let Some((input_force, torque)) = *sample {
+            for (filter, p) in filters.iter_mut().zip(p) {
+                fuse(filter, p, input_force, torque);
+            }
+        }
+        for (sse, filter) in sse.iter_mut().zip(&filters) {
+            let d = filter.x[0] - f;
+            *sse += d * d;
+        }
+    }
+    sse.map(|sse| (sse / models.len() as f64).sqrt())
 }
 
 /// Tunes Q and R of `params` on `rec` against `reference` with the GA of `options`;
-/// `on_generation` sees every generation (for progress output).
+/// `on_generation` sees every generation (for progress output). Then scans the RMSE over Q/R
+/// ([`RatioScan`]).
 ///
 /// # Errors
 /// A missing reference column, a sample interval other than `params.sample_period`, an
@@ -119,38 +206,22 @@ pub fn tune(
     options: &TuneOptions,
     on_generation: impl FnMut(&Generation),
 ) -> Result<Tuning, CalibrationError> {
-    check_sample_period(rec, params)?;
-    let force = rec.require(reference.column())?;
-    options.ga.validate()?;
-    let (lo, hi) = options.ga.initial_range;
-    if !(lo > 0.0) {
-        return Err(CalibrationError::data(
-            "tuning",
-            format!("the initial range [{lo}, {hi}] must be positive: Q and R are variances and R > 0"),
-        ));
-    }
-    let decode = |genes: &[f64]| match options.scale {
-        GeneScale::Linear => (genes[0], genes[1]),
-        GeneScale::Log => (10f64.powf(genes[0]), 10f64.powf(genes[1])),
+    let models = ModelOutputs::new(rec, params);
+    let ga = run_ga(&models, rec, params, reference, options, on_generation)?;
+    let (q, r) = options.decode(&ga.best_genes);
+    let with = EstimatorParams {
+        process_noise: q,
+        measurement_noise: r,
+        ..*params
     };
-    let with = |q: f64, r: f64| EstimatorParams { process_noise: q, measurement_noise: r, ..*params };
-    let mut ga_options = options.ga.clone();
-    if options.scale == GeneScale::Log {
-        ga_options.initial_range = (lo.log10(), hi.log10());
-    }
-    let objective = |genes: &[f64]| {
-        let (q, r) = decode(genes);
-        let p = with(q, r);
-        if p.validate().is_err() {
-            return f64::NAN;
-        }
-        filter_rmse(rec, force, &p)
-    };
-    let ga = ga::minimise(2, objective, &ga_options, on_generation)?;
-    let (q, r) = decode(&ga.best_genes);
-    let scan = scan_ratio(rec, force, &with(q, r), (lo, hi));
+    let scan = scan_ratio(
+        &models,
+        rec.require(reference.column())?,
+        &with,
+        options.ga.initial_range,
+    );
     Ok(Tuning {
-        params: with(q, r),
+        params: with,
         rmse: ga.best_objective,
         ratio: q / r,
         steady_state_gain: steady_state_gain(params.stiffness.a0, q, r),
@@ -160,19 +231,107 @@ pub fn tune(
     })
 }
 
-/// The RMSE over Q/R from 1e-8 to 1e4, four points per decade, at R = sqrt(lo*hi).
-fn scan_ratio(rec: &Recording, force: &[f64], params: &EstimatorParams, (lo, hi): (f64, f64)) -> RatioScan {
-    let r = (lo * hi).sqrt();
-    let rmse_at = |log_ratio: f64| {
-        let p = EstimatorParams { process_noise: r * 10f64.powf(log_ratio), measurement_noise: r, ..*params };
-        filter_rmse(rec, force, &p)
+/// The GA of [`tune`] alone, on the model outputs of `rec` computed beforehand
+/// ([`ModelOutputs::new`] with the model constants of `params`).
+///
+/// # Errors
+/// As [`tune`].
+pub fn run_ga(
+    models: &ModelOutputs,
+    rec: &Recording,
+    params: &EstimatorParams,
+    reference: Reference,
+    options: &TuneOptions,
+    on_generation: impl FnMut(&Generation),
+) -> Result<GaResult, CalibrationError> {
+    check_sample_period(rec, params)?;
+    let force = rec.require(reference.column())?;
+    options.ga.validate()?;
+    let (lo, hi) = options.ga.initial_range;
+    if lo.is_nan() || lo <= 0.0 {
+        return Err(CalibrationError::data(
+            "tuning",
+            format!(
+                "the initial range [{lo}, {hi}] must be positive: Q and R are variances and R > 0"
+            ),
+        ));
+    }
+    let mut ga_options = options.ga.clone();
+    if options.scale == GeneScale::Log {
+        ga_options.initial_range = (lo.log10(), hi.log10());
+    }
+    // Each batch of chromosomes is one pass of `LANES` filters; an invalid chromosome is NaN.
+    let objective = |batch: &[&[f64]]| {
+        let candidates: Vec<Option<EstimatorParams>> = batch
+            .iter()
+            .map(|genes| {
+                let (q, r) = options.decode(genes);
+                let p = EstimatorParams {
+                    process_noise: q,
+                    measurement_noise: r,
+                    ..*params
+                };
+                p.validate().is_ok().then_some(p)
+            })
+            .collect();
+        let valid: Vec<EstimatorParams> = candidates.iter().flatten().copied().collect();
+        let mut rmse = filter_rmse_batch(models, force, &valid).into_iter();
+        candidates
+            .iter()
+            .map(|p| p.and_then(|_| rmse.next()).unwrap_or(f64::NAN))
+            .collect()
     };
+    Ok(ga::minimise_batched(
+        2,
+        LANES,
+        objective,
+        &ga_options,
+        on_generation,
+    )?)
+}
+
+impl TuneOptions {
+    /// `(Q, R)` of a chromosome.
+    pub fn decode(&self, genes: &[f64]) -> (f64, f64) {
+        match self.scale {
+            GeneScale::Linear => (genes[0], genes[1]),
+            GeneScale::Log => (10f64.powf(genes[0]), 10f64.powf(genes[1])),
+        }
+    }
+}
+
+/// The RMSE over Q/R from 1e-8 to 1e4, four points per decade, at R = sqrt(lo*hi).
+fn scan_ratio(
+    models: &ModelOutputs,
+    force: &[f64],
+    params: &EstimatorParams,
+    (lo, hi): (f64, f64),
+) -> RatioScan {
+    let r = (lo * hi).sqrt();
+    let at = |log_ratio: f64| EstimatorParams {
+        process_noise: r * 10f64.powf(log_ratio),
+        measurement_noise: r,
+        ..*params
+    };
+    let rmse_at = |log_ratio: f64| filter_rmse(models, force, &at(log_ratio));
     let grid: Vec<f64> = (-32..=16).map(|i| f64::from(i) / 4.0).collect();
-    let rmse: Vec<f64> = grid.par_iter().map(|&x| rmse_at(x)).collect();
+    let rmse: Vec<f64> = grid
+        .par_chunks(LANES)
+        .flat_map_iter(|chunk| {
+            filter_rmse_batch(
+                models,
+                force,
+                &chunk.iter().map(|&x| at(x)).collect::<Vec<_>>(),
+            )
+        })
+        .collect();
     let best = (0..grid.len()).fold(0, |b, i| if rmse[i] < rmse[b] { i } else { b });
     // Golden section between the best grid point's neighbours, on log10(Q/R).
     const INV_PHI: f64 = 0.618_033_988_749_894_9;
-    let (mut a, mut b) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
+    let (mut a, mut b) = (
+        grid[best.saturating_sub(1)],
+        grid[(best + 1).min(grid.len() - 1)],
+    );
     let (mut x1, mut x2) = (b - INV_PHI * (b - a), a + INV_PHI * (b - a));
     let (mut f1, mut f2) = (rmse_at(x1), rmse_at(x2));
     while b - a > 1e-3 {
@@ -186,12 +345,22 @@ fn scan_ratio(rec: &Recording, force: &[f64], params: &EstimatorParams, (lo, hi)
             f2 = rmse_at(x2);
         }
     }
-    let (best_log, best_rmse) = [(x1, f1), (x2, f2)].into_iter().fold((grid[best], rmse[best]), |m, x| if x.1 < m.1 { x } else { m });
+    let (best_log, best_rmse) =
+        [(x1, f1), (x2, f2)]
+            .into_iter()
+            .fold(
+                (grid[best], rmse[best]),
+                |m, x| if x.1 < m.1 { x } else { m },
+            );
     let best_ratio = 10f64.powf(best_log);
     let reachable = (lo / hi, hi / lo);
     RatioScan {
         measurement_noise: r,
-        points: grid.iter().zip(&rmse).map(|(&x, &e)| (10f64.powf(x), e)).collect(),
+        points: grid
+            .iter()
+            .zip(&rmse)
+            .map(|(&x, &e)| (10f64.powf(x), e))
+            .collect(),
         best_ratio,
         best_rmse,
         reachable,
@@ -202,20 +371,78 @@ fn scan_ratio(rec: &Recording, force: &[f64], params: &EstimatorParams, (lo, hi)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::kalman::KalmanFilter;
-    use nalgebra::{Matrix1, Vector1};
+    use crate::bench::{estimate, record};
+    use crate::recording::Column;
+    use emb_plant::{PlantParams, Profile};
+
+    #[test]
+    fn the_objective_is_the_sensor_run_bit_for_bit_also_over_rejected_samples() {
+        let p = EstimatorParams {
+            process_noise: 3e-3,
+            measurement_noise: 0.2,
+            initial_covariance: 5.0,
+            ..EstimatorParams::DOCUMENTED
+        };
+        let rec = record(Profile::Panic, &PlantParams::default(), &p);
+        let mut current = rec.motor_current_q().to_vec();
+        for k in [0, 1, 7_000, 7_001, 20_000] {
+            current[k] = 2.0 * p.current_limit;
+        }
+        let rec = rec
+            .with_columns([(Column::MotorCurrentQ, current)])
+            .unwrap();
+        let exact = rec.require(Column::ClampForce).unwrap();
+        let models = ModelOutputs::new(
+            &rec,
+            &EstimatorParams {
+                process_noise: 1.0,
+                measurement_noise: 1.0,
+                ..p
+            },
+        );
+        assert_eq!(models.samples.iter().filter(|s| s.is_none()).count(), 5);
+        let sensor: Vec<f64> = estimate(&rec, &p).iter().map(|e| e.clamp_force).collect();
+        assert_eq!(
+            filter_rmse(&models, exact, &p).to_bits(),
+            crate::calibration::rmse(&sensor, exact).to_bits()
+        );
+
+        // In lock-step, a full batch of LANES and a partial one: each lane gives the same bits.
+        let params: Vec<EstimatorParams> = (0..LANES as u32 + 3)
+            .map(|i| EstimatorParams {
+                process_noise: 1e-4 * f64::from(i + 1),
+                measurement_noise: 0.05 + 0.01 * f64::from(i),
+                ..p
+            })
+            .collect();
+        let batch = filter_rmse_batch(&models, exact, &params);
+        assert_eq!(batch.len(), params.len());
+        for (b, p) in batch.iter().zip(&params) {
+            assert_eq!(b.to_bits(), filter_rmse(&models, exact, p).to_bits());
+        }
+    }
 
     #[test]
     fn steady_state_gain_is_the_limit_of_the_filter_and_depends_on_the_ratio_only() {
-        for (a0, q, r) in [(0.98, 1e-3, 0.05), (0.0, 0.02, 1.0), (0.5, 1.0, 1.0), (0.999, 1e-4, 0.1)] {
+        for (a0, q, r) in [
+            (0.98, 1e-3, 0.05),
+            (0.0, 0.02, 1.0),
+            (0.5, 1.0, 1.0),
+            (0.999, 1e-4, 0.1),
+        ] {
             let mut kf = KalmanFilter::new(Vector1::new(0.0), Matrix1::new(1.0));
             let mut gain = 0.0;
             for _ in 0..100_000 {
                 kf.predict(&Matrix1::new(a0), &Vector1::new(0.0), &Matrix1::new(q));
-                gain = kf.update(&Vector1::new(0.0), &Matrix1::new(1.0), &Matrix1::new(r)).map_or(f64::NAN, |u| u.gain[0]);
+                gain = kf
+                    .update(&Vector1::new(0.0), &Matrix1::new(1.0), &Matrix1::new(r))
+                    .map_or(f64::NAN, |u| u.gain[0]);
             }
             let k = steady_state_gain(a0, q, r);
-            assert!((gain - k).abs() < 1e-12, "a0={a0} q={q} r={r}: {gain} vs {k}");
+            assert!(
+                (gain - k).abs() < 1e-12,
+                "a0={a0} q={q} r={r}: {gain} vs {k}"
+            );
             assert!((steady_state_gain(a0, 7.0 * q, 7.0 * r) - k).abs() < 1e-15);
         }
         // a0 = 0: P- = Q, so K = Q / (Q + R).

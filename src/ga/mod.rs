@@ -251,12 +251,39 @@ pub fn minimise<F, G>(
     genes: usize,
     objective: F,
     options: &GaOptions,
-    mut on_generation: G,
+    on_generation: G,
 ) -> Result<GaResult, GaError>
 where
     F: Fn(&[f64]) -> f64 + Sync,
     G: FnMut(&Generation),
 {
+    let one_by_one = |batch: &[&[f64]]| batch.iter().map(|genes| objective(genes)).collect();
+    minimise_batched(genes, 1, one_by_one, options, on_generation)
+}
+
+/// [`minimise`] with an objective that evaluates up to `batch` chromosomes in one call and
+/// returns their objectives in order (for an objective that runs several independent
+/// computations in lock-step). The chromosomes to evaluate are cut into batches in population
+/// order and the batches run in parallel. The objective must give each chromosome the value it
+/// would give it alone, so the result depends neither on the batching nor on the threads.
+///
+/// # Errors
+/// As [`minimise`].
+///
+/// # Panics
+/// If the objective returns another number of values than it was given chromosomes.
+pub fn minimise_batched<F, G>(
+    genes: usize,
+    batch: usize,
+    objective: F,
+    options: &GaOptions,
+    mut on_generation: G,
+) -> Result<GaResult, GaError>
+where
+    F: Fn(&[&[f64]]) -> Vec<f64> + Sync,
+    G: FnMut(&Generation),
+{
+    let batch = batch.max(1);
     options.validate()?;
     if genes == 0 {
         return Err(GaError::NoGenes);
@@ -281,7 +308,7 @@ where
         })
         .collect();
     let mut evaluations = 0;
-    let mut population = evaluate(initial, &objective, &mut evaluations);
+    let mut population = evaluate(initial, batch, &objective, &mut evaluations);
     let mut best = population[fittest(&population)].clone();
     let mut history = Vec::new();
     let mut converged = has_converged(&population, options.convergence_tolerance);
@@ -299,7 +326,7 @@ where
         for child in &mut offspring {
             bga.mutate(child, &mut rng);
         }
-        let offspring = evaluate(offspring, &objective, &mut evaluations);
+        let offspring = evaluate(offspring, batch, &objective, &mut evaluations);
         reinsertion::reinsert(&mut population, offspring);
 
         let leader = &population[fittest(&population)];
@@ -327,17 +354,43 @@ where
     })
 }
 
-/// Evaluates, in parallel, the children without a cached objective and adds their number to
-/// `evaluations`.
-fn evaluate<F>(offspring: Vec<Offspring>, objective: &F, evaluations: &mut usize) -> Vec<Individual>
+/// Evaluates, in parallel batches, the children without a cached objective and adds their
+/// number to `evaluations`.
+fn evaluate<F>(
+    offspring: Vec<Offspring>,
+    batch: usize,
+    objective: &F,
+    evaluations: &mut usize,
+) -> Vec<Individual>
 where
-    F: Fn(&[f64]) -> f64 + Sync,
+    F: Fn(&[&[f64]]) -> Vec<f64> + Sync,
 {
-    *evaluations += offspring.iter().filter(|c| c.objective.is_none()).count();
+    let pending: Vec<&[f64]> = offspring
+        .iter()
+        .filter(|c| c.objective.is_none())
+        .map(|c| c.genes.as_slice())
+        .collect();
+    *evaluations += pending.len();
+    let values: Vec<f64> = pending
+        .par_chunks(batch)
+        .flat_map_iter(|chunk| {
+            let values = objective(chunk);
+            assert_eq!(
+                values.len(),
+                chunk.len(),
+                "the objective must return one value per chromosome"
+            );
+            values
+        })
+        .collect();
+    let mut values = values.into_iter();
     offspring
-        .into_par_iter()
+        .into_iter()
         .map(|child| Individual {
-            objective: child.objective.unwrap_or_else(|| objective(&child.genes)),
+            objective: child
+                .objective
+                .or_else(|| values.next())
+                .expect("one value per pending child"),
             genes: child.genes,
         })
         .collect()
@@ -409,6 +462,26 @@ mod tests {
         }
         bits.extend([result.evaluations as u64, u64::from(result.converged)]);
         bits
+    }
+
+    #[test]
+    fn batched_objective_gives_the_same_run_whatever_the_batch_and_the_threads() {
+        let options = GaOptions {
+            seed: 11,
+            ..GaOptions::default()
+        };
+        let reference = fingerprint(&run(&options));
+        let by_batch = |batch: &[&[f64]]| batch.iter().map(|g| bowl(g)).collect();
+        for (batch, threads) in [(1, 1), (3, 2), (16, 1), (16, 2), (100, 2)] {
+            let result = in_pool(threads, || {
+                minimise_batched(2, batch, by_batch, &options, |_| {}).unwrap()
+            });
+            assert_eq!(
+                fingerprint(&result),
+                reference,
+                "batch {batch}, {threads} threads"
+            );
+        }
     }
 
     #[test]

@@ -6,7 +6,9 @@
 use std::ffi::{c_char, c_void, CStr, CString};
 
 use fmi2_glue::api;
-use fmi2_glue::ffi::{CStatus, CallbackFunctions, CallbackLogger, Component, FmuState, CO_SIMULATION};
+use fmi2_glue::ffi::{
+    CStatus, CallbackFunctions, CallbackLogger, Component, FmuState, CO_SIMULATION,
+};
 use fmi2_glue::{table, Model};
 
 pub const OK: CStatus = 0;
@@ -17,13 +19,23 @@ pub const ERROR: CStatus = 3;
 /// What the logger received: status, category, message.
 pub type Log = Vec<(CStatus, String, String)>;
 
-extern "C" fn record(env: *mut c_void, _name: *const c_char, status: CStatus, category: *const c_char, message: *const c_char) {
+extern "C" fn record(
+    env: *mut c_void,
+    _name: *const c_char,
+    status: CStatus,
+    category: *const c_char,
+    message: *const c_char,
+) {
     // SAFETY: env is the Log the Slave owns; strings are NUL-terminated by the FMU.
     unsafe {
         assert!(!category.is_null(), "logger got a NULL category");
         let log = &mut *(env as *mut Log);
         let text = CStr::from_ptr(message).to_string_lossy().replace("%%", "%");
-        log.push((status, CStr::from_ptr(category).to_string_lossy().into_owned(), text));
+        log.push((
+            status,
+            CStr::from_ptr(category).to_string_lossy().into_owned(),
+            text,
+        ));
     }
 }
 
@@ -31,7 +43,19 @@ extern "C" fn record(env: *mut c_void, _name: *const c_char, status: CStatus, ca
 /// variadic arguments, and on this ABI the two calls are the same.
 pub fn logger() -> CallbackLogger {
     // SAFETY: see above.
-    Some(unsafe { std::mem::transmute::<extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char), unsafe extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char, ...)>(record) })
+    Some(unsafe {
+        std::mem::transmute::<
+            extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char),
+            unsafe extern "C" fn(
+                *mut c_void,
+                *const c_char,
+                CStatus,
+                *const c_char,
+                *const c_char,
+                ...
+            ),
+        >(record)
+    })
 }
 
 pub struct Slave<M: Model> {
@@ -54,8 +78,23 @@ impl<M: Model> Slave<M> {
         let name = CString::new(name).unwrap();
         let guid = CString::new(table::guid::<M>()).unwrap();
         // SAFETY: valid strings and callbacks that outlive the instance.
-        let c = unsafe { api::instantiate::<M>(name.as_ptr(), CO_SIMULATION, guid.as_ptr(), std::ptr::null(), &*callbacks, 0, 1) };
-        (!c.is_null()).then(|| Slave { c, log, _callbacks: callbacks, _model: std::marker::PhantomData })
+        let c = unsafe {
+            api::instantiate::<M>(
+                name.as_ptr(),
+                CO_SIMULATION,
+                guid.as_ptr(),
+                std::ptr::null(),
+                &*callbacks,
+                0,
+                1,
+            )
+        };
+        (!c.is_null()).then(|| Slave {
+            c,
+            log,
+            _callbacks: callbacks,
+            _model: std::marker::PhantomData,
+        })
     }
 
     /// Instantiated, set up at t = 0, initialized.
@@ -115,15 +154,22 @@ impl<M: Model> Slave<M> {
             return (s, vec![]);
         }
         let mut bytes = vec![0u8; size];
-        let s = unsafe { api::serialize_fmu_state::<M>(self.c, state, bytes.as_mut_ptr().cast(), size) };
+        let s = unsafe {
+            api::serialize_fmu_state::<M>(self.c, state, bytes.as_mut_ptr().cast(), size)
+        };
         (s, bytes)
     }
     pub fn deserialize(&self, bytes: &[u8], state: &mut FmuState) -> CStatus {
-        unsafe { api::deserialize_fmu_state::<M>(self.c, bytes.as_ptr().cast(), bytes.len(), state) }
+        unsafe {
+            api::deserialize_fmu_state::<M>(self.c, bytes.as_ptr().cast(), bytes.len(), state)
+        }
     }
     /// The last message logged, if any.
     pub fn last_message(&self) -> String {
-        self.log.last().map(|(_, _, m)| m.clone()).unwrap_or_default()
+        self.log
+            .last()
+            .map(|(_, _, m)| m.clone())
+            .unwrap_or_default()
     }
 }
 
