@@ -33,7 +33,8 @@ pub struct EstimatorParams {
 
 impl EstimatorParams {
     /// Documented defaults: the constants `emb-calibrate all` identifies on the virtual bench
-    /// (Eq. 14 and the friction half-band, rounded) and the plant's datasheet values, with the
+    /// (Eq. 14, the friction half-band and the differentiator bandwidth, rounded) and the plant's
+    /// datasheet values, with the
     /// untuned filter of the method (Q = R = P0 = 1).
     pub const DOCUMENTED: EstimatorParams = EstimatorParams {
         stiffness: StiffnessParams {
@@ -47,11 +48,11 @@ impl EstimatorParams {
             torque_constant: 21.7e-3,
             inertia: 4.6e-6,
             gear_gain: 1.889e-5,
-            friction_torque: 10.84e-3,
-            friction_load_coefficient: 2.64e-6,
+            friction_torque: 10.98e-3,
+            friction_load_coefficient: 2.62e-6,
             standstill_speed: 5.0,
         },
-        differentiator_bandwidth: 300.0,
+        differentiator_bandwidth: 1000.0,
         process_noise: 1.0,
         measurement_noise: 1.0,
         initial_covariance: 1.0,
@@ -188,10 +189,15 @@ impl VirtualSensor {
             return &self.last;
         }
         let stiffness = p.stiffness.force(motor_angle, self.last.stiffness);
-        let (speed, acceleration) =
-            self.differentiator
-                .update(motor_angle, p.differentiator_bandwidth, p.sample_period);
-        let torque = p.torque_balance.force(current_q, speed, acceleration);
+        let motion = self.differentiator.update(
+            motor_angle,
+            current_q,
+            p.differentiator_bandwidth,
+            p.sample_period,
+        );
+        let torque = p
+            .torque_balance
+            .force(motion.current, motion.speed, motion.acceleration);
 
         let (gain, innovation, status) = fuse(
             &mut self.filter,

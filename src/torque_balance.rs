@@ -42,33 +42,83 @@ impl TorqueBalanceParams {
     }
 }
 
-/// A causal second-order differentiator of the quantised encoder angle: a critically damped
-/// state-variable filter of bandwidth `w_c`, `p'' = w_c^2 (angle - p) - 2 w_c p'`, integrated
-/// with semi-implicit Euler at the sample period. Gives the speed `p'` and acceleration `p''`
-/// that Eq. (8) needs, delayed by about `2/w_c`.
+/// A critically damped second-order low-pass of bandwidth `w_c` in state-variable form,
+/// `y'' = w_c^2 (u - y) - 2 w_c y'`, integrated with semi-implicit Euler at the sample period.
+/// Unity gain, delay about `2/w_c` at low frequencies.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LowPass {
+    value: f64,
+    rate: f64,
+}
+
+impl LowPass {
+    /// At rest on `value`.
+    pub fn at(value: f64) -> Self {
+        LowPass { value, rate: 0.0 }
+    }
+
+    /// The filtered signal `y`.
+    pub fn value(&self) -> f64 {
+        self.value
+    }
+
+    /// Feeds one sample `u`; returns `(y', y'')`.
+    pub fn update(&mut self, u: f64, bandwidth: f64, sample_period: f64) -> (f64, f64) {
+        let acceleration = bandwidth * (bandwidth * (u - self.value) - 2.0 * self.rate);
+        self.rate += sample_period * acceleration;
+        self.value += sample_period * self.rate;
+        (self.rate, acceleration)
+    }
+}
+
+/// The motion and current that Eq. (8) is evaluated on, all through the same low-pass.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Motion {
+    /// Motor speed `th'` [rad/s].
+    pub speed: f64,
+    /// Motor acceleration `th''` [rad/s^2].
+    pub acceleration: f64,
+    /// Filtered q-axis current [A].
+    pub current: f64,
+}
+
+/// A causal differentiator of the quantised encoder angle: the [`LowPass`] of the angle gives
+/// the speed and acceleration of Eq. (8), delayed by about `2/w_c`. The q-axis current runs
+/// through the same low-pass, so the three terms of Eq. (8) carry the same delay: the filter is
+/// linear, so Eq. (8) holds for the filtered signals and yields the filtered force. Without it
+/// the current's acceleration torque would meet a late `J th''` and not cancel, which is the
+/// largest error of the model in fast applies.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Differentiator {
-    position: f64,
-    speed: f64,
-    acceleration: f64,
+    angle: LowPass,
+    current: LowPass,
     started: bool,
 }
 
 impl Differentiator {
-    /// Feeds one angle sample and returns `(speed, acceleration)`. The first sample sets the
-    /// filter at rest on it, so that a non-zero initial angle causes no transient.
-    pub fn update(&mut self, angle: f64, bandwidth: f64, sample_period: f64) -> (f64, f64) {
+    /// Feeds one sample of angle [rad] and current [A]. The first sample sets both filters at
+    /// rest on it, so that a non-zero initial angle or current causes no transient.
+    pub fn update(
+        &mut self,
+        angle: f64,
+        current: f64,
+        bandwidth: f64,
+        sample_period: f64,
+    ) -> Motion {
         if !self.started {
             *self = Differentiator {
-                position: angle,
+                angle: LowPass::at(angle),
+                current: LowPass::at(current),
                 started: true,
-                ..Default::default()
             };
         }
-        self.acceleration = bandwidth * (bandwidth * (angle - self.position) - 2.0 * self.speed);
-        self.speed += sample_period * self.acceleration;
-        self.position += sample_period * self.speed;
-        (self.speed, self.acceleration)
+        let (speed, acceleration) = self.angle.update(angle, bandwidth, sample_period);
+        self.current.update(current, bandwidth, sample_period);
+        Motion {
+            speed,
+            acceleration,
+            current: self.current.value(),
+        }
     }
 
     /// Largest `bandwidth * sample_period` for which the discretisation is stable and not
@@ -106,13 +156,14 @@ mod tests {
     }
 
     #[test]
-    fn differentiator_recovers_speed_and_acceleration_of_a_parabola() {
+    fn differentiator_recovers_speed_and_acceleration_of_a_parabola_and_delays_the_current_alike() {
         let (ts, wc) = (2e-4, 300.0);
         let mut d = Differentiator::default();
-        let mut last = (0.0, 0.0);
+        let mut last = (0.0, 0.0, 0.0);
         for k in 0..20_000 {
             let t = k as f64 * ts;
-            last = d.update(3.0 + 5.0 * t * t, wc, ts);
+            let m = d.update(3.0 + 5.0 * t * t, 2.0 + t, wc, ts);
+            last = (m.speed, m.acceleration, m.current);
         }
         let t_end = 19_999.0 * ts;
         // Speed lags by about 2/wc; acceleration settles on 10.
@@ -121,11 +172,18 @@ mod tests {
             "{last:?}"
         );
         assert!((last.1 - 10.0).abs() < 1e-3, "{last:?}");
+        // The current, a ramp, through the same filter: delayed by 2/wc less one sample (the
+        // semi-implicit Euler discretisation).
+        assert!(
+            (last.2 - (2.0 + t_end - (2.0 / wc - ts))).abs() < 1e-9,
+            "{last:?}"
+        );
     }
 
     #[test]
     fn differentiator_starts_at_rest_on_the_first_sample() {
         let mut d = Differentiator::default();
-        assert_eq!(d.update(42.0, 300.0, 2e-4), (0.0, 0.0));
+        let m = d.update(42.0, 3.5, 300.0, 2e-4);
+        assert_eq!((m.speed, m.acceleration, m.current), (0.0, 0.0, 3.5));
     }
 }

@@ -7,10 +7,9 @@ use std::process::Command;
 use std::sync::OnceLock;
 
 use emb_force::bench::record;
-use emb_force::calibration::identify::identify;
 use emb_force::calibration::report::{evaluate, Row};
 use emb_force::calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
-use emb_force::calibration::Reference;
+use emb_force::calibration::{calibrate, Reference, BANDWIDTHS};
 use emb_force::estimator::EstimatorParams;
 use emb_force::recording::{Column, Recording};
 use emb_plant::{PlantParams, Profile};
@@ -26,20 +25,25 @@ fn options() -> TuneOptions {
     }
 }
 
-/// Identification on bench `stepwise` and `ramp`, then tuning on `stepwise`, as `all` does.
+/// Identification on bench `stepwise` and `ramp` and tuning on `stepwise` at every candidate
+/// differentiator bandwidth, the best kept, as `all` does.
 fn calibrated() -> &'static Tuning {
     static TUNING: OnceLock<Tuning> = OnceLock::new();
     TUNING.get_or_init(|| {
         let (plant, base) = (PlantParams::default(), EstimatorParams::DOCUMENTED);
         let stepwise = record(Profile::Stepwise, &plant, &base);
-        let id = identify(
+        let ramp = record(Profile::Ramp, &plant, &base);
+        calibrate(
             &stepwise,
-            &record(Profile::Ramp, &plant, &base),
+            &ramp,
             &base,
             Reference::Sensor,
+            &options(),
+            &BANDWIDTHS,
+            |_, _| {},
         )
-        .unwrap();
-        tune(&stepwise, &id.params, Reference::Sensor, &options(), |_| {}).unwrap()
+        .unwrap()
+        .tuning
     })
 }
 
@@ -60,7 +64,7 @@ fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_
     assert!(r.improvement_vs_untuned >= METHOD_IMPROVEMENT, "{r:?}");
     // The measured figures (docs/calibration.md), as a regression guard.
     assert!(
-        (r.tuned - 137.06).abs() < 0.01 && (r.stiffness - 138.22).abs() < 0.01,
+        (r.tuned - 130.33).abs() < 0.01 && (r.stiffness - 138.22).abs() < 0.01,
         "{r:?}"
     );
     let t = calibrated();
@@ -74,30 +78,15 @@ fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_
     );
 }
 
+/// The profiles the tuning never saw. Measured margins over the better single model (the
+/// stiffness model) are thin: +0.19 % (abs), +0.49 % (panic), +1.30 % (random); see
+/// docs/calibration.md for why.
 #[test]
-fn held_out_profiles_tuned_filter_beats_the_torque_model_and_the_untuned_filter_and_tracks_the_stiffness_model(
-) {
-    for profile in [Profile::Abs, Profile::Panic, Profile::Random] {
-        let r = row(profile);
-        assert!(
-            r.tuned < r.torque_balance && r.improvement_vs_untuned >= METHOD_IMPROVEMENT,
-            "{r:?}"
-        );
-        // Measured: -1.95 % (abs), -0.31 % (panic), +0.24 % (random) against the stiffness model.
-        assert!(r.improvement_vs_best_model > -2.5, "{r:?}");
-    }
-}
-
-/// The target on held-out profiles. Not met on this virtual bench: the torque balance
-/// model's error at standstill (the unknown friction inside the stiction band) is about five
-/// times the stiffness model's and correlated with it, so no gain of the filter improves on the
-/// stiffness model on `abs` and `panic` (docs/calibration.md). Run with `--ignored` to see it.
-#[test]
-#[ignore = "target not met on the virtual bench: abs -1.95 %, panic -0.31 % against the stiffness model"]
-fn held_out_profiles_tuned_filter_beats_both_models() {
+fn held_out_profiles_tuned_filter_beats_both_models_and_the_untuned_filter() {
     for profile in [Profile::Abs, Profile::Panic, Profile::Random] {
         let r = row(profile);
         assert!(r.tuned < r.stiffness && r.tuned < r.torque_balance, "{r:?}");
+        assert!(r.improvement_vs_untuned >= METHOD_IMPROVEMENT, "{r:?}");
     }
 }
 
@@ -174,6 +163,13 @@ fn all_writes_the_parameter_file_the_table_and_the_plots() {
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     let rows = report["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 5);
+    // Made on the default plant; the method's exact GA settings reported beside the baked ones.
+    assert_eq!(report["plant"], serde_json::json!([]));
+    assert_eq!(
+        report["method_tuning"]["options"],
+        serde_json::to_value(TuneOptions::default()).unwrap()
+    );
+    assert!(rows.iter().all(|r| r["method_settings"].is_f64()));
     assert_eq!(
         rows[0]["tuned"].as_f64().unwrap(),
         row(Profile::Stepwise).tuned
@@ -363,4 +359,21 @@ fn bad_recordings_are_refused_naming_file_row_and_column_and_leave_no_output() {
         String::from_utf8_lossy(&run.stderr)
     );
     emb_force::calibration::read_params(&out).unwrap();
+
+    // A plant variant the plant FMU would refuse.
+    let report = d.join("report");
+    let err = fails(
+        &[
+            "all",
+            "--out-dir",
+            report.to_str().unwrap(),
+            "--set-plant",
+            "friction_scale=-1",
+        ],
+        &report,
+    );
+    assert!(
+        err.starts_with("error: --set-plant friction_scale=-1: outside the parameter's range"),
+        "{err}"
+    );
 }

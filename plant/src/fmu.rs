@@ -257,7 +257,7 @@ mod tests {
     fn plant_params_sets_through_the_variable_table_and_names_bad_assignments() {
         let p = plant_params(&["friction_scale = 0.25", "noise_seed=7"]).unwrap();
         assert_eq!((p.friction_scale, p.noise_seed), (0.25, 7));
-        assert_eq!(plant_params::<&str>(&[]).unwrap(), PlantParams::default());
+        assert_eq!(plant_params(&[""; 0]).unwrap(), PlantParams::default());
         for (item, why) in [
             ("friction_scale", "expected NAME=VALUE"),
             ("no_such=1", "EmbPlant has no parameter 'no_such'"),

@@ -12,7 +12,9 @@ use emb_force::bench::record;
 use emb_force::calibration::identify::{identify, Identification};
 use emb_force::calibration::report::{self, Report, Row, Traces, TuningSummary};
 use emb_force::calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
-use emb_force::calibration::{read_params, write_params, CalibrationError, Reference};
+use emb_force::calibration::{
+    calibrate, read_params, write_params, CalibrationError, Reference, BANDWIDTHS,
+};
 use emb_force::estimator::EstimatorParams;
 use emb_force::ga::{GaOptions, Generation};
 use emb_force::recording::{Column, Recording};
@@ -250,6 +252,7 @@ fn run(command: Command) -> Result<(), Box<dyn Error>> {
                     rows,
                     tuning: None,
                     method_tuning: None,
+                    bandwidths: None,
                 }
                 .markdown()
             );
@@ -260,7 +263,7 @@ fn run(command: Command) -> Result<(), Box<dyn Error>> {
             ga,
             scale,
             plant,
-        } => Ok(all(&out_dir, &ga.options(scale), &plant.set_plant)?),
+        } => all(&out_dir, &ga.options(scale), &plant.set_plant),
         Command::Bench {
             runs,
             ga,
@@ -282,14 +285,7 @@ fn run_ga(
     options: &TuneOptions,
 ) -> Result<(Tuning, f64), CalibrationError> {
     let total = options.ga.generations as u64;
-    let bar = std::io::stderr().is_terminal().then(|| {
-        let bar = ProgressBar::new(total);
-        bar.set_style(
-            ProgressStyle::with_template("GA {bar:30} {pos}/{len} generations, {msg}")
-                .expect("valid template"),
-        );
-        bar
-    });
+    let bar = progress_bar(total, "generations");
     let progress = |g: &Generation| match &bar {
         Some(bar) => {
             bar.set_position(g.index as u64);
@@ -307,6 +303,18 @@ fn run_ga(
         bar.finish_and_clear();
     }
     Ok((tuning?, wall))
+}
+
+/// A progress bar on a terminal; `None` (plain lines instead) otherwise.
+fn progress_bar(total: u64, unit: &str) -> Option<ProgressBar> {
+    std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(total);
+        bar.set_style(
+            ProgressStyle::with_template(&format!("GA {{bar:30}} {{pos}}/{{len}} {unit}, {{msg}}"))
+                .expect("valid template"),
+        );
+        bar
+    })
 }
 
 fn print_identification(id: &Identification) {
@@ -367,10 +375,46 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<()
     let base = EstimatorParams::DOCUMENTED;
     let ramp = record(Profile::Ramp, &plant, &base);
     let stepwise = record(Profile::Stepwise, &plant, &base);
-    let id = identify(&stepwise, &ramp, &base, Reference::Sensor)?;
-    print_identification(&id);
-    let (tuning, wall) = run_ga(&stepwise, &id.params, Reference::Sensor, options)?;
-    print_tuning(&tuning, wall);
+    let total = (BANDWIDTHS.len() * options.ga.generations) as u64;
+    let bar = progress_bar(total, "differentiator bandwidths x GA generations");
+    let calibration = calibrate(
+        &stepwise,
+        &ramp,
+        &base,
+        Reference::Sensor,
+        options,
+        &BANDWIDTHS,
+        |i, g| {
+            if let Some(bar) = &bar {
+                bar.set_position((i * options.ga.generations + g.index) as u64);
+                bar.set_message(format!(
+                    "{} rad/s: best RMSE {:.3} N",
+                    BANDWIDTHS[i], g.best_objective
+                ));
+            }
+        },
+    )?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    for c in &calibration.candidates {
+        println!(
+            "differentiator bandwidth {:6.0} rad/s: torque balance RMSE {:.3} N, GA-tuned filter RMSE {:.3} N",
+            c.bandwidth, c.torque_balance, c.tuned
+        );
+    }
+    let (id, tuning, wall) = (
+        &calibration.identification,
+        &calibration.tuning,
+        calibration.tuning_seconds,
+    );
+    println!(
+        "chosen: {} rad/s (least GA-tuned RMSE on {})",
+        id.params.differentiator_bandwidth,
+        stepwise.origin()
+    );
+    print_identification(id);
+    print_tuning(tuning, wall);
     let tuned = tuning.params;
     let method_options = TuneOptions::default();
     let (method, method_wall) = if *options == method_options {
@@ -411,6 +455,7 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<()
             Reference::Sensor,
             method_wall,
         )),
+        bandwidths: Some(calibration.candidates.clone()),
     };
 
     std::fs::create_dir_all(out_dir).map_err(|e| CalibrationError::io(out_dir, e))?;

@@ -27,8 +27,9 @@
 //!
 //! # Friction half-band, Eq. (9)-(10)
 //! From a slow apply/release ramp: the drive torque `T = km iq - J w'` (Eq. 8; `km`, `J` and the
-//! gear-train gain `gamma` are the datasheet values of the base parameters; speed `w` and
-//! acceleration `w'` from the estimator's own encoder differentiator). While applying,
+//! gear-train gain `gamma` are the datasheet values of the base parameters; speed `w`,
+//! acceleration `w'` and the current from the estimator's own differentiator, and the reference
+//! force through the same low-pass, so all carry the same delay). While applying,
 //! `T = gamma F + Tf(F)`; while releasing, `T = gamma F - Tf(F)`. Samples in contact and moving
 //! (`|w| >= 1 rad/s`) are binned by force; in every bin with enough samples in both directions
 //! the half-band is `(mean(T - gamma F | apply) - mean(T - gamma F | release)) / 2` (subtracting
@@ -43,7 +44,7 @@ use super::{check_sample_period, CalibrationError, Reference};
 use crate::estimator::EstimatorParams;
 use crate::recording::Recording;
 use crate::stiffness::StiffnessParams;
-use crate::torque_balance::{Differentiator, TorqueBalanceParams};
+use crate::torque_balance::{Differentiator, LowPass, TorqueBalanceParams};
 
 /// Contact threshold in standard deviations of the force at rest.
 const CONTACT_SIGMAS: f64 = 6.0;
@@ -418,13 +419,20 @@ pub fn identify_friction(
         ..
     } = p.torque_balance;
     let threshold = contact_threshold(angle, force);
+    let (bandwidth, ts) = (p.differentiator_bandwidth, p.sample_period);
     let mut differentiator = Differentiator::default();
+    // The reference force through the estimator's low-pass, so that it is compared with the
+    // torque at the same delay (Eq. 8 holds for the filtered signals).
+    let mut reference = LowPass::at(force.first().copied().unwrap_or_default());
     // (force, residual torque T - gamma F, +1 apply / -1 release) of the moving samples in contact.
     let mut moving: Vec<(f64, f64, f64)> = Vec::new();
     for ((&a, &i), &f) in angle.iter().zip(current_q).zip(force) {
-        let (w, w_dot) = differentiator.update(a, p.differentiator_bandwidth, p.sample_period);
-        if f > threshold && w.abs() >= MOTION_SPEED {
-            moving.push((f, km * i - j * w_dot - gamma * f, w.signum()));
+        let m = differentiator.update(a, i, bandwidth, ts);
+        reference.update(f, bandwidth, ts);
+        let f = reference.value();
+        if f > threshold && m.speed.abs() >= MOTION_SPEED {
+            let residual = km * m.current - j * m.acceleration - gamma * f;
+            moving.push((f, residual, m.speed.signum()));
         }
     }
     for (direction, name, sense) in [
@@ -575,14 +583,13 @@ mod tests {
         );
     }
 
-    /// A synthetic ramp: torque = gamma F +- (t0 + t1 F) + J w' with the differentiator's
-    /// acceleration, so that the half-band is known exactly.
+    /// A synthetic ramp of triangles: torque = gamma F +- (t0 + t1 F) with the sign of the
+    /// motion (the angle's acceleration is zero between the corners).
     fn synthetic_ramp(release: bool) -> (Vec<f64>, Vec<f64>, Vec<f64>, EstimatorParams) {
         let p = EstimatorParams::DOCUMENTED;
         let tb = p.torque_balance;
         let (t0, t1) = (12.5e-3, 2.3e-6);
         let (mut angle, mut current, mut force) = (Vec::new(), Vec::new(), Vec::new());
-        let mut d = Differentiator::default();
         let period = 40_000;
         for k in 0..3 * period {
             let phase = (k % period) as f64 / period as f64;
@@ -593,8 +600,9 @@ mod tests {
                 16.0 + 20.0 * (k as f64 / period as f64).min(1.0)
             };
             let f = 450.0 * (a - 16.0);
-            let (w, w_dot) = d.update(a, p.differentiator_bandwidth, p.sample_period);
-            let drive = tb.gear_gain * f + w.signum() * (t0 + t1 * f) + tb.inertia * w_dot;
+            let rising = release && phase < 0.5 || !release && k < period;
+            let sign = if rising { 1.0 } else { -1.0 };
+            let drive = tb.gear_gain * f + sign * (t0 + t1 * f);
             angle.push(a);
             current.push(drive / tb.torque_constant);
             force.push(f);
@@ -606,9 +614,18 @@ mod tests {
     fn friction_half_band_of_a_synthetic_apply_release_series() {
         let (angle, current, force, p) = synthetic_ramp(true);
         let fit = identify_friction(&angle, &current, &force, &p, "ramp").unwrap();
-        assert!((fit.friction_torque - 12.5e-3).abs() < 1e-9, "{fit:?}");
+        // Exact in the interior bins; the filters' transients at the reversals bend the two end
+        // bins a little (1 % of the band).
+        assert!((fit.friction_torque - 12.5e-3).abs() < 1e-4, "{fit:?}");
         assert!(
-            (fit.friction_load_coefficient - 2.3e-6).abs() < 1e-12,
+            (fit.friction_load_coefficient - 2.3e-6).abs() < 3e-8,
+            "{fit:?}"
+        );
+        let interior = &fit.bins[1..fit.bins.len() - 1];
+        assert!(
+            interior
+                .iter()
+                .all(|b| (b.half_band - 12.5e-3 - 2.3e-6 * b.force).abs() < 1e-9),
             "{fit:?}"
         );
         assert!(fit.bins.len() >= 10, "{fit:?}");

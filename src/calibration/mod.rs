@@ -5,6 +5,8 @@
 //!    Eq. (9)-(10), from a slow apply/release `ramp` recording.
 //! 2. [`tune`]: Q and R of the Kalman filter, Eq. (17)-(18), by the method's real-coded GA,
 //!    minimising the RMSE of the fused estimate against the reference force.
+//! 2b. [`calibrate`]: steps 1 and 2 at each candidate bandwidth of the encoder differentiator,
+//!    the one constant that neither fixes, keeping the best on the training recording.
 //! 3. [`report`]: the method's table (RMSE of each model and of the untuned and tuned filter
 //!    against the exact force, and the improvement) as Markdown, JSON and plots.
 //!
@@ -20,8 +22,11 @@ pub mod tune;
 use std::fmt;
 use std::path::Path;
 
+use serde::{Deserialize, Serialize};
+
+use crate::bench::run_estimator;
 use crate::estimator::EstimatorParams;
-use crate::ga::GaError;
+use crate::ga::{GaError, Generation};
 use crate::recording::{Column, Recording, RecordingError};
 
 /// The force a calibration fits to.
@@ -157,4 +162,91 @@ pub(crate) fn write_json<T: serde::Serialize>(
         std::io::Write::write_all(out, b"\n")
     })
     .map_err(|e| CalibrationError::io(path, e))
+}
+
+/// Differentiator bandwidths [`calibrate`] chooses from [rad/s]: from the smooth end up to
+/// 0.4 of the sample rate (the stability limit is 0.5, [`Differentiator::MAX_BANDWIDTH_SAMPLES`]
+/// at 0.2 ms).
+///
+/// [`Differentiator::MAX_BANDWIDTH_SAMPLES`]: crate::torque_balance::Differentiator::MAX_BANDWIDTH_SAMPLES
+pub const BANDWIDTHS: [f64; 8] = [300.0, 450.0, 600.0, 800.0, 1000.0, 1300.0, 1600.0, 2000.0];
+
+/// One bandwidth of the encoder differentiator, identified and tuned on the training recording.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BandwidthCandidate {
+    /// [rad/s]
+    pub bandwidth: f64,
+    /// RMSE of the torque balance model against the reference [N].
+    pub torque_balance: f64,
+    /// RMSE of the GA-tuned filter against the reference (the GA's objective) [N].
+    pub tuned: f64,
+}
+
+/// The outcome of [`calibrate`]: the identification and tuning at the chosen bandwidth, and
+/// every candidate.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibration {
+    pub identification: identify::Identification,
+    pub tuning: tune::Tuning,
+    /// Wall time of the chosen candidate's GA run [s].
+    pub tuning_seconds: f64,
+    pub candidates: Vec<BandwidthCandidate>,
+}
+
+/// Identifies both models ([`identify::identify`]) and GA-tunes Q and R ([`tune::tune`]) on
+/// `stiffness` (the training recording) and `ramp` at each of `bandwidths`, and keeps the
+/// bandwidth whose tuned filter has the least RMSE against `reference` on the training
+/// recording. The bandwidth trades the delay of speed, acceleration and current (Eq. 8) against
+/// the encoder's quantisation noise amplified by the differentiation; nothing else in the
+/// method fixes it. `on_generation` sees every GA generation with the candidate's index.
+///
+/// # Errors
+/// Those of [`identify::identify`] and [`tune::tune`]; no candidate bandwidth.
+pub fn calibrate(
+    stiffness: &Recording,
+    ramp: &Recording,
+    base: &EstimatorParams,
+    reference: Reference,
+    options: &tune::TuneOptions,
+    bandwidths: &[f64],
+    mut on_generation: impl FnMut(usize, &Generation),
+) -> Result<Calibration, CalibrationError> {
+    let force = stiffness.require(reference.column())?;
+    let mut best: Option<(identify::Identification, tune::Tuning, f64)> = None;
+    let mut candidates = Vec::with_capacity(bandwidths.len());
+    for (i, &bandwidth) in bandwidths.iter().enumerate() {
+        let base = EstimatorParams {
+            differentiator_bandwidth: bandwidth,
+            ..*base
+        };
+        let id = identify::identify(stiffness, ramp, &base, reference)?;
+        let start = std::time::Instant::now();
+        let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
+            on_generation(i, g)
+        })?;
+        let seconds = start.elapsed().as_secs_f64();
+        let mut sse = 0.0;
+        run_estimator(
+            stiffness.motor_angle(),
+            stiffness.motor_current_q(),
+            &id.params,
+            |k, e| sse += (e.torque - force[k]).powi(2),
+        );
+        candidates.push(BandwidthCandidate {
+            bandwidth,
+            torque_balance: (sse / stiffness.len() as f64).sqrt(),
+            tuned: tuning.rmse,
+        });
+        if best.as_ref().is_none_or(|(_, b, _)| tuning.rmse < b.rmse) {
+            best = Some((id, tuning, seconds));
+        }
+    }
+    let (identification, tuning, tuning_seconds) =
+        best.ok_or_else(|| CalibrationError::data(stiffness.origin(), "no candidate bandwidth"))?;
+    Ok(Calibration {
+        identification,
+        tuning,
+        tuning_seconds,
+        candidates,
+    })
 }

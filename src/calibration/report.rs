@@ -17,7 +17,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::tune::{GeneScale, Tuning};
-use super::{rmse, CalibrationError, Reference};
+use super::{rmse, BandwidthCandidate, CalibrationError, Reference};
 use crate::bench::estimate;
 use crate::estimator::{Estimate, EstimatorParams};
 use crate::recording::{publish, write_atomic, Column, Recording};
@@ -62,6 +62,8 @@ pub struct Report {
     /// The GA run with the method's exact settings on the same recording (not baked), if this
     /// run tuned.
     pub method_tuning: Option<TuningSummary>,
+    /// The differentiator bandwidths tried, if this run chose one ([`super::calibrate`]).
+    pub bandwidths: Option<Vec<BandwidthCandidate>>,
 }
 
 /// The GA run behind the tuned filter.
@@ -259,6 +261,18 @@ impl Report {
             t.process_noise / t.measurement_noise,
             t.initial_covariance
         );
+        if let Some(candidates) = &self.bandwidths {
+            let tried: Vec<String> = candidates
+                .iter()
+                .map(|c| format!("{} rad/s: {:.3} N", c.bandwidth, c.tuned))
+                .collect();
+            let _ = writeln!(
+                out,
+                "\nDifferentiator bandwidth {} rad/s, the least GA-tuned RMSE on the tuning recording of {}.",
+                self.tuned.differentiator_bandwidth,
+                tried.join(", ")
+            );
+        }
         if let Some(tuning) = &self.tuning {
             let _ = writeln!(out, "\nGA-tuned (baked): {}.", tuning.describe());
         }
