@@ -34,8 +34,7 @@ pub struct EstimatorParams {
 impl EstimatorParams {
     /// Documented defaults: the constants `emb-calibrate all` identifies on the virtual bench
     /// (Eq. 14, the friction half-band and the differentiator bandwidth, rounded) and the plant's
-    /// datasheet values, with the
-    /// untuned filter of the method (Q = R = P0 = 1).
+    /// datasheet values, with the untuned filter of the method (Q = R = P0 = 1).
     pub const DOCUMENTED: EstimatorParams = EstimatorParams {
         stiffness: StiffnessParams {
             a3: 1.27,

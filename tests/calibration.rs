@@ -62,7 +62,7 @@ fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_
     assert_eq!(r.samples, 160_000);
     assert!(r.tuned < r.stiffness && r.tuned < r.torque_balance, "{r:?}");
     assert!(r.improvement_vs_untuned >= METHOD_IMPROVEMENT, "{r:?}");
-    // The measured figures (docs/calibration.md), as a regression guard.
+    // The measured figures (README, Results), as a regression guard.
     assert!(
         (r.tuned - 130.33).abs() < 0.01 && (r.stiffness - 138.22).abs() < 0.01,
         "{r:?}"
@@ -80,7 +80,7 @@ fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_
 
 /// The profiles the tuning never saw. Measured margins over the better single model (the
 /// stiffness model) are thin: +0.19 % (abs), +0.49 % (panic), +1.30 % (random); see
-/// docs/calibration.md for why.
+/// the README's Calibration section for why.
 #[test]
 fn held_out_profiles_tuned_filter_beats_both_models_and_the_untuned_filter() {
     for profile in [Profile::Abs, Profile::Panic, Profile::Random] {

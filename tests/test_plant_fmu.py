@@ -16,7 +16,7 @@ from tests import cosim
 H = cosim.H
 
 # Small-signal force-loop bandwidth (-3 dB, +-250 N sine) documented for the default plant
-# (plant/src/lib.rs, `Plant`; docs/plant.md): mean force [N] -> bandwidth [Hz].
+# (plant/src/lib.rs, `Plant`; README, The plant): mean force [N] -> bandwidth [Hz].
 DOCUMENTED_BANDWIDTH = {1000.0: 32.0, 5000.0: 52.0, 8000.0: 45.0}
 
 

@@ -5,7 +5,7 @@ master would (C calling convention, raw pointers, NULLs), plus a small C master
 
 The Rust tests (tests/estimator_fmu.rs, tests/fuzz_api.rs) check the same glue through its
 Rust API; here every property is checked on the .so as shipped, for both models. What each
-misuse returns is tabulated in docs/fmi-behaviour.md.
+misuse returns is tabulated in the README (FMI behaviour).
 """
 
 import ctypes as C
@@ -752,7 +752,7 @@ BAD_WINDOW = 500  # samples (0.1 s) of bad input
 # for good. The plant never returns exactly (its friction and hysteresis remember the path:
 # 0.3-0.7 N stay after a huge demand), hence its wider band.
 RECOVERY_TOLERANCE = {"estimator": 1.0, "plant": 10.0}  # [N]
-RECOVERY_BOUND = {"estimator": 500, "plant": 2_500}  # [samples], documented in docs/fmi-behaviour.md
+RECOVERY_BOUND = {"estimator": 500, "plant": 2_500}  # [samples], documented in the README (FMI behaviour)
 
 
 def _recovery(dirty: np.ndarray, clean: np.ndarray, start: int, tolerance: float) -> int:

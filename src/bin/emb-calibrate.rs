@@ -83,7 +83,7 @@ enum Command {
         #[command(flatten)]
         ga: GaArgs,
         /// Genes are Q and R themselves (the method) or their decimal logarithms (see
-        /// docs/calibration.md for why this is the default here).
+        /// the README's Calibration section for why this is the default here).
         #[arg(long, value_enum, default_value_t = ScaleArg::Log)]
         scale: ScaleArg,
         #[command(flatten)]
@@ -444,7 +444,7 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<()
         untuned: report::untuned(&tuned),
         rows,
         tuning: Some(TuningSummary::new(
-            &tuning,
+            tuning,
             &stepwise,
             Reference::Sensor,
             wall,

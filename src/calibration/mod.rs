@@ -5,8 +5,6 @@
 //!    Eq. (9)-(10), from a slow apply/release `ramp` recording.
 //! 2. [`tune`]: Q and R of the Kalman filter, Eq. (17)-(18), by the method's real-coded GA,
 //!    minimising the RMSE of the fused estimate against the reference force.
-//! 2b. [`calibrate`]: steps 1 and 2 at each candidate bandwidth of the encoder differentiator,
-//!    the one constant that neither fixes, keeping the best on the training recording.
 //! 3. [`report`]: the method's table (RMSE of each model and of the untuned and tuned filter
 //!    against the exact force, and the improvement) as Markdown, JSON and plots.
 //!
