@@ -97,14 +97,10 @@ pub fn estimate_columns(estimates: &[Estimate]) -> impl Iterator<Item = (Column,
 
 /// The estimator outputs of one sample in [`Column`] order.
 fn estimate_row(e: &Estimate) -> [f64; 7] {
+    let [force, stiffness, torque, gain, covariance, innovation] = e.reals();
+    let status = f64::from(e.status as u8);
     [
-        e.clamp_force,
-        e.stiffness,
-        e.torque,
-        e.gain,
-        e.covariance,
-        e.innovation,
-        f64::from(e.status as u8),
+        force, stiffness, torque, gain, covariance, innovation, status,
     ]
 }
 

@@ -149,6 +149,20 @@ pub struct Estimate {
     pub status: SampleStatus,
 }
 
+impl Estimate {
+    /// The real outputs in field order, the order of the FMU's outputs.
+    pub fn reals(&self) -> [f64; 6] {
+        [
+            self.clamp_force,
+            self.stiffness,
+            self.torque,
+            self.gain,
+            self.covariance,
+            self.innovation,
+        ]
+    }
+}
+
 /// The estimator's state between samples.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct VirtualSensor {

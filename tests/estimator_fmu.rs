@@ -47,14 +47,7 @@ fn outputs_equal_the_offline_library_bit_for_bit() {
         let (s, out) = step(&f, k, (a, i));
         assert_eq!(s, OK);
         let e = *sensor.update(&p, a, i);
-        let expected = [
-            e.clamp_force,
-            e.stiffness,
-            e.torque,
-            e.gain,
-            e.covariance,
-            e.innovation,
-        ];
+        let expected = e.reals();
         assert_eq!(
             out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
             expected.map(f64::to_bits),

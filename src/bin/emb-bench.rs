@@ -116,15 +116,7 @@ fn estimate(input: &Path, out: &mut dyn Write) -> Result<(), String> {
             return Err(format!("{origin}: data row {}: not a number", row + 1));
         };
         let e = sensor.update(&p, angle, current);
-        let values = [
-            e.clamp_force,
-            e.stiffness,
-            e.torque,
-            e.gain,
-            e.covariance,
-            e.innovation,
-        ];
-        let values: Vec<String> = values.iter().map(|v| format!("{v:?}")).collect();
+        let values: Vec<String> = e.reals().iter().map(|v| format!("{v:?}")).collect();
         writeln!(out, "{t:?},{},{}", values.join(","), e.status as i32)
             .map_err(|e| e.to_string())?;
     }
