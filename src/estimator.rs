@@ -33,8 +33,9 @@ pub struct EstimatorParams {
 
 impl EstimatorParams {
     /// Documented defaults: the constants `emb-calibrate all` identifies on the virtual bench
-    /// (Eq. 14, the friction half-band and the differentiator bandwidth, rounded) and the plant's
-    /// datasheet values, with the untuned filter of the method (Q = R = P0 = 1).
+    /// (Eq. 14, the friction half-band, the standstill speed and the differentiator bandwidth,
+    /// rounded) and the plant's datasheet values, with the untuned filter of the method
+    /// (Q = R = P0 = 1).
     pub const DOCUMENTED: EstimatorParams = EstimatorParams {
         stiffness: StiffnessParams {
             a3: 1.27,
@@ -49,7 +50,7 @@ impl EstimatorParams {
             gear_gain: 1.889e-5,
             friction_torque: 10.98e-3,
             friction_load_coefficient: 2.62e-6,
-            standstill_speed: 5.0,
+            standstill_speed: 1500.0,
         },
         differentiator_bandwidth: 1000.0,
         process_noise: 1.0,

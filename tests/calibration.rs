@@ -9,7 +9,7 @@ use std::sync::OnceLock;
 use emb_force::bench::record;
 use emb_force::calibration::report::{evaluate, Row};
 use emb_force::calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
-use emb_force::calibration::{calibrate, Reference, BANDWIDTHS};
+use emb_force::calibration::{calibrate, Reference, BANDWIDTHS, STANDSTILL_SPEEDS};
 use emb_force::estimator::EstimatorParams;
 use emb_force::recording::{Column, Recording};
 use emb_plant::{PlantParams, Profile};
@@ -39,7 +39,7 @@ fn calibrated() -> &'static Tuning {
             &base,
             Reference::Sensor,
             &options(),
-            &BANDWIDTHS,
+            (&STANDSTILL_SPEEDS, &BANDWIDTHS),
             |_, _| {},
         )
         .unwrap()
@@ -64,7 +64,7 @@ fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_
     assert!(r.improvement_vs_untuned >= METHOD_IMPROVEMENT, "{r:?}");
     // The measured figures (README, Results), as a regression guard.
     assert!(
-        (r.tuned - 130.33).abs() < 0.01 && (r.stiffness - 138.22).abs() < 0.01,
+        (r.tuned - 125.48).abs() < 0.01 && (r.stiffness - 138.22).abs() < 0.01,
         "{r:?}"
     );
     let t = calibrated();
@@ -79,14 +79,14 @@ fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_
 }
 
 /// The profiles the tuning never saw. Measured margins over the better single model (the
-/// stiffness model) are thin: +0.19 % (abs), +0.49 % (panic), +1.30 % (random); see
-/// the README's Calibration section for why.
+/// stiffness model): +14.33 % (abs), +4.96 % (panic), +17.06 % (random); asserted above 2 %.
 #[test]
 fn held_out_profiles_tuned_filter_beats_both_models_and_the_untuned_filter() {
     for profile in [Profile::Abs, Profile::Panic, Profile::Random] {
         let r = row(profile);
         assert!(r.tuned < r.stiffness && r.tuned < r.torque_balance, "{r:?}");
         assert!(r.improvement_vs_untuned >= METHOD_IMPROVEMENT, "{r:?}");
+        assert!(r.improvement_vs_best_model > 2.0, "{r:?}");
     }
 }
 

@@ -14,6 +14,7 @@ use emb_force::calibration::report::{self, Report, Row, Traces, TuningSummary};
 use emb_force::calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
 use emb_force::calibration::{
     calibrate, read_params, write_params, CalibrationError, Reference, BANDWIDTHS,
+    STANDSTILL_SPEEDS,
 };
 use emb_force::estimator::EstimatorParams;
 use emb_force::ga::{GaOptions, Generation};
@@ -252,7 +253,7 @@ fn run(command: Command) -> Result<(), Box<dyn Error>> {
                     rows,
                     tuning: None,
                     method_tuning: None,
-                    bandwidths: None,
+                    candidates: None,
                 }
                 .markdown()
             );
@@ -375,21 +376,23 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<()
     let base = EstimatorParams::DOCUMENTED;
     let ramp = record(Profile::Ramp, &plant, &base);
     let stepwise = record(Profile::Stepwise, &plant, &base);
-    let total = (BANDWIDTHS.len() * options.ga.generations) as u64;
-    let bar = progress_bar(total, "differentiator bandwidths x GA generations");
+    // Standstill speeds at the base bandwidth, then the other bandwidths.
+    let total = ((STANDSTILL_SPEEDS.len() + BANDWIDTHS.len() - 1) * options.ga.generations) as u64;
+    let bar = progress_bar(total, "candidates x GA generations");
     let calibration = calibrate(
         &stepwise,
         &ramp,
         &base,
         Reference::Sensor,
         options,
-        &BANDWIDTHS,
+        (&STANDSTILL_SPEEDS, &BANDWIDTHS),
         |i, g| {
             if let Some(bar) = &bar {
                 bar.set_position((i * options.ga.generations + g.index) as u64);
                 bar.set_message(format!(
-                    "{} rad/s: best RMSE {:.3} N",
-                    BANDWIDTHS[i], g.best_objective
+                    "candidate {}: best RMSE {:.3} N",
+                    i + 1,
+                    g.best_objective
                 ));
             }
         },
@@ -399,8 +402,8 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<()
     }
     for c in &calibration.candidates {
         println!(
-            "differentiator bandwidth {:6.0} rad/s: torque balance RMSE {:.3} N, GA-tuned filter RMSE {:.3} N",
-            c.bandwidth, c.torque_balance, c.tuned
+            "standstill speed {:6.0} rad/s, differentiator bandwidth {:6.0} rad/s: torque balance RMSE {:.3} N, GA-tuned filter RMSE {:.3} N",
+            c.standstill_speed, c.bandwidth, c.torque_balance, c.tuned
         );
     }
     let (id, tuning, wall) = (
@@ -409,7 +412,8 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<()
         calibration.tuning_seconds,
     );
     println!(
-        "chosen: {} rad/s (least GA-tuned RMSE on {})",
+        "chosen: standstill speed {} rad/s, bandwidth {} rad/s (least GA-tuned RMSE on {})",
+        id.params.torque_balance.standstill_speed,
         id.params.differentiator_bandwidth,
         stepwise.origin()
     );
@@ -455,7 +459,7 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<()
             Reference::Sensor,
             method_wall,
         )),
-        bandwidths: Some(calibration.candidates.clone()),
+        candidates: Some(calibration.candidates.clone()),
     };
 
     std::fs::create_dir_all(out_dir).map_err(|e| CalibrationError::io(out_dir, e))?;

@@ -162,6 +162,10 @@ pub(crate) fn write_json<T: serde::Serialize>(
     .map_err(|e| CalibrationError::io(path, e))
 }
 
+/// Standstill speeds [`calibrate`] chooses from [rad/s], up to the motor's top speed: below
+/// this speed the friction sign of Eq. (9) fades to 0 (see [`crate::torque_balance`]).
+pub const STANDSTILL_SPEEDS: [f64; 6] = [5.0, 15.0, 40.0, 100.0, 400.0, 1500.0];
+
 /// Differentiator bandwidths [`calibrate`] chooses from [rad/s]: from the smooth end up to
 /// 0.4 of the sample rate (the stability limit is 0.5, [`Differentiator::MAX_BANDWIDTH_SAMPLES`]
 /// at 0.2 ms).
@@ -169,58 +173,67 @@ pub(crate) fn write_json<T: serde::Serialize>(
 /// [`Differentiator::MAX_BANDWIDTH_SAMPLES`]: crate::torque_balance::Differentiator::MAX_BANDWIDTH_SAMPLES
 pub const BANDWIDTHS: [f64; 8] = [300.0, 450.0, 600.0, 800.0, 1000.0, 1300.0, 1600.0, 2000.0];
 
-/// One bandwidth of the encoder differentiator, identified and tuned on the training recording.
+/// One setting of the torque balance model's two free constants, identified and tuned on the
+/// training recording.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct BandwidthCandidate {
-    /// [rad/s]
+pub struct Candidate {
+    /// Differentiator bandwidth [rad/s].
     pub bandwidth: f64,
+    /// Standstill speed of the friction sign [rad/s].
+    pub standstill_speed: f64,
     /// RMSE of the torque balance model against the reference [N].
     pub torque_balance: f64,
     /// RMSE of the GA-tuned filter against the reference (the GA's objective) [N].
     pub tuned: f64,
 }
 
-/// The outcome of [`calibrate`]: the identification and tuning at the chosen bandwidth, and
-/// every candidate.
+/// The outcome of [`calibrate`]: the identification and tuning of the chosen candidate, and
+/// every candidate in the order tried.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Calibration {
     pub identification: identify::Identification,
     pub tuning: tune::Tuning,
     /// Wall time of the chosen candidate's GA run [s].
     pub tuning_seconds: f64,
-    pub candidates: Vec<BandwidthCandidate>,
+    pub candidates: Vec<Candidate>,
 }
 
 /// Identifies both models ([`identify::identify`]) and GA-tunes Q and R ([`tune::tune`]) on
-/// `stiffness` (the training recording) and `ramp` at each of `bandwidths`, and keeps the
-/// bandwidth whose tuned filter has the least RMSE against `reference` on the training
-/// recording. The bandwidth trades the delay of speed, acceleration and current (Eq. 8) against
-/// the encoder's quantisation noise amplified by the differentiation; nothing else in the
-/// method fixes it. `on_generation` sees every GA generation with the candidate's index.
+/// `stiffness` (the training recording) and `ramp` for several settings of the two constants of
+/// the torque balance model that neither step fixes, and keeps the setting whose tuned filter
+/// has the least RMSE against `reference` on the training recording:
+///
+/// - the standstill speed below which the friction sign of Eq. (9) fades (how far the sign of
+///   a noisy, quantised speed is trusted), tried at each of `standstill_speeds` with the base
+///   bandwidth;
+/// - then the differentiator bandwidth (the delay of speed, acceleration and current of Eq. (8)
+///   against the encoder's quantisation noise amplified by the differentiation), tried at each
+///   of `bandwidths` with the chosen standstill speed.
+///
+/// `on_generation` sees every GA generation with the candidate's index.
 ///
 /// # Errors
-/// Those of [`identify::identify`] and [`tune::tune`]; no candidate bandwidth.
+/// Those of [`identify::identify`] and [`tune::tune`]; no candidates.
 pub fn calibrate(
     stiffness: &Recording,
     ramp: &Recording,
     base: &EstimatorParams,
     reference: Reference,
     options: &tune::TuneOptions,
-    bandwidths: &[f64],
+    (standstill_speeds, bandwidths): (&[f64], &[f64]),
     mut on_generation: impl FnMut(usize, &Generation),
 ) -> Result<Calibration, CalibrationError> {
     let force = stiffness.require(reference.column())?;
     let mut best: Option<(identify::Identification, tune::Tuning, f64)> = None;
-    let mut candidates = Vec::with_capacity(bandwidths.len());
-    for (i, &bandwidth) in bandwidths.iter().enumerate() {
-        let base = EstimatorParams {
-            differentiator_bandwidth: bandwidth,
-            ..*base
-        };
-        let id = identify::identify(stiffness, ramp, &base, reference)?;
+    let mut candidates = Vec::with_capacity(standstill_speeds.len() + bandwidths.len());
+    let mut try_candidate = |p: EstimatorParams,
+                             best: &mut Option<(identify::Identification, tune::Tuning, f64)>|
+     -> Result<(), CalibrationError> {
+        let id = identify::identify(stiffness, ramp, &p, reference)?;
+        let index = candidates.len();
         let start = std::time::Instant::now();
         let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
-            on_generation(i, g)
+            on_generation(index, g)
         })?;
         let seconds = start.elapsed().as_secs_f64();
         let mut sse = 0.0;
@@ -230,17 +243,39 @@ pub fn calibrate(
             &id.params,
             |k, e| sse += (e.torque - force[k]).powi(2),
         );
-        candidates.push(BandwidthCandidate {
-            bandwidth,
+        candidates.push(Candidate {
+            bandwidth: p.differentiator_bandwidth,
+            standstill_speed: p.torque_balance.standstill_speed,
             torque_balance: (sse / stiffness.len() as f64).sqrt(),
             tuned: tuning.rmse,
         });
         if best.as_ref().is_none_or(|(_, b, _)| tuning.rmse < b.rmse) {
-            best = Some((id, tuning, seconds));
+            *best = Some((id, tuning, seconds));
+        }
+        Ok(())
+    };
+    for &standstill_speed in standstill_speeds {
+        let mut p = *base;
+        p.torque_balance.standstill_speed = standstill_speed;
+        try_candidate(p, &mut best)?;
+    }
+    let chosen = best
+        .as_ref()
+        .map_or(*base, |(id, _, _)| id.params)
+        .torque_balance
+        .standstill_speed;
+    for &bandwidth in bandwidths {
+        let mut p = *base;
+        p.torque_balance.standstill_speed = chosen;
+        p.differentiator_bandwidth = bandwidth;
+        if p.differentiator_bandwidth != base.differentiator_bandwidth
+            || standstill_speeds.is_empty()
+        {
+            try_candidate(p, &mut best)?;
         }
     }
     let (identification, tuning, tuning_seconds) =
-        best.ok_or_else(|| CalibrationError::data(stiffness.origin(), "no candidate bandwidth"))?;
+        best.ok_or_else(|| CalibrationError::data(stiffness.origin(), "no candidates"))?;
     Ok(Calibration {
         identification,
         tuning,

@@ -17,7 +17,7 @@ use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::tune::{GeneScale, Tuning};
-use super::{rmse, BandwidthCandidate, CalibrationError, Reference};
+use super::{rmse, CalibrationError, Candidate, Reference};
 use crate::bench::estimate;
 use crate::estimator::{Estimate, EstimatorParams};
 use crate::recording::{publish, write_atomic, Column, Recording};
@@ -62,8 +62,9 @@ pub struct Report {
     /// The GA run with the method's exact settings on the same recording (not baked), if this
     /// run tuned.
     pub method_tuning: Option<TuningSummary>,
-    /// The differentiator bandwidths tried, if this run chose one ([`super::calibrate`]).
-    pub bandwidths: Option<Vec<BandwidthCandidate>>,
+    /// The settings of standstill speed and differentiator bandwidth tried, if this run chose
+    /// them ([`super::calibrate`]).
+    pub candidates: Option<Vec<Candidate>>,
 }
 
 /// The GA run behind the tuned filter.
@@ -261,15 +262,22 @@ impl Report {
             t.process_noise / t.measurement_noise,
             t.initial_covariance
         );
-        if let Some(candidates) = &self.bandwidths {
+        if let Some(candidates) = &self.candidates {
             let tried: Vec<String> = candidates
                 .iter()
-                .map(|c| format!("{} rad/s: {:.3} N", c.bandwidth, c.tuned))
+                .map(|c| {
+                    format!(
+                        "{} rad/s and {} rad/s: {:.3} N",
+                        c.standstill_speed, c.bandwidth, c.tuned
+                    )
+                })
                 .collect();
+            let tb = &self.tuned;
             let _ = writeln!(
                 out,
-                "\nDifferentiator bandwidth {} rad/s, the least GA-tuned RMSE on the tuning recording of {}.",
-                self.tuned.differentiator_bandwidth,
+                "\nStandstill speed {} rad/s and differentiator bandwidth {} rad/s: the least GA-tuned RMSE on the tuning recording of {}.",
+                tb.torque_balance.standstill_speed,
+                tb.differentiator_bandwidth,
                 tried.join(", ")
             );
         }
