@@ -59,6 +59,24 @@ pub struct Variable<M> {
 }
 
 impl<M> Variable<M> {
+    const fn new(
+        value_reference: u32,
+        name: &'static str,
+        description: &'static str,
+        causality: Causality,
+        variability: Variability,
+        kind: Kind<M>,
+    ) -> Self {
+        Variable {
+            name,
+            value_reference,
+            description,
+            causality,
+            variability,
+            kind,
+        }
+    }
+
     pub const fn real_input(
         value_reference: u32,
         name: &'static str,
@@ -74,14 +92,14 @@ impl<M> Variable<M> {
             get,
             set: Some(set),
         };
-        Variable {
-            name,
+        Self::new(
             value_reference,
+            name,
             description,
-            causality: Causality::Input,
-            variability: Variability::Continuous,
+            Causality::Input,
+            Variability::Continuous,
             kind,
-        }
+        )
     }
 
     pub const fn real_output(
@@ -98,14 +116,14 @@ impl<M> Variable<M> {
             get,
             set: None,
         };
-        Variable {
-            name,
+        Self::new(
             value_reference,
+            name,
             description,
-            causality: Causality::Output,
-            variability: Variability::Continuous,
+            Causality::Output,
+            Variability::Continuous,
             kind,
-        }
+        )
     }
 
     /// A parameter with optional bounds `[min, max]` that the glue enforces on every set.
@@ -127,14 +145,14 @@ impl<M> Variable<M> {
             get,
             set: Some(set),
         };
-        Variable {
-            name,
+        Self::new(
             value_reference,
+            name,
             description,
-            causality: Causality::Parameter,
+            Causality::Parameter,
             variability,
             kind,
-        }
+        )
     }
 
     pub const fn integer_output(
@@ -149,14 +167,14 @@ impl<M> Variable<M> {
             get,
             set: None,
         };
-        Variable {
-            name,
+        Self::new(
             value_reference,
+            name,
             description,
-            causality: Causality::Output,
-            variability: Variability::Discrete,
+            Causality::Output,
+            Variability::Discrete,
             kind,
-        }
+        )
     }
 
     pub const fn integer_parameter(
@@ -173,14 +191,14 @@ impl<M> Variable<M> {
             get,
             set: Some(set),
         };
-        Variable {
-            name,
+        Self::new(
             value_reference,
+            name,
             description,
-            causality: Causality::Parameter,
-            variability: Variability::Fixed,
+            Causality::Parameter,
+            Variability::Fixed,
             kind,
-        }
+        )
     }
 }
 
