@@ -15,8 +15,9 @@ Filter Approach to Estimate the Clamping Force of Electro-Mechanical Brake</i>).
 <li>Dynamic stiffness model, Eq. (14): <code>F_s(k) = a3*th^3 + a2*th^2 + a1*th + a0*F_s(k-1)</code>,
   with <code>th = max(motor_angle - contact_angle, 0)</code>.</li>
 <li>Encoder differentiator (bandwidth <code>w_c</code>, critically damped):
-  <code>p'' = w_c^2 (motor_angle - p) - 2 w_c p'</code> gives speed <code>w = p'</code> and acceleration <code>w' = p''</code>.</li>
-<li>Torque balance model, Eq. (8)-(10): <code>F_t = (km*iq - J*w' - s*Tf0) / (gamma + s*Tf1)</code>, friction half-band
+  <code>p'' = w_c^2 (motor_angle - p) - 2 w_c p'</code> gives speed <code>w = p'</code> and acceleration <code>w' = p''</code>;
+  <code>motor_current_q</code> through the same low-pass gives <code>i_f</code>, so all terms of Eq. (8) carry the same delay.</li>
+<li>Torque balance model, Eq. (8)-(10): <code>F_t = (km*i_f - J*w' - s*Tf0) / (gamma + s*Tf1)</code>, friction half-band
   <code>Tf(F) = Tf0 + Tf1*F</code> from the apply/release principle, sign <code>s = clamp(w/standstill_speed, -1, 1)</code>
   (0 at standstill: the apply/release average of Eq. (10)).</li>
 <li>Kalman filter, Eq. (15)-(21) with <code>A = a0</code>, <code>B*u = a3*th^3 + a2*th^2 + a1*th</code>, <code>H = 1</code>, <code>z = F_t</code>:

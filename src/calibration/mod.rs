@@ -268,6 +268,7 @@ pub fn calibrate(
         let mut p = *base;
         p.torque_balance.standstill_speed = chosen;
         p.differentiator_bandwidth = bandwidth;
+        // The base bandwidth was tried with every standstill speed already.
         if p.differentiator_bandwidth != base.differentiator_bandwidth
             || standstill_speeds.is_empty()
         {
