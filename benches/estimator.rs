@@ -4,10 +4,10 @@
 use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use emb_force::estimator::{EstimatorParams, VirtualSensor};
-use emb_force::fmu::EstimatorFmu;
-use fmi2_glue::api;
-use fmi2_glue::ffi::{CallbackFunctions, CO_SIMULATION};
+use emb_force::estimator::VirtualSensor;
+use estimator_fmu::EstimatorFmu;
+use fmi2::api;
+use fmi2::ffi::{CallbackFunctions, CO_SIMULATION};
 
 fn inputs(k: u64) -> (f64, f64) {
     (
@@ -17,7 +17,7 @@ fn inputs(k: u64) -> (f64, f64) {
 }
 
 fn update(c: &mut Criterion) {
-    let p = EstimatorParams::start();
+    let p = estimator_fmu::baked_params();
     let mut s = VirtualSensor::new(&p);
     let mut k = 0u64;
     c.bench_function("estimator update (one sample)", |b| {
@@ -70,7 +70,7 @@ fn do_step(c: &mut Criterion) {
         logger,
         ..callbacks
     };
-    let guid = std::ffi::CString::new(fmi2_glue::table::guid::<EstimatorFmu>()).unwrap();
+    let guid = std::ffi::CString::new(fmi2::table::guid::<EstimatorFmu>()).unwrap();
     let vrs = [0u32, 1];
     unsafe {
         let c_ = api::instantiate::<EstimatorFmu>(

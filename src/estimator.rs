@@ -61,12 +61,6 @@ impl EstimatorParams {
         current_limit: 200.0,
     };
 
-    /// The start values of the FMU: [`Self::DOCUMENTED`] with whatever `./build-fmu --params`
-    /// baked in at compile time.
-    pub fn start() -> EstimatorParams {
-        include!(concat!(env!("OUT_DIR"), "/baked_params.rs"))
-    }
-
     /// Checks what the equations need to be well defined and stable.
     pub fn validate(&self) -> Result<(), String> {
         let tb = &self.torque_balance;

@@ -6,13 +6,7 @@
 //! Algorithm and Kalman Filter Approach to Estimate the Clamping Force of Electro-Mechanical
 //! Brake").
 
-pub mod bench;
-pub mod calibration;
 pub mod estimator;
-pub mod fmu;
-pub mod ga;
 pub mod kalman;
-pub mod package;
-pub mod recording;
 pub mod stiffness;
 pub mod torque_balance;

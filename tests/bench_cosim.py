@@ -1,5 +1,5 @@
 """Benchmark: 32 s of `stepwise` co-simulation (plant + estimator, 160,000 steps of 0.2 ms),
-natively (`emb-bench record`, the Rust bench loop) and through fmpy (tests/cosim.py, the two
+natively (`virtual-bench record`, the Rust bench loop) and through fmpy (tests/cosim.py, the two
 FMUs). Not a test (pytest does not collect it); run from the repository root:
 
     .venv/bin/python -m tests.bench_cosim [--repeat N]
@@ -23,15 +23,15 @@ PROFILE = "stepwise"
 
 
 def native(out: Path) -> tuple[float, float]:
-    """(wall time of `emb-bench record`, co-simulation time it reports) [s]."""
+    """(wall time of `virtual-bench record`, co-simulation time it reports) [s]."""
     start = time.perf_counter()
     run = subprocess.run(
-        [cosim.require(cosim.EMB_BENCH), "record", PROFILE, "--out", out], check=True, capture_output=True, text=True
+        [cosim.require(cosim.VIRTUAL_BENCH), "record", PROFILE, "--out", out], check=True, capture_output=True, text=True
     )
     wall = time.perf_counter() - start
     match = re.search(r"co-simulated in ([0-9.]+) s", run.stderr)
     if match is None:
-        raise RuntimeError(f"unexpected emb-bench output: {run.stderr!r}")
+        raise RuntimeError(f"unexpected virtual-bench output: {run.stderr!r}")
     return wall, float(match.group(1))
 
 
@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     wall, loop = min(w for w, _ in natives), min(s for _, s in natives)
     best = min(fmpys)
     print(f"{PROFILE}: {len(demand)} steps of {cosim.H * 1e3:g} ms ({len(demand) * cosim.H:g} s), best of {args.repeat}")
-    print(f"{'native emb-bench record, whole command':<44}{wall:8.3f} s")
+    print(f"{'native virtual-bench record, whole command':<44}{wall:8.3f} s")
     print(f"{'native co-simulation loop alone':<44}{loop:8.3f} s   ({loop / len(demand) * 1e6:.2f} us/step)")
     print(f"{'fmpy FMU2Slave co-simulation':<44}{best:8.3f} s   ({best / len(demand) * 1e6:.2f} us/step)")
     print(f"{'ratio fmpy / native command':<44}{best / wall:8.1f}")

@@ -50,8 +50,8 @@ def plant_fmu() -> Path:
 
 
 @pytest.fixture(scope="session")
-def emb_bench() -> Path:
-    return _built(cosim.EMB_BENCH)
+def virtual_bench() -> Path:
+    return _built(cosim.VIRTUAL_BENCH)
 
 
 @pytest.fixture(scope="session")
@@ -61,7 +61,7 @@ def fmu_pack() -> Path:
 
 @pytest.fixture(scope="session")
 def emb_calibrate() -> Path:
-    return _built(cosim.EMB_CALIBRATE, "run ./build-fmu (it builds src/bin/emb-calibrate.rs)")
+    return _built(cosim.EMB_CALIBRATE, "run ./build-fmu (it builds tools/src/bin/emb-calibrate.rs)")
 
 
 @pytest.fixture(scope="session")
@@ -71,7 +71,7 @@ def venv_bin() -> Path:
 
 
 @pytest.fixture(scope="session")
-def stepwise(estimator_fmu, plant_fmu, emb_bench) -> dict:
+def stepwise(estimator_fmu, plant_fmu, virtual_bench) -> dict:
     """The 32 s stepwise profile co-simulated through fmpy with default parameters (a few
     seconds; run once per session)."""
     return cosim.run_profile("stepwise")

@@ -2,13 +2,13 @@
 (EmbForceEstimator) listening, both through fmpy's FMU2Slave.
 
 Every communication step h = 0.2 ms, in exactly this order (the native bench loop,
-`emb_force::bench::record` behind `emb-bench record`, reproduces it bit for bit):
+`calibration::virtual_bench::record` behind `virtual-bench record`, reproduces it bit for bit):
 
     t = k*h; plant.setReal(force_demand(t)); read the plant outputs at t;
     estimator.setReal(motor_angle, motor_current_q); estimator.doStep(t, h);
     read the estimator outputs; record the row for t; plant.doStep(t, h)
 
-The braking profiles come from `emb-bench profile NAME` (one definition, in Rust).
+The braking profiles come from `virtual-bench profile NAME` (one definition, in Rust).
 `run_plant` runs the plant FMU alone, in the same order.
 
     python -m tests.cosim PROFILE [--out FILE.csv] [--plot FILE.png]
@@ -44,7 +44,7 @@ FMU_DIR = ROOT / "target" / "fmu"
 RELEASE_DIR = ROOT / "target" / "release"
 ESTIMATOR_FMU = FMU_DIR / "EmbForceEstimator.fmu"
 PLANT_FMU = FMU_DIR / "EmbPlant.fmu"
-EMB_BENCH = RELEASE_DIR / "emb-bench"
+VIRTUAL_BENCH = RELEASE_DIR / "virtual-bench"
 EMB_CALIBRATE = RELEASE_DIR / "emb-calibrate"
 FMU_PACK = RELEASE_DIR / "fmu-pack"
 
@@ -81,15 +81,15 @@ def require(path: Path) -> Path:
 
 
 def profile(name: str) -> np.ndarray:
-    """The demand [N] of a braking profile at t = k*h, k = 0, 1, ... (from `emb-bench profile`)."""
+    """The demand [N] of a braking profile at t = k*h, k = 0, 1, ... (from `virtual-bench profile`)."""
     text = subprocess.run(
-        [require(EMB_BENCH), "profile", name], check=True, capture_output=True, text=True
+        [require(VIRTUAL_BENCH), "profile", name], check=True, capture_output=True, text=True
     ).stdout
     header, *rows = text.splitlines()
     assert header == "time,force_demand", header
     table = np.array([[float(x) for x in row.split(",")] for row in rows])
     # The harness computes t = k*h itself; the profile must be sampled on that very grid.
-    assert np.array_equal(table[:, 0], np.arange(len(rows)) * H), "emb-bench profile is not on the k*h grid"
+    assert np.array_equal(table[:, 0], np.arange(len(rows)) * H), "virtual-bench profile is not on the k*h grid"
     return table[:, 1]
 
 
@@ -290,7 +290,7 @@ def write_csv(recording: dict, path: Path) -> None:
 
 
 def read_csv(path: Path) -> dict:
-    """A recording CSV (this harness's or the native `emb-bench record`'s) as {column: array}."""
+    """A recording CSV (this harness's or the native `virtual-bench record`'s) as {column: array}."""
     with open(path) as f:
         header = f.readline().strip().split(",")
         data = np.loadtxt(f, delimiter=",", ndmin=2)

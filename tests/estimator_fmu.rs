@@ -3,8 +3,8 @@
 
 mod support;
 
-use emb_force::estimator::{EstimatorParams, VirtualSensor};
-use emb_force::fmu::EstimatorFmu;
+use emb_force::estimator::VirtualSensor;
+use estimator_fmu::EstimatorFmu;
 use support::{Slave, ERROR, OK, WARNING};
 
 type Fmu = Slave<EstimatorFmu>;
@@ -40,7 +40,7 @@ fn step(f: &Fmu, k: usize, (angle, current): (f64, f64)) -> (u32, Vec<f64>) {
 #[test]
 fn outputs_equal_the_offline_library_bit_for_bit() {
     let f = Fmu::ready("bit-exact");
-    let p = EstimatorParams::start();
+    let p = estimator_fmu::baked_params();
     let mut sensor = VirtualSensor::new(&p);
     for k in 0..5000 {
         let (a, i) = input(k);
@@ -238,13 +238,13 @@ fn reset_reproduces_a_fresh_run() {
 
 #[test]
 fn wrong_guid_and_fmu_type_give_no_instance() {
-    use fmi2_glue::api;
+    use fmi2::api;
     use std::ffi::CString;
     let name = CString::new("x").unwrap();
-    let guid = CString::new(fmi2_glue::table::guid::<EstimatorFmu>()).unwrap();
+    let guid = CString::new(fmi2::table::guid::<EstimatorFmu>()).unwrap();
     let wrong = CString::new("{00000000-0000-0000-0000-000000000000}").unwrap();
     let mut log = Box::<support::Log>::default();
-    let cb = fmi2_glue::ffi::CallbackFunctions {
+    let cb = fmi2::ffi::CallbackFunctions {
         logger: support::logger(),
         allocate_memory: None,
         free_memory: None,

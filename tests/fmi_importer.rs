@@ -5,16 +5,16 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use emb_force::bench;
+use calibration::virtual_bench;
 use emb_force::estimator::EstimatorParams;
-use emb_force::fmu::EstimatorFmu;
-use emb_force::recording::Column;
-use emb_plant::{PlantParams, Profile};
+use estimator_fmu::EstimatorFmu;
+use calibration::recording::Column;
+use plant::{PlantParams, Profile};
 use fmi::fmi2::import::Fmi2Import;
 use fmi::fmi2::instance::{CoSimulation, Common};
 use fmi::traits::FmiImport;
 use fmi::traits::FmiInstance;
-use fmi2_glue::{Kind, Model};
+use fmi2::{Kind, Model};
 
 fn fmu(name: &str) -> PathBuf {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -71,7 +71,7 @@ fn fmi_crate_cosimulation_equals_the_native_bench() {
     let plant_fmu = fmu("EmbPlant");
     let estimator_fmu = fmu("EmbForceEstimator");
     let params = start_parameters(&estimator_fmu);
-    let native = bench::record(Profile::Stepwise, &PlantParams::default(), &params);
+    let native = virtual_bench::record(Profile::Stepwise, &PlantParams::default(), &params);
 
     let plant_import: Fmi2Import = fmi::import::from_path(&plant_fmu).unwrap();
     let est_import: Fmi2Import = fmi::import::from_path(&estimator_fmu).unwrap();
@@ -106,7 +106,7 @@ fn fmi_crate_cosimulation_equals_the_native_bench() {
         Column::ClampForceTorque,
     ]
     .map(|c| native.column(c).unwrap());
-    let h = emb_plant::profiles::SAMPLE_INTERVAL;
+    let h = plant::profiles::SAMPLE_INTERVAL;
     let (mut p, mut e) = ([0.0; 5], [0.0; 3]);
     #[allow(clippy::needless_range_loop)]
     // k is the sample index of the time grid and of every column

@@ -8,8 +8,8 @@
 
 mod support;
 
-use fmi2_glue::api;
-use fmi2_glue::Model;
+use fmi2::api;
+use fmi2::Model;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use support::{Slave, ERROR, OK};
@@ -196,7 +196,7 @@ fn run<M: Model>(
 #[test]
 fn random_call_sequences_never_crash_the_estimator() {
     let n = cases(300);
-    let (calls, steps) = run::<emb_force::fmu::EstimatorFmu>(
+    let (calls, steps) = run::<estimator_fmu::EstimatorFmu>(
         1,
         n,
         &[0, 1],
@@ -213,7 +213,7 @@ fn random_call_sequences_never_crash_the_estimator() {
 #[test]
 fn random_call_sequences_never_crash_the_plant() {
     let n = cases(100);
-    let (calls, steps) = run::<emb_plant::fmu::PlantFmu>(
+    let (calls, steps) = run::<plant_fmu::PlantFmu>(
         2,
         n,
         &[0, 1],
@@ -226,7 +226,7 @@ fn random_call_sequences_never_crash_the_plant() {
 
 #[test]
 fn random_bytes_never_deserialize() {
-    let s = Slave::<emb_force::fmu::EstimatorFmu>::ready("bytes");
+    let s = Slave::<estimator_fmu::EstimatorFmu>::ready("bytes");
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     let n = cases(20_000);
     for _ in 0..n {

@@ -6,11 +6,11 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::ffi::{c_char, c_void};
 
-use emb_force::fmu::EstimatorFmu;
-use emb_plant::fmu::PlantFmu;
-use fmi2_glue::api;
-use fmi2_glue::ffi::{CStatus, CallbackFunctions, CallbackLogger, CO_SIMULATION};
-use fmi2_glue::{table, Model};
+use estimator_fmu::EstimatorFmu;
+use plant_fmu::PlantFmu;
+use fmi2::api;
+use fmi2::ffi::{CStatus, CallbackFunctions, CallbackLogger, CO_SIMULATION};
+use fmi2::{table, Model};
 
 struct Counting;
 

@@ -66,14 +66,14 @@ def test_stepwise_cosimulation_reproduces_the_offline_table(stepwise, calibratio
     report("stepwise RMSE, FMU co-simulation [N]", "\n".join(f"{f:<16}{measured[c]:.6f}" for c, f in FIELDS.items()))
 
 
-def test_untuned_filter_reproduces_the_offline_table(estimator_fmu, plant_fmu, emb_bench, calibration):
+def test_untuned_filter_reproduces_the_offline_table(estimator_fmu, plant_fmu, virtual_bench, calibration):
     """The same FMU with the method's untuned filter set (Q = R = P0 = 1)."""
     untuned = cosim.run_profile("stepwise", estimator_parameters={"process_noise": 1.0, "measurement_noise": 1.0, "initial_covariance": 1.0})
     assert_close(cosim.rmse(untuned)["clamp_force_estimate"], row(calibration, "stepwise")["untuned"], "stepwise untuned")
 
 
 @pytest.mark.parametrize("profile", ["abs", "panic", "random"])
-def test_held_out_profiles_reproduce_the_offline_table(profile, estimator_fmu, plant_fmu, emb_bench, calibration):
+def test_held_out_profiles_reproduce_the_offline_table(profile, estimator_fmu, plant_fmu, virtual_bench, calibration):
     measured = cosim.rmse(cosim.run_profile(profile))
     expected = row(calibration, profile)
     for column, field in FIELDS.items():

@@ -1,5 +1,5 @@
 """The estimator FMU through fmpy: bit-exact against the Rust library's offline results
-(`emb-bench estimate`), bad input, and the packaging of both FMUs (validators, exported
+(`virtual-bench estimate`), bad input, and the packaging of both FMUs (validators, exported
 symbols, archive entries, reproducible archives)."""
 
 import math
@@ -79,13 +79,13 @@ def bits(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
 
 
-def test_outputs_equal_the_rust_library_bit_for_bit(estimator_fmu, emb_bench, tmp_path):
+def test_outputs_equal_the_rust_library_bit_for_bit(estimator_fmu, virtual_bench, tmp_path):
     t, angle, current = synthetic_input()
     csv = tmp_path / "input.csv"
     with open(csv, "w") as f:
         f.write("time,motor_angle,motor_current_q\n")
         f.writelines(f"{float(a)!r},{float(b)!r},{float(c)!r}\n" for a, b, c in zip(t, angle, current))
-    run = subprocess.run([emb_bench, "estimate", csv], capture_output=True, text=True)
+    run = subprocess.run([virtual_bench, "estimate", csv], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     header, *rows = run.stdout.splitlines()
     assert header.split(",") == ["time", *OUTPUT_NAMES, "estimator_status"]
@@ -166,7 +166,7 @@ def test_archives_hold_exactly_the_three_entries_and_export_all_fmi2_functions(e
 
 
 def test_packaging_twice_gives_byte_identical_archives(fmu_pack, tmp_path):
-    for model, crate in (("estimator", "fmu_estimator"), ("plant", "fmu_plant")):
+    for model, crate in (("estimator", "EmbForceEstimator"), ("plant", "EmbPlant")):
         library = cosim.RELEASE_DIR / f"lib{crate}.so"
         archives = []
         for run in ("a", "b"):

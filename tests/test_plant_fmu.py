@@ -1,6 +1,6 @@
 """The plant FMU (EmbPlant) through fmpy: its physics on the ramp profile, fixed-position
 relaxation, closed-loop tracking and bandwidth, seeded noise, the co-simulation with the
-estimator (RMSE table) and bit-exact agreement with the native bench (`emb-bench record`).
+estimator (RMSE table) and bit-exact agreement with the native bench (`virtual-bench record`).
 
 Physical constants are read from the FMU's own modelDescription.xml (start values), so the
 checks follow the documented parameters instead of copying them. The measured figures are
@@ -32,7 +32,7 @@ def params(plant_fmu) -> dict:
 
 
 @pytest.fixture(scope="module")
-def ramp(plant_fmu, emb_bench) -> dict:
+def ramp(plant_fmu, virtual_bench) -> dict:
     """The `ramp` profile (three 0 -> 9 kN -> 0 triangles, 4.5 kN/s) on the plant alone."""
     return cosim.run_plant(cosim.profile("ramp"))
 
@@ -352,8 +352,8 @@ def test_stepwise_cosimulation_gives_finite_rmse(stepwise, report):
     report("stepwise co-simulation, estimator start parameters", cosim.rmse_table(stepwise))
 
 
-def native_record(emb_bench, profile: str, out, set_plant=()):
-    args = [emb_bench, "record", profile, "--out", out]
+def native_record(virtual_bench, profile: str, out, set_plant=()):
+    args = [virtual_bench, "record", profile, "--out", out]
     for item in set_plant:
         args += ["--set-plant", item]
     run = subprocess.run(args, capture_output=True, text=True)
@@ -368,15 +368,15 @@ def assert_same_bits(fmpy: dict, native: dict):
         assert mismatch.size == 0, f"{name}: first mismatch at sample {mismatch[0]}"
 
 
-def test_fmpy_and_native_stepwise_runs_agree_bit_for_bit(stepwise, emb_bench, tmp_path):
-    assert_same_bits(stepwise, native_record(emb_bench, "stepwise", tmp_path / "native.csv"))
+def test_fmpy_and_native_stepwise_runs_agree_bit_for_bit(stepwise, virtual_bench, tmp_path):
+    assert_same_bits(stepwise, native_record(virtual_bench, "stepwise", tmp_path / "native.csv"))
 
 
-def test_fmpy_and_native_agree_with_plant_parameters_set(emb_bench, estimator_fmu, plant_fmu, tmp_path):
+def test_fmpy_and_native_agree_with_plant_parameters_set(virtual_bench, estimator_fmu, plant_fmu, tmp_path):
     settings = ("noise_seed=7", "friction_scale=1.3", "air_gap=0.00035", "stiffness_scale=0.9", "current_offset=-0.05")
     fmpy = cosim.run_profile("panic", cosim.parse_assignments(settings))
-    assert_same_bits(fmpy, native_record(emb_bench, "panic", tmp_path / "native.csv", settings))
-    default = native_record(emb_bench, "panic", tmp_path / "default.csv")
+    assert_same_bits(fmpy, native_record(virtual_bench, "panic", tmp_path / "native.csv", settings))
+    default = native_record(virtual_bench, "panic", tmp_path / "default.csv")
     assert not np.array_equal(default["clamp_force"], fmpy["clamp_force"])
-    run = subprocess.run([emb_bench, "record", "panic", "--out", tmp_path / "x.csv", "--set-plant", "no_such=1"], capture_output=True, text=True)
+    run = subprocess.run([virtual_bench, "record", "panic", "--out", tmp_path / "x.csv", "--set-plant", "no_such=1"], capture_output=True, text=True)
     assert run.returncode != 0 and "no parameter 'no_such'" in run.stderr

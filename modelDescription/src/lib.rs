@@ -4,8 +4,8 @@
 mod schema;
 mod units;
 
-use fmi2_glue::table::{self, Start};
-use fmi2_glue::{Category, Causality, Kind, Model, Variability, Variable};
+use fmi2::table::{self, Start};
+use fmi2::{Category, Causality, Kind, Model, Variability, Variable};
 
 pub use schema::{FmiModelDescription, ScalarVariable};
 

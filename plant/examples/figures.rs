@@ -2,8 +2,8 @@
 //! apply/release torque band, tracking and runtime of the 32 s stepwise run.
 //! Meant to be run as an optimised build (the runtime figure is meaningless otherwise).
 
-use emb_plant::profiles::SAMPLE_INTERVAL;
-use emb_plant::{Inputs, Plant, PlantParams, Profile};
+use plant::profiles::SAMPLE_INTERVAL;
+use plant::{Inputs, Plant, PlantParams, Profile};
 use std::f64::consts::TAU;
 use std::time::Instant;
 

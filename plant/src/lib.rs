@@ -11,7 +11,6 @@
 
 mod caliper;
 mod controller;
-pub mod fmu;
 mod friction;
 mod motor;
 mod params;

@@ -1,7 +1,7 @@
 //! Closed-loop behaviour of the plant through its public API.
 
-use emb_plant::profiles::SAMPLE_INTERVAL;
-use emb_plant::{Inputs, Mode, Outputs, Plant, PlantParams, Profile};
+use plant::profiles::SAMPLE_INTERVAL;
+use plant::{Inputs, Mode, Outputs, Plant, PlantParams, Profile};
 
 fn demand(force_demand: f64) -> Inputs {
     Inputs {

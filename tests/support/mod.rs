@@ -5,11 +5,11 @@
 
 use std::ffi::{c_char, c_void, CStr, CString};
 
-use fmi2_glue::api;
-use fmi2_glue::ffi::{
+use fmi2::api;
+use fmi2::ffi::{
     CStatus, CallbackFunctions, CallbackLogger, Component, FmuState, CO_SIMULATION,
 };
-use fmi2_glue::{table, Model};
+use fmi2::{table, Model};
 
 pub const OK: CStatus = 0;
 pub const WARNING: CStatus = 1;

@@ -1,0 +1,644 @@
+//! Identification of the model constants from bench recordings.
+//!
+//! # Contact angle
+//! The contact threshold is `max(6 sigma, 0.5 % of the peak force)`, with sigma the standard
+//! deviation of the reference force while the motor rests at the start of the recording. The
+//! first estimate of the contact angle is the smallest encoder angle at which the force crosses
+//! the threshold upwards while the angle increases (on apply). The fit below then moves the
+//! contact angle to the root of the fitted characteristic curve, where Eq. (14) starts.
+//!
+//! # Dynamic stiffness model, Eq. (14)
+//! `F(k) = a3 th^3 + a2 th^2 + a1 th + a0 F(k-1)`, `th = max(angle - contact_angle, 0)`.
+//! The model runs on its own output (in the filter, `a0` is the transition `A` of Eq. (20)), so
+//! the constants are fitted by the error of that recursion (output error), not by the one-step
+//! regression of `F(k)` on the measured `F(k-1)` (equation error). For a fixed `a0`, the
+//! recursion is linear in the other constants: `F(k) = sum_i c_i phi_i(k)` with the filtered
+//! regressors `phi_i(k) = a0 phi_i(k-1) + u^i(k)` (`u^i` the powers of the angle past a reference
+//! angle, 0 inside the air gap), solved by linear least squares; `a0` is searched on `[0, 0.9999]`
+//! by golden section. The intercept `c_0` makes the contact angle part of the linear fit: it is
+//! the root of the fitted cubic, and the fit is repeated until the set of samples past contact
+//! no longer changes (the encoder is quantised, so this takes a few iterations). Expanding the
+//! cubic around its root gives `a3, a2, a1`. Only samples in contact (reference force above the
+//! threshold) enter the sum of squares; the recursion runs over every sample. On a series that
+//! follows Eq. (14) exactly, both fits recover the constants exactly. The equation-error fit
+//! is still computed and reported: on the virtual bench its `a0` exceeds 1 (the caliper's
+//! viscoelastic overshoot is a lead, which a stable first-order lag cannot follow), so its
+//! model is unstable.
+//!
+//! # Friction half-band, Eq. (9)-(10)
+//! From a slow apply/release ramp: the drive torque `T = km iq - J w'` (Eq. 8; `km`, `J` and the
+//! gear-train gain `gamma` are the datasheet values of the base parameters; speed `w`,
+//! acceleration `w'` and the current from the estimator's own differentiator, and the reference
+//! force through the same low-pass, so all carry the same delay). While applying,
+//! `T = gamma F + Tf(F)`; while releasing, `T = gamma F - Tf(F)`. Samples in contact and moving
+//! (`|w| >= 1 rad/s`) are binned by force; in every bin with enough samples in both directions
+//! the half-band is `(mean(T - gamma F | apply) - mean(T - gamma F | release)) / 2` (subtracting
+//! `gamma F` per sample makes the two directions comparable at the same force even if their
+//! forces within the bin differ), and `Tf(F) = friction_torque + friction_load_coefficient * F`
+//! is fitted to the bins by least squares.
+
+use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
+use serde::{Deserialize, Serialize};
+
+use super::{check_sample_period, CalibrationError, Reference};
+use emb_force::estimator::EstimatorParams;
+use crate::recording::Recording;
+use emb_force::stiffness::StiffnessParams;
+use emb_force::torque_balance::{Differentiator, LowPass, TorqueBalanceParams};
+
+/// Contact threshold in standard deviations of the force at rest.
+const CONTACT_SIGMAS: f64 = 6.0;
+/// Contact threshold as a fraction of the peak force (the floor for a noise-free reference).
+const CONTACT_FRACTION: f64 = 0.005;
+/// Largest `a0` searched: a time constant of about 2 s at 0.2 ms.
+const A0_MAX: f64 = 0.9999;
+/// Golden-section tolerance on `a0`.
+const A0_TOLERANCE: f64 = 1e-13;
+/// Most refits of the contact angle.
+const CONTACT_ITERATIONS: usize = 20;
+/// Speed above which a ramp sample counts as moving [rad/s].
+const MOTION_SPEED: f64 = 1.0;
+/// Force bins of the friction half-band.
+const FRICTION_BINS: usize = 20;
+/// Fewest samples per direction for a bin to count.
+const MIN_BIN_SAMPLES: usize = 50;
+
+/// The identified dynamic stiffness model and how it was found.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StiffnessFit {
+    /// The constants of Eq. (14) and the contact angle.
+    pub params: StiffnessParams,
+    /// Reference force above which a sample counts as in contact [N].
+    pub contact_threshold: f64,
+    /// Smallest angle of an upward threshold crossing on apply: the first contact estimate [rad].
+    pub threshold_angle: f64,
+    /// Samples in the sum of squares.
+    pub samples: usize,
+    /// RMSE of Eq. (14) run on its own output against the reference, over those samples [N].
+    pub rmse: f64,
+    /// The one-step (equation-error) regression of `F(k)` on `th^3, th^2, th, F(k-1)` at the
+    /// identified contact angle: `[a3, a2, a1, a0]`, for comparison.
+    pub equation_error: [f64; 4],
+}
+
+/// One force bin of the apply/release comparison.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrictionBin {
+    /// Mean reference force of the bin's samples [N].
+    pub force: f64,
+    /// Half the apply/release torque difference at that force [N m].
+    pub half_band: f64,
+    pub apply_samples: usize,
+    pub release_samples: usize,
+}
+
+/// The identified friction half-band `Tf(F) = friction_torque + friction_load_coefficient * F`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrictionFit {
+    /// [N m]
+    pub friction_torque: f64,
+    /// [N m/N]
+    pub friction_load_coefficient: f64,
+    /// The bins the line was fitted to.
+    pub bins: Vec<FrictionBin>,
+    /// RMSE of the line over the bins [N m].
+    pub rmse: f64,
+}
+
+/// The result of [`identify`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Identification {
+    /// The base parameters with the identified constants.
+    pub params: EstimatorParams,
+    pub stiffness: StiffnessFit,
+    pub friction: FrictionFit,
+}
+
+/// Identifies Eq. (14) on `stiffness` and the friction half-band on `ramp`, both against the
+/// `reference` force; every other constant is taken from `base`.
+///
+/// # Errors
+/// A missing column, a sample interval other than `base.sample_period`, no contact, no apply
+/// and release in the ramp, or identified constants the estimator rejects.
+pub fn identify(
+    stiffness: &Recording,
+    ramp: &Recording,
+    base: &EstimatorParams,
+    reference: Reference,
+) -> Result<Identification, CalibrationError> {
+    check_sample_period(stiffness, base)?;
+    check_sample_period(ramp, base)?;
+    let force = stiffness.require(reference.column())?;
+    let stiffness_fit = identify_stiffness(stiffness.motor_angle(), force, stiffness.origin())?;
+    let friction = identify_friction(
+        ramp.motor_angle(),
+        ramp.motor_current_q(),
+        ramp.require(reference.column())?,
+        base,
+        ramp.origin(),
+    )?;
+    let mut params = *base;
+    params.stiffness = stiffness_fit.params;
+    params.torque_balance.friction_torque = friction.friction_torque;
+    params.torque_balance.friction_load_coefficient = friction.friction_load_coefficient;
+    params.validate().map_err(|e| {
+        CalibrationError::data(
+            stiffness.origin(),
+            format!("identified parameters rejected: {e}"),
+        )
+    })?;
+    Ok(Identification {
+        params,
+        stiffness: stiffness_fit,
+        friction,
+    })
+}
+
+/// Reference force above which a sample counts as in contact (see the module docs).
+pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
+    let rest = angle.iter().take_while(|&&a| a == angle[0]).count();
+    let sigma = if rest >= 10 {
+        let rest = &force[..rest];
+        let mean = rest.iter().sum::<f64>() / rest.len() as f64;
+        (rest.iter().map(|f| (f - mean) * (f - mean)).sum::<f64>() / (rest.len() - 1) as f64).sqrt()
+    } else {
+        0.0
+    };
+    let peak = force.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
+    (CONTACT_SIGMAS * sigma).max(CONTACT_FRACTION * peak)
+}
+
+/// Identifies Eq. (14) and the contact angle from the encoder angle and the reference force
+/// (see the module docs).
+///
+/// # Errors
+/// [`CalibrationError::Data`] if the force never crosses the contact threshold on apply or
+/// the regression is singular.
+pub fn identify_stiffness(
+    angle: &[f64],
+    force: &[f64],
+    origin: &str,
+) -> Result<StiffnessFit, CalibrationError> {
+    let threshold = contact_threshold(angle, force);
+    let threshold_angle = (1..force.len().min(angle.len()))
+        .filter(|&k| force[k - 1] <= threshold && force[k] > threshold && angle[k] >= angle[k - 1])
+        .map(|k| angle[k])
+        .fold(f64::INFINITY, f64::min);
+    if !threshold_angle.is_finite() {
+        return Err(CalibrationError::data(
+            origin,
+            format!("the force never rises above the contact threshold {threshold:.1} N on apply: no contact to identify Eq. (14) on"),
+        ));
+    }
+    let fit = OutputErrorFit::new(angle, force, threshold, threshold_angle);
+    let singular = || {
+        CalibrationError::data(
+            origin,
+            "the Eq. (14) regression is singular: too few distinct angles in contact",
+        )
+    };
+
+    // Fit with the samples past `contact`, move `contact` to the root of the fitted cubic, and
+    // repeat until the samples past it stay the same; keep the best fit seen.
+    let mut contact = threshold_angle;
+    let mut best: Option<(f64, f64, Vector4<f64>, f64)> = None;
+    for _ in 0..CONTACT_ITERATIONS {
+        let (a0, c, sse) = fit.best_a0(contact).ok_or_else(singular)?;
+        let root = fit.root(&c, contact).ok_or_else(singular)?;
+        if best.as_ref().is_none_or(|b| sse < b.3) {
+            best = Some((root, a0, c, sse));
+        }
+        let unchanged = angle.iter().all(|&a| (a > root) == (a > contact));
+        contact = root;
+        if unchanged {
+            break;
+        }
+    }
+    let (contact, a0, c, sse) = best.ok_or_else(singular)?;
+    let [a1, a2, a3] = fit.expand(&c, contact);
+    let params = StiffnessParams {
+        a3,
+        a2,
+        a1,
+        a0,
+        contact_angle: contact,
+    };
+    let equation_error =
+        equation_error_fit(angle, force, &fit.in_contact, contact).ok_or_else(singular)?;
+    Ok(StiffnessFit {
+        params,
+        contact_threshold: threshold,
+        threshold_angle,
+        samples: fit.samples,
+        rmse: (sse / fit.samples as f64).sqrt(),
+        equation_error,
+    })
+}
+
+/// The output-error fit of Eq. (14) in intercept form (see the module docs).
+struct OutputErrorFit<'a> {
+    angle: &'a [f64],
+    force: &'a [f64],
+    /// Samples in the sum of squares.
+    in_contact: Vec<bool>,
+    samples: usize,
+    /// Reference angle and scale of the regressor `v = (angle - origin) / scale`.
+    origin: f64,
+    scale: f64,
+}
+
+impl<'a> OutputErrorFit<'a> {
+    fn new(angle: &'a [f64], force: &'a [f64], threshold: f64, origin: f64) -> Self {
+        let n = angle.len().min(force.len());
+        let in_contact: Vec<bool> = force[..n].iter().map(|&f| f > threshold).collect();
+        let samples = in_contact.iter().filter(|&&c| c).count();
+        let scale = angle[..n]
+            .iter()
+            .zip(&in_contact)
+            .filter(|(_, &c)| c)
+            .fold(0.0_f64, |m, (a, _)| m.max((a - origin).abs()))
+            .max(1e-9);
+        OutputErrorFit {
+            angle: &angle[..n],
+            force: &force[..n],
+            in_contact,
+            samples,
+            origin,
+            scale,
+        }
+    }
+
+    /// Runs the filtered regressors `phi(k) = a0 phi(k-1) + [1, v, v^2, v^3]` (0 inside the air
+    /// gap) and hands those of the samples in contact to `each`.
+    fn regressors(&self, a0: f64, contact: f64, mut each: impl FnMut(usize, &Vector4<f64>)) {
+        let mut phi = Vector4::zeros();
+        for (k, &a) in self.angle.iter().enumerate() {
+            phi *= a0;
+            if a > contact {
+                let v = (a - self.origin) / self.scale;
+                phi += Vector4::new(1.0, v, v * v, v * v * v);
+            }
+            if self.in_contact[k] {
+                each(k, &phi);
+            }
+        }
+    }
+
+    /// Least-squares coefficients for a fixed `a0` and their sum of squared errors, computed
+    /// from the residuals themselves so that it stays exact near zero. The search solves the
+    /// normal equations; `exact` solves by QR decomposition of the regressors instead, which
+    /// does not square their condition number.
+    fn solve(&self, a0: f64, contact: f64, exact: bool) -> Option<(Vector4<f64>, f64)> {
+        let c = if exact {
+            let mut rows = Vec::with_capacity(4 * self.samples);
+            let mut y = Vec::with_capacity(self.samples);
+            self.regressors(a0, contact, |k, phi| {
+                rows.extend_from_slice(phi.as_slice());
+                y.push(self.force[k]);
+            });
+            let (q, r) = DMatrix::from_row_slice(y.len(), 4, &rows).qr().unpack();
+            let qty = q.transpose() * DVector::from_vec(y);
+            let c = r.solve_upper_triangular(&qty)?;
+            Vector4::new(c[0], c[1], c[2], c[3])
+        } else {
+            let mut gram = Matrix4::zeros();
+            let mut rhs = Vector4::zeros();
+            self.regressors(a0, contact, |k, phi| {
+                gram += phi * phi.transpose();
+                rhs += phi * self.force[k];
+            });
+            gram.cholesky()
+                .map(|ch| ch.solve(&rhs))
+                .or_else(|| gram.lu().solve(&rhs))?
+        };
+        let mut sse = 0.0;
+        self.regressors(a0, contact, |k, phi| {
+            sse += (self.force[k] - c.dot(phi)).powi(2)
+        });
+        (c.iter().all(|x| x.is_finite()) && sse.is_finite()).then_some((c, sse))
+    }
+
+    /// Golden-section search of `a0` on `[0, A0_MAX]`, ends included, then the exact solve at the
+    /// best `a0`.
+    fn best_a0(&self, contact: f64) -> Option<(f64, Vector4<f64>, f64)> {
+        const INV_PHI: f64 = 0.618_033_988_749_894_9;
+        let eval = |a0: f64| self.solve(a0, contact, false).map(|(c, sse)| (a0, c, sse));
+        let (mut lo, mut hi) = (0.0, A0_MAX);
+        let mut x1 = hi - INV_PHI * (hi - lo);
+        let mut x2 = lo + INV_PHI * (hi - lo);
+        let mut f1 = eval(x1)?;
+        let mut f2 = eval(x2)?;
+        while hi - lo > A0_TOLERANCE {
+            if f1.2 <= f2.2 {
+                (hi, x2, f2) = (x2, x1, f1);
+                x1 = hi - INV_PHI * (hi - lo);
+                f1 = eval(x1)?;
+            } else {
+                (lo, x1, f1) = (x1, x2, f2);
+                x2 = lo + INV_PHI * (hi - lo);
+                f2 = eval(x2)?;
+            }
+        }
+        let (a0, _, _) = [eval(0.0)?, eval(A0_MAX)?, f2]
+            .into_iter()
+            .fold(f1, |best, x| if x.2 < best.2 { x } else { best });
+        self.solve(a0, contact, true).map(|(c, sse)| (a0, c, sse))
+    }
+
+    /// The root of the fitted cubic nearest `start` (Newton's method): the contact angle.
+    fn root(&self, c: &Vector4<f64>, start: f64) -> Option<f64> {
+        let mut v = (start - self.origin) / self.scale;
+        for _ in 0..100 {
+            let p = ((c[3] * v + c[2]) * v + c[1]) * v + c[0];
+            let dp = (3.0 * c[3] * v + 2.0 * c[2]) * v + c[1];
+            let step = p / dp;
+            if !step.is_finite() {
+                return None;
+            }
+            v -= step;
+            if step.abs() <= 1e-15 * v.abs().max(1.0) {
+                break;
+            }
+        }
+        let root = self.origin + self.scale * v;
+        root.is_finite().then_some(root)
+    }
+
+    /// `[a1, a2, a3]`: the cubic expanded around the contact angle, in `th = angle - contact`.
+    fn expand(&self, c: &Vector4<f64>, contact: f64) -> [f64; 3] {
+        let v = (contact - self.origin) / self.scale;
+        let d1 = (3.0 * c[3] * v + 2.0 * c[2]) * v + c[1];
+        let d2 = 3.0 * c[3] * v + c[2];
+        [
+            d1 / self.scale,
+            d2 / self.scale.powi(2),
+            c[3] / self.scale.powi(3),
+        ]
+    }
+}
+
+/// The one-step regression of `F(k)` on `th^3, th^2, th, F(k-1)` over the samples in contact:
+/// `[a3, a2, a1, a0]`.
+fn equation_error_fit(
+    angle: &[f64],
+    force: &[f64],
+    in_contact: &[bool],
+    contact: f64,
+) -> Option<[f64; 4]> {
+    let rows: Vec<usize> = (1..in_contact.len()).filter(|&k| in_contact[k]).collect();
+    let x = DMatrix::from_fn(rows.len(), 4, |i, j| {
+        let k = rows[i];
+        let th = (angle[k] - contact).max(0.0);
+        [th * th * th, th * th, th, force[k - 1]][j]
+    });
+    let y = DVector::from_iterator(rows.len(), rows.iter().map(|&k| force[k]));
+    let solution = x.svd(true, true).solve(&y, 1e-15).ok()?;
+    solution
+        .iter()
+        .all(|v| v.is_finite())
+        .then(|| [solution[0], solution[1], solution[2], solution[3]])
+}
+
+/// Identifies the friction half-band from an apply/release ramp (see the module docs): `p`
+/// gives the datasheet constants km, J, gamma and the encoder differentiator.
+///
+/// # Errors
+/// [`CalibrationError::Data`] if the ramp has no contact, no apply or no release motion, or
+/// fewer than two force bins with both.
+pub fn identify_friction(
+    angle: &[f64],
+    current_q: &[f64],
+    force: &[f64],
+    p: &EstimatorParams,
+    origin: &str,
+) -> Result<FrictionFit, CalibrationError> {
+    let TorqueBalanceParams {
+        torque_constant: km,
+        inertia: j,
+        gear_gain: gamma,
+        ..
+    } = p.torque_balance;
+    let threshold = contact_threshold(angle, force);
+    let (bandwidth, ts) = (p.differentiator_bandwidth, p.sample_period);
+    let mut differentiator = Differentiator::default();
+    // The reference force through the estimator's low-pass, so that it is compared with the
+    // torque at the same delay (Eq. 8 holds for the filtered signals).
+    let mut reference = LowPass::at(force.first().copied().unwrap_or_default());
+    // (force, residual torque T - gamma F, +1 apply / -1 release) of the moving samples in contact.
+    let mut moving: Vec<(f64, f64, f64)> = Vec::new();
+    for ((&a, &i), &f) in angle.iter().zip(current_q).zip(force) {
+        let m = differentiator.update(a, i, bandwidth, ts);
+        reference.update(f, bandwidth, ts);
+        let f = reference.value();
+        if f > threshold && m.speed.abs() >= MOTION_SPEED {
+            let residual = km * m.current - j * m.acceleration - gamma * f;
+            moving.push((f, residual, m.speed.signum()));
+        }
+    }
+    for (direction, name, sense) in [
+        (1.0, "apply", "increasing"),
+        (-1.0, "release", "decreasing"),
+    ] {
+        if !moving.iter().any(|m| m.2 == direction) {
+            return Err(CalibrationError::data(
+                origin,
+                format!("no {name} in the ramp (no motion with {sense} angle while in contact); the friction half-band of Eq. (9)-(10) needs both apply and release"),
+            ));
+        }
+    }
+    let (lo, hi) = moving
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), m| {
+            (lo.min(m.0), hi.max(m.0))
+        });
+    let width = (hi - lo) / FRICTION_BINS as f64;
+    // Per bin and direction (apply, release): [count, sum F, sum residual].
+    let mut sums = vec![[[0.0; 3]; 2]; FRICTION_BINS];
+    for &(f, r, d) in &moving {
+        let bin = if width > 0.0 {
+            (((f - lo) / width) as usize).min(FRICTION_BINS - 1)
+        } else {
+            0
+        };
+        let s = &mut sums[bin][usize::from(d < 0.0)];
+        s[0] += 1.0;
+        s[1] += f;
+        s[2] += r;
+    }
+    // The half-band belongs to the mean of the two directions' mean forces.
+    let bins: Vec<FrictionBin> = sums
+        .iter()
+        .filter(|[apply, release]| {
+            apply[0] >= MIN_BIN_SAMPLES as f64 && release[0] >= MIN_BIN_SAMPLES as f64
+        })
+        .map(|[apply, release]| FrictionBin {
+            force: (apply[1] / apply[0] + release[1] / release[0]) / 2.0,
+            half_band: (apply[2] / apply[0] - release[2] / release[0]) / 2.0,
+            apply_samples: apply[0] as usize,
+            release_samples: release[0] as usize,
+        })
+        .collect();
+    if bins.len() < 2 {
+        return Err(CalibrationError::data(
+            origin,
+            format!(
+                "apply and release overlap in {} force bin(s) with at least {MIN_BIN_SAMPLES} samples each; \
+                 at least 2 are needed to fit the friction half-band",
+                bins.len()
+            ),
+        ));
+    }
+    let n = bins.len() as f64;
+    let mean_f = bins.iter().map(|b| b.force).sum::<f64>() / n;
+    let mean_h = bins.iter().map(|b| b.half_band).sum::<f64>() / n;
+    let sxx: f64 = bins.iter().map(|b| (b.force - mean_f).powi(2)).sum();
+    let sxy: f64 = bins
+        .iter()
+        .map(|b| (b.force - mean_f) * (b.half_band - mean_h))
+        .sum();
+    let slope = sxy / sxx;
+    let intercept = mean_h - slope * mean_f;
+    let rmse = (bins
+        .iter()
+        .map(|b| (b.half_band - intercept - slope * b.force).powi(2))
+        .sum::<f64>()
+        / n)
+        .sqrt();
+    Ok(FrictionFit {
+        friction_torque: intercept,
+        friction_load_coefficient: slope,
+        bins,
+        rmse,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An angle trajectory in and out of contact at several speeds.
+    fn trajectory(n: usize) -> Vec<f64> {
+        (0..n)
+            .map(|k| 20.0 + 12.0 * (k as f64 * 7e-4).sin() + 3.0 * (k as f64 * 3.1e-3).sin())
+            .collect()
+    }
+
+    #[test]
+    fn recovers_eq14_exactly_from_a_synthetic_series() {
+        for truth in [
+            StiffnessParams {
+                a3: 0.0229,
+                a2: 0.37,
+                a1: 3.02,
+                a0: 0.98,
+                contact_angle: 15.883,
+            },
+            StiffnessParams {
+                a3: 1.1,
+                a2: 0.0,
+                a1: 130.0,
+                a0: 0.0,
+                contact_angle: 12.5,
+            },
+        ] {
+            let angle = trajectory(40_000);
+            let mut force = Vec::with_capacity(angle.len());
+            let mut last = 0.0;
+            for &a in &angle {
+                last = truth.force(a, last);
+                force.push(last);
+            }
+            let fit = identify_stiffness(&angle, &force, "synthetic").unwrap();
+            let got = fit.params;
+            for (name, g, t) in [
+                ("a3", got.a3, truth.a3),
+                ("a2", got.a2, truth.a2),
+                ("a1", got.a1, truth.a1),
+                ("a0", got.a0, truth.a0),
+                ("contact", got.contact_angle, truth.contact_angle),
+            ] {
+                assert!(
+                    (g - t).abs() <= 1e-9 * t.abs().max(1.0),
+                    "{name}: {g} vs {t} ({fit:?})"
+                );
+            }
+            assert!(fit.rmse < 1e-6, "{fit:?}");
+            // The equation-error regression is exact on such a series too.
+            let ee = fit.equation_error;
+            assert!(
+                (ee[3] - truth.a0).abs() < 1e-9 && (ee[2] - truth.a1).abs() < 1e-8 * truth.a1,
+                "{ee:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn no_contact_is_an_error() {
+        let angle = trajectory(1000);
+        let err = identify_stiffness(&angle, &vec![0.0; 1000], "flat.csv").unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("flat.csv: the force never rises above the contact threshold"),
+            "{err}"
+        );
+    }
+
+    /// A synthetic ramp of triangles: torque = gamma F +- (t0 + t1 F) with the sign of the
+    /// motion (the angle's acceleration is zero between the corners).
+    fn synthetic_ramp(release: bool) -> (Vec<f64>, Vec<f64>, Vec<f64>, EstimatorParams) {
+        let p = EstimatorParams::DOCUMENTED;
+        let tb = p.torque_balance;
+        let (t0, t1) = (12.5e-3, 2.3e-6);
+        let (mut angle, mut current, mut force) = (Vec::new(), Vec::new(), Vec::new());
+        let period = 40_000;
+        for k in 0..3 * period {
+            let phase = (k % period) as f64 / period as f64;
+            // Triangles 16 -> 36 -> 16 rad, or (no release) one rise to 36 rad and a hold.
+            let a = if release {
+                16.0 + 20.0 * (1.0 - (2.0 * phase - 1.0).abs())
+            } else {
+                16.0 + 20.0 * (k as f64 / period as f64).min(1.0)
+            };
+            let f = 450.0 * (a - 16.0);
+            let rising = release && phase < 0.5 || !release && k < period;
+            let sign = if rising { 1.0 } else { -1.0 };
+            let drive = tb.gear_gain * f + sign * (t0 + t1 * f);
+            angle.push(a);
+            current.push(drive / tb.torque_constant);
+            force.push(f);
+        }
+        (angle, current, force, p)
+    }
+
+    #[test]
+    fn friction_half_band_of_a_synthetic_apply_release_series() {
+        let (angle, current, force, p) = synthetic_ramp(true);
+        let fit = identify_friction(&angle, &current, &force, &p, "ramp").unwrap();
+        // Exact in the interior bins; the filters' transients at the reversals bend the two end
+        // bins a little (1 % of the band).
+        assert!((fit.friction_torque - 12.5e-3).abs() < 1e-4, "{fit:?}");
+        assert!(
+            (fit.friction_load_coefficient - 2.3e-6).abs() < 3e-8,
+            "{fit:?}"
+        );
+        let interior = &fit.bins[1..fit.bins.len() - 1];
+        assert!(
+            interior
+                .iter()
+                .all(|b| (b.half_band - 12.5e-3 - 2.3e-6 * b.force).abs() < 1e-9),
+            "{fit:?}"
+        );
+        assert!(fit.bins.len() >= 10, "{fit:?}");
+    }
+
+    #[test]
+    fn a_ramp_without_release_is_an_error() {
+        let (angle, current, force, p) = synthetic_ramp(false);
+        let err = identify_friction(&angle, &current, &force, &p, "apply-only.csv").unwrap_err();
+        assert!(
+            err.to_string()
+                .starts_with("apply-only.csv: no release in the ramp"),
+            "{err}"
+        );
+    }
+}

@@ -1,0 +1,288 @@
+//! Calibration of the virtual sensor from bench recordings, in three steps:
+//!
+//! 1. [`identify`]: the constants of the dynamic stiffness model, Eq. (14), and its contact
+//!    angle from a dynamic recording; the friction half-band of the torque balance model,
+//!    Eq. (9)-(10), from a slow apply/release `ramp` recording.
+//! 2. [`tune`]: Q and R of the Kalman filter, Eq. (17)-(18), by the method's real-coded GA,
+//!    minimising the RMSE of the fused estimate against the reference force.
+//! 3. [`report`]: the method's table (RMSE of each model and of the untuned and tuned filter
+//!    against the exact force, and the improvement) as Markdown, JSON and plots.
+//!
+//! Every step runs the very [`VirtualSensor`](emb_force::estimator::VirtualSensor) code of the FMU
+//! over the recorded encoder angle and q-axis current, one update per sample; the GA's
+//! objective runs the sensor's models once and then only its filter step,
+//! [`fuse`](emb_force::estimator::fuse), per evaluation.
+
+pub mod identify;
+pub mod recording;
+pub mod report;
+pub mod tune;
+pub mod virtual_bench;
+
+use std::fmt;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::virtual_bench::run_estimator;
+use emb_force::estimator::EstimatorParams;
+use ga::{GaError, Generation};
+use crate::recording::{Column, Recording, RecordingError};
+
+/// The force a calibration fits to.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Reference {
+    /// The bench's force sensor, `clamp_force_sensor` (what a real bench has).
+    #[default]
+    Sensor,
+    /// The plant's exact force, `clamp_force` (only a virtual bench has it).
+    Exact,
+}
+
+impl Reference {
+    /// The recording column holding this reference.
+    pub fn column(self) -> Column {
+        match self {
+            Reference::Sensor => Column::ClampForceSensor,
+            Reference::Exact => Column::ClampForce,
+        }
+    }
+}
+
+/// Why a calibration step failed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum CalibrationError {
+    /// A recording could not be read or lacks a column.
+    Recording(RecordingError),
+    /// The GA settings are invalid.
+    Ga(GaError),
+    /// The data do not allow the step; `origin` names the recording or file.
+    Data { origin: String, message: String },
+    /// A file could not be read or written.
+    Io { path: String, message: String },
+}
+
+impl CalibrationError {
+    pub(crate) fn data(origin: &str, message: impl Into<String>) -> Self {
+        CalibrationError::Data {
+            origin: origin.to_owned(),
+            message: message.into(),
+        }
+    }
+
+    pub fn io(path: &Path, error: impl fmt::Display) -> Self {
+        CalibrationError::Io {
+            path: path.display().to_string(),
+            message: error.to_string(),
+        }
+    }
+}
+
+impl fmt::Display for CalibrationError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Recording(e) => e.fmt(f),
+            Self::Ga(e) => e.fmt(f),
+            Self::Data { origin, message } => write!(f, "{origin}: {message}"),
+            Self::Io { path, message } => write!(f, "{path}: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for CalibrationError {}
+
+impl From<RecordingError> for CalibrationError {
+    fn from(e: RecordingError) -> Self {
+        CalibrationError::Recording(e)
+    }
+}
+
+impl From<GaError> for CalibrationError {
+    fn from(e: GaError) -> Self {
+        CalibrationError::Ga(e)
+    }
+}
+
+/// Root mean square of `a - b` (NaN for empty slices).
+pub fn rmse(a: &[f64], b: &[f64]) -> f64 {
+    (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / a.len().min(b.len()) as f64)
+        .sqrt()
+}
+
+/// Checks that a recording is sampled at the estimator's period: Eq. (14) and the
+/// differentiator of Eq. (8) are discrete-time, their constants hold for one sample period.
+///
+/// # Errors
+/// [`CalibrationError::Data`] naming the first data row whose interval differs by more than
+/// 0.1 %.
+pub fn check_sample_period(rec: &Recording, p: &EstimatorParams) -> Result<(), CalibrationError> {
+    let ts = p.sample_period;
+    match rec.time().windows(2).position(|w| ((w[1] - w[0]) - ts).abs() > 1e-3 * ts) {
+        Some(k) => Err(CalibrationError::data(
+            rec.origin(),
+            format!(
+                "data row {}, column 'time': interval {:?} s differs from the estimator's sample_period {ts:?} s",
+                k + 2,
+                rec.time()[k + 1] - rec.time()[k]
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// Reads a parameter file (the JSON of [`EstimatorParams`]) and validates it.
+///
+/// # Errors
+/// [`CalibrationError::Io`] naming the file for a read, parse or validation failure.
+pub fn read_params(path: &Path) -> Result<EstimatorParams, CalibrationError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CalibrationError::io(path, e))?;
+    let params: EstimatorParams =
+        serde_json::from_str(&text).map_err(|e| CalibrationError::io(path, e))?;
+    params
+        .validate()
+        .map_err(|e| CalibrationError::io(path, e))?;
+    Ok(params)
+}
+
+/// Writes a parameter file atomically, as pretty JSON with round-trip exact numbers.
+///
+/// # Errors
+/// [`CalibrationError::Io`] naming the file.
+pub fn write_params(path: &Path, params: &EstimatorParams) -> Result<(), CalibrationError> {
+    write_json(path, params)
+}
+
+/// Writes any serialisable value atomically as pretty JSON.
+pub(crate) fn write_json<T: serde::Serialize>(
+    path: &Path,
+    value: &T,
+) -> Result<(), CalibrationError> {
+    crate::recording::write_atomic(path, |out| {
+        serde_json::to_writer_pretty(&mut *out, value).map_err(std::io::Error::other)?;
+        std::io::Write::write_all(out, b"\n")
+    })
+    .map_err(|e| CalibrationError::io(path, e))
+}
+
+/// Standstill speeds [`calibrate`] chooses from [rad/s], up to the motor's top speed: below
+/// this speed the friction sign of Eq. (9) fades to 0 (see [`crate::torque_balance`]).
+pub const STANDSTILL_SPEEDS: [f64; 6] = [5.0, 15.0, 40.0, 100.0, 400.0, 1500.0];
+
+/// Differentiator bandwidths [`calibrate`] chooses from [rad/s]: from the smooth end up to
+/// 0.4 of the sample rate (the stability limit is 0.5, [`Differentiator::MAX_BANDWIDTH_SAMPLES`]
+/// at 0.2 ms).
+///
+/// [`Differentiator::MAX_BANDWIDTH_SAMPLES`]: emb_force::torque_balance::Differentiator::MAX_BANDWIDTH_SAMPLES
+pub const BANDWIDTHS: [f64; 8] = [300.0, 450.0, 600.0, 800.0, 1000.0, 1300.0, 1600.0, 2000.0];
+
+/// One setting of the torque balance model's two free constants, identified and tuned on the
+/// training recording.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Differentiator bandwidth [rad/s].
+    pub bandwidth: f64,
+    /// Standstill speed of the friction sign [rad/s].
+    pub standstill_speed: f64,
+    /// RMSE of the torque balance model against the reference [N].
+    pub torque_balance: f64,
+    /// RMSE of the GA-tuned filter against the reference (the GA's objective) [N].
+    pub tuned: f64,
+}
+
+/// The outcome of [`calibrate`]: the identification and tuning of the chosen candidate, and
+/// every candidate in the order tried.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Calibration {
+    pub identification: identify::Identification,
+    pub tuning: tune::Tuning,
+    /// Wall time of the chosen candidate's GA run [s].
+    pub tuning_seconds: f64,
+    pub candidates: Vec<Candidate>,
+}
+
+/// Identifies both models ([`identify::identify`]) and GA-tunes Q and R ([`tune::tune`]) on
+/// `stiffness` (the training recording) and `ramp` for several settings of the two constants of
+/// the torque balance model that neither step fixes, and keeps the setting whose tuned filter
+/// has the least RMSE against `reference` on the training recording:
+///
+/// - the standstill speed below which the friction sign of Eq. (9) fades (how far the sign of
+///   a noisy, quantised speed is trusted), tried at each of `standstill_speeds` with the base
+///   bandwidth;
+/// - then the differentiator bandwidth (the delay of speed, acceleration and current of Eq. (8)
+///   against the encoder's quantisation noise amplified by the differentiation), tried at each
+///   of `bandwidths` with the chosen standstill speed.
+///
+/// `on_generation` sees every GA generation with the candidate's index.
+///
+/// # Errors
+/// Those of [`identify::identify`] and [`tune::tune`]; no candidates.
+pub fn calibrate(
+    stiffness: &Recording,
+    ramp: &Recording,
+    base: &EstimatorParams,
+    reference: Reference,
+    options: &tune::TuneOptions,
+    (standstill_speeds, bandwidths): (&[f64], &[f64]),
+    mut on_generation: impl FnMut(usize, &Generation),
+) -> Result<Calibration, CalibrationError> {
+    let force = stiffness.require(reference.column())?;
+    let mut best: Option<(identify::Identification, tune::Tuning, f64)> = None;
+    let mut candidates = Vec::with_capacity(standstill_speeds.len() + bandwidths.len());
+    let mut try_candidate = |p: EstimatorParams,
+                             best: &mut Option<(identify::Identification, tune::Tuning, f64)>|
+     -> Result<(), CalibrationError> {
+        let id = identify::identify(stiffness, ramp, &p, reference)?;
+        let index = candidates.len();
+        let start = std::time::Instant::now();
+        let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
+            on_generation(index, g)
+        })?;
+        let seconds = start.elapsed().as_secs_f64();
+        let mut sse = 0.0;
+        run_estimator(
+            stiffness.motor_angle(),
+            stiffness.motor_current_q(),
+            &id.params,
+            |k, e| sse += (e.torque - force[k]).powi(2),
+        );
+        candidates.push(Candidate {
+            bandwidth: p.differentiator_bandwidth,
+            standstill_speed: p.torque_balance.standstill_speed,
+            torque_balance: (sse / stiffness.len() as f64).sqrt(),
+            tuned: tuning.rmse,
+        });
+        if best.as_ref().is_none_or(|(_, b, _)| tuning.rmse < b.rmse) {
+            *best = Some((id, tuning, seconds));
+        }
+        Ok(())
+    };
+    for &standstill_speed in standstill_speeds {
+        let mut p = *base;
+        p.torque_balance.standstill_speed = standstill_speed;
+        try_candidate(p, &mut best)?;
+    }
+    let chosen = best
+        .as_ref()
+        .map_or(*base, |(id, _, _)| id.params)
+        .torque_balance
+        .standstill_speed;
+    for &bandwidth in bandwidths {
+        let mut p = *base;
+        p.torque_balance.standstill_speed = chosen;
+        p.differentiator_bandwidth = bandwidth;
+        // The base bandwidth was tried with every standstill speed already.
+        if p.differentiator_bandwidth != base.differentiator_bandwidth
+            || standstill_speeds.is_empty()
+        {
+            try_candidate(p, &mut best)?;
+        }
+    }
+    let (identification, tuning, tuning_seconds) =
+        best.ok_or_else(|| CalibrationError::data(stiffness.origin(), "no candidates"))?;
+    Ok(Calibration {
+        identification,
+        tuning,
+        tuning_seconds,
+        candidates,
+    })
+}

@@ -1,0 +1,451 @@
+//! Tuning of the Kalman filter's noise covariances by the method's real-coded GA
+//! (Section IV.B): two genes, the process noise Q of Eq. (18) and the measurement noise R of
+//! Eq. (17) of the scalar filter, minimising the RMSE of the fused estimate x(k|k) against the
+//! reference force over a recording.
+//!
+//! # The objective
+//! The two models' outputs, `B*u` of Eq. (20) and the torque balance force `z` of Eq. (21), do
+//! not depend on Q and R. They are computed once per recording by the FMU's
+//! [`VirtualSensor`](emb_force::estimator::VirtualSensor) ([`ModelOutputs`]); each fitness
+//! evaluation then runs only the Kalman recursion, through the very
+//! [`fuse`](emb_force::estimator::fuse) step the sensor calls, so its estimate is bit for bit the
+//! sensor's ([`filter_rmse`]). The evaluations of a generation run in batches of [`LANES`]
+//! filters stepped in lock-step, which hides the latency of the recursion
+//! ([`filter_rmse_batch`]), and the batches run in parallel.
+//!
+//! # What the GA really chooses
+//! With `A = a0` and `H = 1` (Eq. 20-21), Eq. (17)-(19) give for the prior covariance
+//! `P-(k+1) = a0^2 P-(k) R / (P-(k) + R) + Q`. Its fixed point, in units of R with `q = Q/R`
+//! and `p = P-/R`, solves `p^2 + (1 - a0^2 - q) p - q = 0`, so the steady-state gain
+//!
+//! ```text
+//! K = p / (p + 1),   p = (q - (1 - a0^2) + sqrt((1 - a0^2 - q)^2 + 4 q)) / 2
+//! ```
+//!
+//! depends on the ratio `q = Q/R` alone ([`steady_state_gain`]). Scaling Q and R together only
+//! changes how fast P forgets P0, a few samples at most. The GA therefore searches a single
+//! number, the ratio, and the method's initial range `[1e-4, 0.1]` for both genes, which also
+//! bounds the search, allows `1e-3 <= Q/R <= 1e3` only. Whether the RMSE optimum lies in that
+//! interval depends on the models: [`tune`] scans the RMSE over the ratio on a log grid,
+//! independently of the GA, and reports where the optimum is and whether the settings can
+//! reach it ([`RatioScan`]). Uniformly drawn genes, moreover, rarely fall near the lower end
+//! of the range, so a ratio near `1e-3` is seldom in the initial population; with the method's
+//! mutation probability 0.01 the GA mostly recombines that population. Two honest options
+//! widen or reshape the search without changing the method's defaults: a wider
+//! `initial_range`, and [`GeneScale::Log`], genes that are the decimal logarithms of Q and R
+//! (uniform over decades).
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::{check_sample_period, CalibrationError, Reference};
+use crate::virtual_bench::run_estimator;
+use emb_force::estimator::{fuse, EstimatorParams, SampleStatus};
+use ga::{GaOptions, GaResult, Generation};
+use emb_force::kalman::KalmanFilter;
+use crate::recording::Recording;
+use nalgebra::{Matrix1, Vector1, U1};
+
+/// How a gene maps onto Q or R.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GeneScale {
+    /// The gene is the variance itself (the method).
+    #[default]
+    Linear,
+    /// The gene is log10 of the variance; the initial range is still given in variance units.
+    Log,
+}
+
+/// Settings of [`tune`]; `Default` is the method's GA on linear genes.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TuneOptions {
+    pub ga: GaOptions,
+    pub scale: GeneScale,
+}
+
+/// The RMSE over the ratio Q/R, scanned on a log grid with R fixed, against what the GA's
+/// initial range allows.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RatioScan {
+    /// The R of the scan: the geometric middle of the initial range [N^2].
+    pub measurement_noise: f64,
+    /// `(Q/R, RMSE)` per grid point, four per decade.
+    pub points: Vec<(f64, f64)>,
+    /// The best grid point refined by golden-section search between its neighbours.
+    pub best_ratio: f64,
+    pub best_rmse: f64,
+    /// Smallest and largest Q/R the initial range allows (`lo/hi`, `hi/lo`).
+    pub reachable: (f64, f64),
+    /// Whether `best_ratio` lies in `reachable`.
+    pub reachable_optimum: bool,
+}
+
+/// The result of [`tune`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Tuning {
+    /// The given parameters with the tuned Q and R.
+    pub params: EstimatorParams,
+    /// RMSE of the tuned filter against the reference [N].
+    pub rmse: f64,
+    /// Q/R of the tuned filter.
+    pub ratio: f64,
+    /// Steady-state Kalman gain of the tuned filter.
+    pub steady_state_gain: f64,
+    pub options: TuneOptions,
+    pub ga: GaResult,
+    pub scan: RatioScan,
+}
+
+/// Steady-state gain of the scalar filter with transition `a0` and H = 1 (module docs).
+pub fn steady_state_gain(a0: f64, q: f64, r: f64) -> f64 {
+    let ratio = q / r;
+    let b = 1.0 - a0 * a0 - ratio;
+    let p = (-b + (b * b + 4.0 * ratio).sqrt()) / 2.0;
+    p / (p + 1.0)
+}
+
+/// What the models of the estimator give over a recording, which the filter then fuses: per
+/// sample, `B*u` of Eq. (20) and `z` of Eq. (21), or `None` for a sample the sensor rejects.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModelOutputs {
+    samples: Vec<Option<(f64, f64)>>,
+}
+
+impl ModelOutputs {
+    /// Runs the estimator's models over the recording's angle and current. Only the model
+    /// constants of `p` matter, not Q, R or P0.
+    pub fn new(rec: &Recording, p: &EstimatorParams) -> Self {
+        let mut samples = Vec::with_capacity(rec.len());
+        let angle = rec.motor_angle();
+        run_estimator(angle, rec.motor_current_q(), p, |k, e| {
+            let used = matches!(e.status, SampleStatus::Ok | SampleStatus::SingularUpdate);
+            samples.push(used.then(|| (p.stiffness.input_force(angle[k]), e.torque)));
+        });
+        ModelOutputs { samples }
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Whether there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+}
+
+/// RMSE against `reference` of the fused estimate x(k|k) that the estimator with the model
+/// constants of `models` and the Q, R, P0 of `p` produces: the filter alone, started as
+/// [`VirtualSensor::new`](emb_force::estimator::VirtualSensor::new) starts it, stepped by
+/// [`fuse`] on every sample the sensor uses; a rejected sample holds the estimate.
+pub fn filter_rmse(models: &ModelOutputs, reference: &[f64], p: &EstimatorParams) -> f64 {
+    filter_rmse_lanes(models, reference, &[*p])[0]
+}
+
+/// Filters run in lock-step by [`filter_rmse_batch`]: enough independent recursions to hide
+/// the latency of one filter step.
+pub const LANES: usize = 16;
+
+/// [`filter_rmse`] for every parameter set of `params`, [`LANES`] filters at a time in one pass
+/// over the samples. Each filter runs the very operations of [`filter_rmse`], so each RMSE is
+/// bit for bit the one [`filter_rmse`] gives.
+pub fn filter_rmse_batch(
+    models: &ModelOutputs,
+    reference: &[f64],
+    params: &[EstimatorParams],
+) -> Vec<f64> {
+    params
+        .chunks(LANES)
+        .flat_map(|chunk| {
+            let lanes: [EstimatorParams; LANES] =
+                std::array::from_fn(|j| chunk[j.min(chunk.len() - 1)]);
+            filter_rmse_lanes(models, reference, &lanes)
+                .into_iter()
+                .take(chunk.len())
+        })
+        .collect()
+}
+
+/// `L` independent filters stepped sample by sample (the compiler interleaves their steps).
+fn filter_rmse_lanes<const L: usize>(
+    models: &ModelOutputs,
+    reference: &[f64],
+    p: &[EstimatorParams; L],
+) -> [f64; L] {
+    let mut filters: [KalmanFilter<U1>; L] = std::array::from_fn(|j| {
+        KalmanFilter::new(Vector1::new(0.0), Matrix1::new(p[j].initial_covariance))
+    });
+    let mut sse = [0.0; L];
+    for (sample, &f) in models.samples.iter().zip(reference) {
+        if let Some((input_force, torque)) = *sample {
+            for (filter, p) in filters.iter_mut().zip(p) {
+                fuse(filter, p, input_force, torque);
+            }
+        }
+        for (sse, filter) in sse.iter_mut().zip(&filters) {
+            let d = filter.x[0] - f;
+            *sse += d * d;
+        }
+    }
+    sse.map(|sse| (sse / models.len() as f64).sqrt())
+}
+
+/// Tunes Q and R of `params` on `rec` against `reference` with the GA of `options`;
+/// `on_generation` sees every generation (for progress output). Then scans the RMSE over Q/R
+/// ([`RatioScan`]).
+///
+/// # Errors
+/// A missing reference column, a sample interval other than `params.sample_period`, an
+/// initial range that is not positive, or invalid GA settings.
+pub fn tune(
+    rec: &Recording,
+    params: &EstimatorParams,
+    reference: Reference,
+    options: &TuneOptions,
+    on_generation: impl FnMut(&Generation),
+) -> Result<Tuning, CalibrationError> {
+    let models = ModelOutputs::new(rec, params);
+    let ga = run_ga(&models, rec, params, reference, options, on_generation)?;
+    let (q, r) = options.decode(&ga.best_genes);
+    let with = EstimatorParams {
+        process_noise: q,
+        measurement_noise: r,
+        ..*params
+    };
+    let scan = scan_ratio(
+        &models,
+        rec.require(reference.column())?,
+        &with,
+        options.ga.initial_range,
+    );
+    Ok(Tuning {
+        params: with,
+        rmse: ga.best_objective,
+        ratio: q / r,
+        steady_state_gain: steady_state_gain(params.stiffness.a0, q, r),
+        options: options.clone(),
+        ga,
+        scan,
+    })
+}
+
+/// The GA of [`tune`] alone, on the model outputs of `rec` computed beforehand
+/// ([`ModelOutputs::new`] with the model constants of `params`).
+///
+/// # Errors
+/// As [`tune`].
+pub fn run_ga(
+    models: &ModelOutputs,
+    rec: &Recording,
+    params: &EstimatorParams,
+    reference: Reference,
+    options: &TuneOptions,
+    on_generation: impl FnMut(&Generation),
+) -> Result<GaResult, CalibrationError> {
+    check_sample_period(rec, params)?;
+    let force = rec.require(reference.column())?;
+    options.ga.validate()?;
+    let (lo, hi) = options.ga.initial_range;
+    if lo.is_nan() || lo <= 0.0 {
+        return Err(CalibrationError::data(
+            "tuning",
+            format!(
+                "the initial range [{lo}, {hi}] must be positive: Q and R are variances and R > 0"
+            ),
+        ));
+    }
+    let mut ga_options = options.ga.clone();
+    if options.scale == GeneScale::Log {
+        ga_options.initial_range = (lo.log10(), hi.log10());
+    }
+    // Each batch of chromosomes is one pass of `LANES` filters; an invalid chromosome is NaN.
+    let objective = |batch: &[&[f64]]| {
+        let candidates: Vec<Option<EstimatorParams>> = batch
+            .iter()
+            .map(|genes| {
+                let (q, r) = options.decode(genes);
+                let p = EstimatorParams {
+                    process_noise: q,
+                    measurement_noise: r,
+                    ..*params
+                };
+                p.validate().is_ok().then_some(p)
+            })
+            .collect();
+        let valid: Vec<EstimatorParams> = candidates.iter().flatten().copied().collect();
+        let mut rmse = filter_rmse_batch(models, force, &valid).into_iter();
+        candidates
+            .iter()
+            .map(|p| p.and_then(|_| rmse.next()).unwrap_or(f64::NAN))
+            .collect()
+    };
+    Ok(ga::minimise_batched(
+        2,
+        LANES,
+        objective,
+        &ga_options,
+        on_generation,
+    )?)
+}
+
+impl TuneOptions {
+    /// `(Q, R)` of a chromosome.
+    pub fn decode(&self, genes: &[f64]) -> (f64, f64) {
+        match self.scale {
+            GeneScale::Linear => (genes[0], genes[1]),
+            GeneScale::Log => (10f64.powf(genes[0]), 10f64.powf(genes[1])),
+        }
+    }
+}
+
+/// The RMSE over Q/R from 1e-8 to 1e4, four points per decade, at R = sqrt(lo*hi).
+fn scan_ratio(
+    models: &ModelOutputs,
+    force: &[f64],
+    params: &EstimatorParams,
+    (lo, hi): (f64, f64),
+) -> RatioScan {
+    let r = (lo * hi).sqrt();
+    let at = |log_ratio: f64| EstimatorParams {
+        process_noise: r * 10f64.powf(log_ratio),
+        measurement_noise: r,
+        ..*params
+    };
+    let rmse_at = |log_ratio: f64| filter_rmse(models, force, &at(log_ratio));
+    let grid: Vec<f64> = (-32..=16).map(|i| f64::from(i) / 4.0).collect();
+    let rmse: Vec<f64> = grid
+        .par_chunks(LANES)
+        .flat_map_iter(|chunk| {
+            filter_rmse_batch(
+                models,
+                force,
+                &chunk.iter().map(|&x| at(x)).collect::<Vec<_>>(),
+            )
+        })
+        .collect();
+    let best = (0..grid.len()).fold(0, |b, i| if rmse[i] < rmse[b] { i } else { b });
+    // Golden section between the best grid point's neighbours, on log10(Q/R).
+    const INV_PHI: f64 = 0.618_033_988_749_894_9;
+    let (mut a, mut b) = (
+        grid[best.saturating_sub(1)],
+        grid[(best + 1).min(grid.len() - 1)],
+    );
+    let (mut x1, mut x2) = (b - INV_PHI * (b - a), a + INV_PHI * (b - a));
+    let (mut f1, mut f2) = (rmse_at(x1), rmse_at(x2));
+    while b - a > 1e-3 {
+        if f1 <= f2 {
+            (b, x2, f2) = (x2, x1, f1);
+            x1 = b - INV_PHI * (b - a);
+            f1 = rmse_at(x1);
+        } else {
+            (a, x1, f1) = (x1, x2, f2);
+            x2 = a + INV_PHI * (b - a);
+            f2 = rmse_at(x2);
+        }
+    }
+    let (best_log, best_rmse) =
+        [(x1, f1), (x2, f2)]
+            .into_iter()
+            .fold(
+                (grid[best], rmse[best]),
+                |m, x| if x.1 < m.1 { x } else { m },
+            );
+    let best_ratio = 10f64.powf(best_log);
+    let reachable = (lo / hi, hi / lo);
+    RatioScan {
+        measurement_noise: r,
+        points: grid
+            .iter()
+            .zip(&rmse)
+            .map(|(&x, &e)| (10f64.powf(x), e))
+            .collect(),
+        best_ratio,
+        best_rmse,
+        reachable,
+        reachable_optimum: (reachable.0..=reachable.1).contains(&best_ratio),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::virtual_bench::{estimate, record};
+    use crate::recording::Column;
+    use plant::{PlantParams, Profile};
+
+    #[test]
+    fn the_objective_is_the_sensor_run_bit_for_bit_also_over_rejected_samples() {
+        let p = EstimatorParams {
+            process_noise: 3e-3,
+            measurement_noise: 0.2,
+            initial_covariance: 5.0,
+            ..EstimatorParams::DOCUMENTED
+        };
+        let rec = record(Profile::Panic, &PlantParams::default(), &p);
+        let mut current = rec.motor_current_q().to_vec();
+        for k in [0, 1, 7_000, 7_001, 20_000] {
+            current[k] = 2.0 * p.current_limit;
+        }
+        let rec = rec
+            .with_columns([(Column::MotorCurrentQ, current)])
+            .unwrap();
+        let exact = rec.require(Column::ClampForce).unwrap();
+        let models = ModelOutputs::new(
+            &rec,
+            &EstimatorParams {
+                process_noise: 1.0,
+                measurement_noise: 1.0,
+                ..p
+            },
+        );
+        assert_eq!(models.samples.iter().filter(|s| s.is_none()).count(), 5);
+        let sensor: Vec<f64> = estimate(&rec, &p).iter().map(|e| e.clamp_force).collect();
+        assert_eq!(
+            filter_rmse(&models, exact, &p).to_bits(),
+            crate::rmse(&sensor, exact).to_bits()
+        );
+
+        // In lock-step, a full batch of LANES and a partial one: each lane gives the same bits.
+        let params: Vec<EstimatorParams> = (0..LANES as u32 + 3)
+            .map(|i| EstimatorParams {
+                process_noise: 1e-4 * f64::from(i + 1),
+                measurement_noise: 0.05 + 0.01 * f64::from(i),
+                ..p
+            })
+            .collect();
+        let batch = filter_rmse_batch(&models, exact, &params);
+        assert_eq!(batch.len(), params.len());
+        for (b, p) in batch.iter().zip(&params) {
+            assert_eq!(b.to_bits(), filter_rmse(&models, exact, p).to_bits());
+        }
+    }
+
+    #[test]
+    fn steady_state_gain_is_the_limit_of_the_filter_and_depends_on_the_ratio_only() {
+        for (a0, q, r) in [
+            (0.98, 1e-3, 0.05),
+            (0.0, 0.02, 1.0),
+            (0.5, 1.0, 1.0),
+            (0.999, 1e-4, 0.1),
+        ] {
+            let mut kf = KalmanFilter::new(Vector1::new(0.0), Matrix1::new(1.0));
+            let mut gain = 0.0;
+            for _ in 0..100_000 {
+                kf.predict(&Matrix1::new(a0), &Vector1::new(0.0), &Matrix1::new(q));
+                gain = kf
+                    .update(&Vector1::new(0.0), &Matrix1::new(1.0), &Matrix1::new(r))
+                    .map_or(f64::NAN, |u| u.gain[0]);
+            }
+            let k = steady_state_gain(a0, q, r);
+            assert!(
+                (gain - k).abs() < 1e-12,
+                "a0={a0} q={q} r={r}: {gain} vs {k}"
+            );
+            assert!((steady_state_gain(a0, 7.0 * q, 7.0 * r) - k).abs() < 1e-15);
+        }
+        // a0 = 0: P- = Q, so K = Q / (Q + R).
+        assert!((steady_state_gain(0.0, 1.0, 3.0) - 0.25).abs() < 1e-15);
+    }
+}

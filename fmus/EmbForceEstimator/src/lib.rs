@@ -1,0 +1,5 @@
+//! `EmbForceEstimator` (`.so`, `.dll`): the estimator model behind the FMI 2.0 Co-Simulation API.
+// FMI names the library after the modelIdentifier, which is not snake case.
+#![allow(non_snake_case)]
+
+fmi2::export_fmi2!(estimator_fmu::EstimatorFmu);
