@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from tests import cosim
+from harness import cosim
 
 
 def _built(path: Path, how: str = "run ./build-fmu") -> Path:

@@ -7,7 +7,7 @@ import json
 import pytest
 from fmpy import read_model_description
 
-from tests import cosim
+from harness import cosim
 
 REPORT = cosim.FMU_DIR / "report" / "report.json"
 RELATIVE = 1e-9

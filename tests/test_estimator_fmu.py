@@ -9,7 +9,7 @@ import zipfile
 import numpy as np
 from fmpy.validation import validate_fmu
 
-from tests import cosim
+from harness import cosim
 
 H = cosim.H
 OUTPUT_NAMES = cosim.ESTIMATOR_REAL_OUTPUTS  # the 6 Real outputs, as named in the FMU

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests import cosim
+from harness import cosim
 
 SYSTEM = Path(__file__).resolve().parent / "systems" / "EmbBench.ssd"
 H_NS = 200_000

@@ -11,7 +11,7 @@ import subprocess
 import numpy as np
 import pytest
 
-from tests import cosim
+from harness import cosim
 
 H = cosim.H
 

@@ -30,7 +30,7 @@ from fmpy.fmi2 import (
     free,
 )
 
-from tests import cosim
+from harness import cosim
 
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
 CO_SIMULATION, MODEL_EXCHANGE = 1, 0

@@ -1,8 +1,8 @@
 """Benchmark: 32 s of `stepwise` co-simulation (plant + estimator, 160,000 steps of 0.2 ms),
-natively (`virtual-bench record`, the Rust bench loop) and through fmpy (tests/cosim.py, the two
+natively (`virtual-bench record`, the Rust bench loop) and through fmpy (harness/cosim.py, the two
 FMUs). Not a test (pytest does not collect it); run from the repository root:
 
-    .venv/bin/python -m tests.bench_cosim [--repeat N]
+    .venv/bin/python -m harness.bench_cosim [--repeat N]
 
 Native figures: the wall time of the whole command (process start, co-simulation, CSV write)
 and the co-simulation alone as the command reports it. fmpy figure: `cosim.cosimulate` on the
@@ -17,7 +17,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tests import cosim
+from harness import cosim
 
 PROFILE = "stepwise"
 
@@ -42,7 +42,7 @@ def fmpy(demand) -> float:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tests.bench_cosim", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m harness.bench_cosim", description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs of each (best is reported)")
     args = parser.parse_args(argv)
     demand = cosim.profile(PROFILE)

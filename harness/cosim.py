@@ -11,7 +11,7 @@ Every communication step h = 0.2 ms, in exactly this order (the native bench loo
 The braking profiles come from `virtual-bench profile NAME` (one definition, in Rust).
 `run_plant` runs the plant FMU alone, in the same order.
 
-    python -m tests.cosim PROFILE [--out FILE.csv] [--plot FILE.png]
+    python -m harness.cosim PROFILE [--out FILE.csv] [--plot FILE.png]
         [--set-plant name=value ...] [--set-estimator name=value ...]
 """
 
@@ -337,7 +337,7 @@ def contact_angle(plant_parameters: dict | None = None) -> float:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tests.cosim", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m harness.cosim", description=__doc__.split("\n\n")[0])
     parser.add_argument("profile", help="stepwise, ramp, abs, panic or random")
     parser.add_argument("--out", type=Path, help="write the recording as CSV")
     parser.add_argument("--plot", type=Path, help="plot demand, force, angle and current as PNG")

@@ -1,14 +1,14 @@
 """The README's variable tables, generated from the packaged modelDescription.xml (itself
 generated from the Rust variable tables), so the README cannot drift from the FMUs.
 
-    python -m tests.readme_tables     prints both tables in Markdown
+    python -m harness.readme_tables     prints both tables in Markdown
 """
 
 from pathlib import Path
 
 from fmpy import read_model_description
 
-from tests import cosim
+from harness import cosim
 
 FMUS = {"EmbForceEstimator": cosim.ESTIMATOR_FMU, "EmbPlant": cosim.PLANT_FMU}
 ORDER = {"input": 0, "output": 1, "parameter": 2}
