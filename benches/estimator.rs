@@ -46,7 +46,8 @@ fn do_step(c: &mut Criterion) {
         _: *const std::ffi::c_char,
     ) {
     }
-    // SAFETY: no variadic arguments are ever passed; on this ABI the calls are the same.
+    // SAFETY: the glue passes no variadic arguments, and on this ABI a call through the
+    // variadic type with none is a call of the non-variadic function.
     let logger = Some(unsafe {
         std::mem::transmute::<
             extern "C" fn(
@@ -71,7 +72,12 @@ fn do_step(c: &mut Criterion) {
         ..callbacks
     };
     let guid = std::ffi::CString::new(fmi2::table::guid::<EstimatorFmu>()).unwrap();
-    let vrs = [0u32, 1];
+    let vrs = [
+        estimator_fmu::vr::MOTOR_ANGLE,
+        estimator_fmu::vr::MOTOR_CURRENT_Q,
+    ];
+    // SAFETY: NUL-terminated strings and callbacks that outlive the instance; the instance is
+    // only used while live (freed once, at the end) and every array holds the length given.
     unsafe {
         let c_ = api::instantiate::<EstimatorFmu>(
             c"bench".as_ptr(),

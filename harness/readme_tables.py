@@ -1,17 +1,47 @@
-"""The README's variable tables, generated from the packaged modelDescription.xml (itself
-generated from the Rust variable tables), so the README cannot drift from the FMUs.
+"""The generated tables of the documentation, so that it cannot drift from what `./build-fmu`
+builds:
 
-    python -m harness.readme_tables     prints both tables in Markdown
+- the variable tables, from the packaged modelDescription.xml (itself generated from the Rust
+  variable tables): EmbForceEstimator's in README.md, EmbPlant's in docs/plant.md, each between
+  `<!-- variables NAME -->` and `<!-- end variables NAME -->`;
+- the results table, from target/fmu/report/report.json (the calibration report of
+  `emb-calibrate all`), in README.md between `<!-- results -->` and `<!-- end results -->`.
+
+    python -m harness.readme_tables            prints every block
+    python -m harness.readme_tables --check    exit status 1 and the stale names if a file lacks its current block
+    python -m harness.readme_tables --write    rewrites the stale blocks in place
+
+API: `DOCS` (block name -> file), `marked(name)` (the block with its markers), `stale()` (the
+names whose file lacks the current block), `write()` (rewrites them; returns their names).
 """
 
+import argparse
+import json
+import re
+import sys
 from pathlib import Path
 
 from fmpy import read_model_description
 
 from harness import cosim
 
+ROOT = cosim.ROOT
 FMUS = {"EmbForceEstimator": cosim.ESTIMATOR_FMU, "EmbPlant": cosim.PLANT_FMU}
+REPORT_JSON = cosim.FMU_DIR / "report" / "report.json"
+RESULTS = "results"
+"""Name of the results block."""
+
+DOCS = {
+    "EmbForceEstimator": ROOT / "README.md",
+    "EmbPlant": ROOT / "docs" / "plant.md",
+    RESULTS: ROOT / "README.md",
+}
+"""Which file holds which block."""
+
 ORDER = {"input": 0, "output": 1, "parameter": 2}
+
+
+# ------------------------------------------------------------------------ variable tables
 
 
 def table(fmu: Path) -> str:
@@ -31,14 +61,139 @@ def table(fmu: Path) -> str:
     return "\n".join(rows)
 
 
+# ------------------------------------------------------------------------ results table
+
+
+def report(path: Path = REPORT_JSON) -> dict:
+    """The calibration report of `./build-fmu` (report.json)."""
+    return json.loads(cosim.require(path).read_text())
+
+
+def _exp(x: float, digits: int) -> str:
+    """`x` in exponent form with `digits` significant digits, written as Rust's `{:e}` does
+    (`2.112e-4`, not `2.112e-04`)."""
+    mantissa, exponent = f"{x:.{digits - 1}e}".split("e")
+    return f"{mantissa}e{int(exponent)}"
+
+
+def _recording(row: dict, full_names: bool) -> str:
+    """The row's recording as the table names it: the profile without its origin prefix
+    (`bench:stepwise` -> `stepwise`) unless `full_names`, marked when held out."""
+    name = row["recording"] if full_names else re.sub(r"^[A-Za-z_-]+:", "", row["recording"])
+    return f"{name} (held out)" if row["held_out"] else name
+
+
+def results_table(rep: dict, full_names: bool = False) -> str:
+    """The calibration result table, with the columns and number formats of the report's own
+    Markdown (`Report::markdown` in calibration/src/report.rs); with `full_names` it equals the
+    table at the top of report.md line for line."""
+    method = rep.get("method_tuning") is not None
+    header = (
+        "| recording | samples | stiffness model [N] | torque balance model [N] | untuned filter [N] | GA-tuned filter [N] |"
+    )
+    if method:
+        header += " GA, method's settings [N] | vs untuned | vs better model |"
+        rule = "| --- |" + " ---: |" * 8
+    else:
+        header += " vs untuned | vs better model |"
+        rule = "| --- |" + " ---: |" * 7
+    lines = [header, rule]
+    for r in rep["rows"]:
+        line = (
+            f"| {_recording(r, full_names)} | {r['samples']} | {r['stiffness']:.3f} | {r['torque_balance']:.3f} "
+            f"| {r['untuned']:.3f} | {r['tuned']:.3f} |"
+        )
+        if method:
+            m = r.get("method_settings")
+            line += " |" if m is None else f" {m:.3f} |"
+        line += f" {r['improvement_vs_untuned']:+.2f} % | {r['improvement_vs_best_model']:+.2f} % |"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def results(rep: dict) -> str:
+    """The results block: the table, then the baked filter and torque balance settings."""
+    t = rep["tuned"]
+    q, r = t["process_noise"], t["measurement_noise"]
+    tuning = rep.get("tuning")
+    gain = f" (steady-state K = {_exp(tuning['steady_state_gain'], 3)})" if tuning else ""
+    plant = rep.get("plant")
+    if plant is None:
+        bench = ""
+    elif plant:
+        bench = f" Virtual bench plant: the defaults with {', '.join(plant)}."
+    else:
+        bench = " Virtual bench plant: the defaults."
+    return (
+        f"{results_table(rep)}\n\n"
+        f"Baked: Q = {_exp(q, 4)} N², R = {_exp(r, 4)} N², Q/R = {_exp(q / r, 3)}{gain}, "
+        f"standstill speed {t['torque_balance']['standstill_speed']:g} rad/s, "
+        f"differentiator bandwidth {t['differentiator_bandwidth']:g} rad/s.{bench}"
+    )
+
+
+# ------------------------------------------------------------------------ blocks
+
+
+def begin(name: str) -> str:
+    return "<!-- results -->" if name == RESULTS else f"<!-- variables {name} -->"
+
+
+def end(name: str) -> str:
+    return "<!-- end results -->" if name == RESULTS else f"<!-- end variables {name} -->"
+
+
+def content(name: str) -> str:
+    """The current text of block `name`, freshly generated from the build's artefacts."""
+    if name == RESULTS:
+        return results(report())
+    return table(cosim.require(FMUS[name]))
+
+
 def marked(name: str) -> str:
-    """The table of FMU `name` between the markers the README holds it in."""
-    return f"<!-- variables {name} -->\n{table(cosim.require(FMUS[name]))}\n<!-- end variables {name} -->"
+    """Block `name` between its markers, as DOCS[name] must hold it."""
+    return f"{begin(name)}\n{content(name)}\n{end(name)}"
 
 
-def main() -> None:
-    print("\n\n".join(marked(name) for name in FMUS))
+def stale() -> list[str]:
+    """The names (of DOCS) whose file lacks the current block."""
+    return [name for name, path in DOCS.items() if marked(name) not in path.read_text()]
+
+
+def write(names=None) -> list[str]:
+    """Rewrites the blocks `names` (default: the stale ones) in place between their markers;
+    returns the names rewritten. A file without the pair of markers, or with it twice, is an
+    error."""
+    names = stale() if names is None else list(names)
+    for name in names:
+        path = DOCS[name]
+        text = path.read_text()
+        pattern = re.compile(re.escape(begin(name)) + r"\n.*?" + re.escape(end(name)), re.S)
+        found = pattern.findall(text)
+        if len(found) != 1:
+            raise ValueError(f"{path}: expected one '{begin(name)}' ... '{end(name)}' pair, found {len(found)}")
+        path.write_text(pattern.sub(lambda _: marked(name), text))
+    return names
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m harness.readme_tables", description=__doc__.split("\n\n")[0])
+    action = parser.add_mutually_exclusive_group()
+    action.add_argument("--check", action="store_true", help="exit 1 if a file lacks its current block")
+    action.add_argument("--write", action="store_true", help="rewrite the stale blocks in place")
+    args = parser.parse_args(argv)
+    if args.write:
+        for name in write():
+            print(f"rewrote {name} in {DOCS[name].relative_to(ROOT)}")
+        return 0
+    if args.check:
+        names = stale()
+        for name in names:
+            print(f"stale: {name} in {DOCS[name].relative_to(ROOT)}")
+        return 1 if names else 0
+    print("\n\n".join(marked(name) for name in DOCS))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

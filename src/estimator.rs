@@ -1,8 +1,11 @@
 //! The virtual clamping-force sensor: per sample, the dynamic stiffness model (Eq. 14), the
 //! torque balance model (Eq. 8-10) and the Kalman filter that fuses them (Eq. 15-21).
 
+use std::fmt;
+
 use nalgebra::{Matrix1, Vector1, U1};
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
 
 use crate::kalman::KalmanFilter;
 use crate::stiffness::StiffnessParams;
@@ -62,53 +65,168 @@ impl EstimatorParams {
     };
 
     /// Checks what the equations need to be well defined and stable.
-    pub fn validate(&self) -> Result<(), String> {
-        let tb = &self.torque_balance;
-        let checks = [
-            (self.sample_period > 0.0, "sample_period must be > 0"),
-            (
-                self.measurement_noise > 0.0,
-                "measurement_noise (R) must be > 0",
-            ),
-            (self.process_noise >= 0.0, "process_noise (Q) must be >= 0"),
-            (
-                self.initial_covariance >= 0.0,
-                "initial_covariance (P0) must be >= 0",
-            ),
-            (
-                tb.gear_gain > tb.friction_load_coefficient,
-                "gear_gain must exceed friction_load_coefficient",
-            ),
-            (tb.standstill_speed > 0.0, "standstill_speed must be > 0"),
-            (
-                self.differentiator_bandwidth > 0.0
-                    && self.differentiator_bandwidth * self.sample_period
-                        <= Differentiator::MAX_BANDWIDTH_SAMPLES,
-                "differentiator_bandwidth * sample_period must be in (0, 0.5]",
-            ),
-            (
-                self.angle_limit > 0.0 && self.current_limit > 0.0,
-                "angle_limit and current_limit must be > 0",
-            ),
+    ///
+    /// # Errors
+    /// The first violated check, as a [`ParamError`] naming the parameter by its FMU variable
+    /// name, its value and the bound.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let (s, tb) = (&self.stiffness, &self.torque_balance);
+        let constants = [
+            ("stiffness_a3", s.a3),
+            ("stiffness_a2", s.a2),
+            ("stiffness_a1", s.a1),
+            ("stiffness_a0", s.a0),
+            ("contact_angle", s.contact_angle),
+            ("torque_constant", tb.torque_constant),
+            ("inertia", tb.inertia),
+            ("gear_gain", tb.gear_gain),
+            ("friction_torque", tb.friction_torque),
+            ("friction_load_coefficient", tb.friction_load_coefficient),
         ];
-        let values = [
-            self.stiffness.a3,
-            self.stiffness.a2,
-            self.stiffness.a1,
-            self.stiffness.a0,
-            self.stiffness.contact_angle,
-            tb.torque_constant,
-            tb.inertia,
-            tb.gear_gain,
-            tb.friction_torque,
-            tb.friction_load_coefficient,
-        ];
-        if values.iter().any(|v| !v.is_finite()) {
-            return Err("every model constant must be finite".into());
+        if let Some(&(parameter, value)) = constants.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(ParamError::NotFinite { parameter, value });
         }
-        match checks.iter().find(|(ok, _)| !ok) {
-            Some((_, why)) => Err(format!("{why} ({self:?})")),
-            None => Ok(()),
+        let bound = |parameter, value: f64, bound: Bound| {
+            if bound.holds(value) {
+                Ok(())
+            } else {
+                Err(ParamError::OutOfBounds {
+                    parameter,
+                    value,
+                    bound,
+                })
+            }
+        };
+        bound("sample_period", self.sample_period, Bound::Above(0.0))?;
+        bound(
+            "measurement_noise",
+            self.measurement_noise,
+            Bound::Above(0.0),
+        )?;
+        bound("process_noise", self.process_noise, Bound::AtLeast(0.0))?;
+        bound(
+            "initial_covariance",
+            self.initial_covariance,
+            Bound::AtLeast(0.0),
+        )?;
+        if !Bound::Above(tb.friction_load_coefficient).holds(tb.gear_gain) {
+            return Err(ParamError::NotAbove {
+                parameter: "gear_gain",
+                value: tb.gear_gain,
+                other: "friction_load_coefficient",
+                other_value: tb.friction_load_coefficient,
+            });
+        }
+        bound("standstill_speed", tb.standstill_speed, Bound::Above(0.0))?;
+        bound(
+            "differentiator_bandwidth",
+            self.differentiator_bandwidth,
+            Bound::Above(0.0),
+        )?;
+        let samples = self.differentiator_bandwidth * self.sample_period;
+        if !Bound::AtMost(Differentiator::MAX_BANDWIDTH_SAMPLES).holds(samples) {
+            return Err(ParamError::BandwidthTooHigh {
+                samples,
+                bandwidth: self.differentiator_bandwidth,
+                max: Differentiator::MAX_BANDWIDTH_SAMPLES,
+            });
+        }
+        bound("angle_limit", self.angle_limit, Bound::Above(0.0))?;
+        bound("current_limit", self.current_limit, Bound::Above(0.0))
+    }
+}
+
+/// A bound on one parameter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Bound {
+    /// `> value`.
+    Above(f64),
+    /// `>= value`.
+    AtLeast(f64),
+    /// `<= value`.
+    AtMost(f64),
+}
+
+impl Bound {
+    /// Whether `value` satisfies the bound (NaN never does).
+    pub fn holds(self, value: f64) -> bool {
+        match self {
+            Bound::Above(b) => value > b,
+            Bound::AtLeast(b) => value >= b,
+            Bound::AtMost(b) => value <= b,
+        }
+    }
+}
+
+impl fmt::Display for Bound {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Bound::Above(b) => write!(f, "> {}", Num(b)),
+            Bound::AtLeast(b) => write!(f, ">= {}", Num(b)),
+            Bound::AtMost(b) => write!(f, "<= {}", Num(b)),
+        }
+    }
+}
+
+/// A number in the shorter of its plain and its exponent form (`2`, `1500`, `1e4`, `2e-4`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Num(pub f64);
+
+impl fmt::Display for Num {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let (plain, exponent) = (format!("{}", self.0), format!("{:e}", self.0));
+        f.write_str(if exponent.len() < plain.len() {
+            &exponent
+        } else {
+            &plain
+        })
+    }
+}
+
+/// Why [`EstimatorParams::validate`] refused a parameter set. The message is one line naming
+/// the parameter by its FMU variable name (the field name flattened: `stiffness_a0`,
+/// `contact_angle`, `torque_constant`, ..., `current_limit`), its value and the bound.
+#[derive(Clone, Debug, PartialEq, Error)]
+pub enum ParamError {
+    /// A model constant is NaN or infinite.
+    #[error("{parameter} = {} must be finite", Num(*.value))]
+    NotFinite { parameter: &'static str, value: f64 },
+    /// A parameter is outside its bound.
+    #[error("{parameter} = {} must be {bound}", Num(*.value))]
+    OutOfBounds {
+        parameter: &'static str,
+        value: f64,
+        bound: Bound,
+    },
+    /// A parameter must exceed another one.
+    #[error("{parameter} = {} must be > {other} = {}", Num(*.value), Num(*.other_value))]
+    NotAbove {
+        parameter: &'static str,
+        value: f64,
+        other: &'static str,
+        other_value: f64,
+    },
+    /// The differentiator is too fast for the sample period
+    /// ([`Differentiator::MAX_BANDWIDTH_SAMPLES`]).
+    #[error(
+        "differentiator_bandwidth * sample_period = {} (differentiator_bandwidth = {}) must be <= {}",
+        Num(*.samples), Num(*.bandwidth), Num(*.max)
+    )]
+    BandwidthTooHigh {
+        samples: f64,
+        bandwidth: f64,
+        max: f64,
+    },
+}
+
+impl ParamError {
+    /// The FMU variable name of the refused parameter.
+    pub fn parameter(&self) -> &'static str {
+        match self {
+            ParamError::NotFinite { parameter, .. }
+            | ParamError::OutOfBounds { parameter, .. }
+            | ParamError::NotAbove { parameter, .. } => parameter,
+            ParamError::BandwidthTooHigh { .. } => "differentiator_bandwidth",
         }
     }
 }
@@ -145,16 +263,85 @@ pub struct Estimate {
 }
 
 impl Estimate {
-    /// The real outputs in field order, the order of the FMU's outputs.
+    /// The real outputs, in the order of [`Output::REALS`] (the FMU's outputs).
     pub fn reals(&self) -> [f64; 6] {
-        [
-            self.clamp_force,
-            self.stiffness,
-            self.torque,
-            self.gain,
-            self.covariance,
-            self.innovation,
-        ]
+        Output::REALS.map(|o| o.of(self))
+    }
+}
+
+/// The estimator's outputs: the one list of them, in the order of the FMU's output variables
+/// (value references 10 to 16). Whoever writes the outputs as columns (the recordings of the
+/// calibration, the CSV of `virtual-bench estimate`) derives its columns from [`Output::ALL`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Output {
+    /// [`Estimate::clamp_force`].
+    ClampForce,
+    /// [`Estimate::stiffness`].
+    ClampForceStiffness,
+    /// [`Estimate::torque`].
+    ClampForceTorque,
+    /// [`Estimate::gain`].
+    KalmanGain,
+    /// [`Estimate::covariance`].
+    ErrorCovariance,
+    /// [`Estimate::innovation`].
+    Innovation,
+    /// [`Estimate::status`] as its code.
+    EstimatorStatus,
+}
+
+impl Output {
+    /// Every output, in the order of the FMU's output variables.
+    pub const ALL: [Output; 7] = [
+        Output::ClampForce,
+        Output::ClampForceStiffness,
+        Output::ClampForceTorque,
+        Output::KalmanGain,
+        Output::ErrorCovariance,
+        Output::Innovation,
+        Output::EstimatorStatus,
+    ];
+
+    /// The real outputs (every output but the integer `estimator_status`).
+    pub const REALS: [Output; 6] = [
+        Output::ClampForce,
+        Output::ClampForceStiffness,
+        Output::ClampForceTorque,
+        Output::KalmanGain,
+        Output::ErrorCovariance,
+        Output::Innovation,
+    ];
+
+    /// The name of the FMU output variable.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Output::ClampForce => "clamp_force",
+            Output::ClampForceStiffness => "clamp_force_stiffness",
+            Output::ClampForceTorque => "clamp_force_torque",
+            Output::KalmanGain => "kalman_gain",
+            Output::ErrorCovariance => "error_covariance",
+            Output::Innovation => "innovation",
+            Output::EstimatorStatus => "estimator_status",
+        }
+    }
+
+    /// The value of this output in `e` (the status as its code, exactly representable).
+    pub fn of(self, e: &Estimate) -> f64 {
+        match self {
+            Output::ClampForce => e.clamp_force,
+            Output::ClampForceStiffness => e.stiffness,
+            Output::ClampForceTorque => e.torque,
+            Output::KalmanGain => e.gain,
+            Output::ErrorCovariance => e.covariance,
+            Output::Innovation => e.innovation,
+            Output::EstimatorStatus => f64::from(e.status as u8),
+        }
+    }
+}
+
+impl fmt::Display for Output {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
     }
 }
 
@@ -229,7 +416,7 @@ impl VirtualSensor {
 /// One step of the Kalman filter that fuses the two models, Eq. (15)-(21): the prediction with
 /// `A = a0` and `B*u = input_force` (Eq. 20), then the update with `H = 1` and `z = torque`
 /// (Eq. 21). Returns `(K, innovation, status)`. [`VirtualSensor::update`] and the GA's objective
-/// ([`crate::calibration::tune`]) both run the filter through this function.
+/// (`calibration::tune` of the calibration crate) both run the filter through this function.
 #[inline]
 pub fn fuse(
     filter: &mut KalmanFilter<U1>,
@@ -324,18 +511,66 @@ mod tests {
     #[test]
     fn documented_defaults_are_valid_and_bad_ones_are_named() {
         EstimatorParams::DOCUMENTED.validate().unwrap();
-        let bad = EstimatorParams {
-            differentiator_bandwidth: 1e4,
-            ..EstimatorParams::DOCUMENTED
+        let message = |p: EstimatorParams| {
+            let e = p.validate().unwrap_err();
+            let text = e.to_string();
+            assert!(!text.contains('\n') && text.len() < 120, "{text}");
+            assert!(text.starts_with(e.parameter()), "{text}");
+            text
         };
-        assert!(bad
-            .validate()
-            .unwrap_err()
-            .contains("differentiator_bandwidth"));
-        let bad = EstimatorParams {
-            measurement_noise: 0.0,
-            ..EstimatorParams::DOCUMENTED
+        let d = EstimatorParams::DOCUMENTED;
+        assert_eq!(
+            message(EstimatorParams {
+                differentiator_bandwidth: 1e4,
+                ..d
+            }),
+            "differentiator_bandwidth * sample_period = 2 (differentiator_bandwidth = 1e4) must be <= 0.5"
+        );
+        assert_eq!(
+            message(EstimatorParams {
+                measurement_noise: 0.0,
+                ..d
+            }),
+            "measurement_noise = 0 must be > 0"
+        );
+        assert_eq!(
+            message(EstimatorParams {
+                process_noise: -2.5,
+                ..d
+            }),
+            "process_noise = -2.5 must be >= 0"
+        );
+        let mut nan = d;
+        nan.stiffness.a0 = f64::NAN;
+        assert_eq!(message(nan), "stiffness_a0 = NaN must be finite");
+        let mut gear = d;
+        gear.torque_balance.gear_gain = 1e-6;
+        assert_eq!(
+            message(gear),
+            "gear_gain = 1e-6 must be > friction_load_coefficient = 2.62e-6"
+        );
+        assert_eq!(
+            message(EstimatorParams {
+                current_limit: 0.0,
+                ..d
+            }),
+            "current_limit = 0 must be > 0"
+        );
+    }
+
+    #[test]
+    fn outputs_are_the_reals_and_the_status_in_fmu_order() {
+        let e = Estimate {
+            clamp_force: 1.0,
+            stiffness: 2.0,
+            torque: 3.0,
+            gain: 4.0,
+            covariance: 5.0,
+            innovation: 6.0,
+            status: SampleStatus::OutOfRange,
         };
-        assert!(bad.validate().unwrap_err().contains("measurement_noise"));
+        assert_eq!(e.reals(), [1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        assert_eq!(Output::ALL.map(|o| o.of(&e))[6], 2.0);
+        assert_eq!(Output::ALL[..6], Output::REALS);
     }
 }

@@ -11,9 +11,9 @@
 //! Standstill: the friction torque of a resting screw can take any value inside the band, so its
 //! sign is undefined. The sign factor `s` is `clamp(w / standstill_speed, -1, 1)`: at standstill
 //! `s = 0` and the estimate is the middle of the apply/release band, which is Eq. (10) itself.
-//! How far the sign of the quantised encoder's speed is trusted is calibrated
-//! ([`crate::calibration::calibrate`]): on the virtual bench the fused estimate is best with
-//! the sign faded over the whole speed range (1500 rad/s), so the model stays close to the
+//! How far the sign of the quantised encoder's speed is trusted is calibrated (the calibration
+//! crate's `calibrate`): on the virtual bench the fused estimate is best with the sign faded
+//! over the whole speed range (1500 rad/s), so the model stays close to the
 //! apply/release average and its remaining friction error, positive while applying and negative
 //! while releasing, is opposite to the stiffness model's hysteresis error.
 

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+# tests/ is a package (tests/__init__.py), so pytest's rootdir insertion puts the repository
+# root on sys.path: `harness` imports from any working directory.
 from harness import cosim
 
 

@@ -4,17 +4,15 @@
 mod support;
 
 use emb_force::estimator::VirtualSensor;
-use estimator_fmu::EstimatorFmu;
+use estimator_fmu::vr::{
+    CLAMP_FORCE, ESTIMATOR_STATUS as STATUS, MOTOR_ANGLE as ANGLE, MOTOR_CURRENT_Q as CURRENT,
+    PROCESS_NOISE as Q, STIFFNESS_A3 as A3,
+};
+use estimator_fmu::{EstimatorFmu, REAL_OUTPUTS as OUTPUTS};
 use support::{Slave, ERROR, OK, WARNING};
 
 type Fmu = Slave<EstimatorFmu>;
 
-const ANGLE: u32 = 0;
-const CURRENT: u32 = 1;
-const OUTPUTS: [u32; 6] = [10, 11, 12, 13, 14, 15];
-const STATUS: u32 = 16;
-const A3: u32 = 100;
-const Q: u32 = 120;
 const TS: f64 = 2e-4;
 
 /// A synthetic encoder/current series: a slow apply/release past the contact point.
@@ -56,20 +54,72 @@ fn outputs_equal_the_offline_library_bit_for_bit() {
     }
 }
 
+/// The Real outputs as bits and the status.
+fn outputs(f: &Fmu) -> (Vec<u64>, i32) {
+    let (s, reals) = f.get_real(&OUTPUTS);
+    assert_eq!(s, OK);
+    let (s, status) = f.get_integer(&[STATUS]);
+    assert_eq!(s, OK);
+    (reals.into_iter().map(f64::to_bits).collect(), status[0])
+}
+
+/// The library's estimate after one update, in the same form.
+fn expected(sensor: &mut VirtualSensor, (angle, current): (f64, f64)) -> (Vec<u64>, i32) {
+    let e = *sensor.update(&estimator_fmu::baked_params(), angle, current);
+    (e.reals().map(f64::to_bits).to_vec(), e.status as i32)
+}
+
 #[test]
-fn one_update_per_sample_period_whatever_the_communication_step() {
-    let coarse = Fmu::ready("coarse");
-    let fine = Fmu::ready("fine");
-    let (a, i) = input(10);
-    for f in [&coarse, &fine] {
-        assert_eq!(f.set_real(&[ANGLE, CURRENT], &[a, i]), OK);
+fn one_update_per_sample_whatever_the_communication_step() {
+    let p = estimator_fmu::baked_params();
+    let set = |f: &Fmu, (a, i): (f64, f64)| assert_eq!(f.set_real(&[ANGLE, CURRENT], &[a, i]), OK);
+
+    // Halves of 0.1 ms: the sample at k*Ts runs in the first half on input(k); the value set
+    // before the second half is only used by the next sample if nothing else is set.
+    let halves = Fmu::ready("halves");
+    let mut sensor = VirtualSensor::new(&p);
+    for k in 0..1500 {
+        let t = k as f64 * TS;
+        set(&halves, input(k));
+        assert_eq!(halves.do_step(t, TS / 2.0), OK);
+        let e = expected(&mut sensor, input(k));
+        assert_eq!(outputs(&halves), e, "sample {k}, first half");
+        set(&halves, input(k + 7));
+        assert_eq!(halves.do_step(t + TS / 2.0, TS / 2.0), OK);
+        assert_eq!(outputs(&halves), e, "sample {k}, second half");
     }
-    // 10 samples: one step of 2 ms against 4 steps of 0.5 ms.
-    assert_eq!(coarse.do_step(0.0, 10.0 * TS), OK);
-    for j in 0..4 {
-        assert_eq!(fine.do_step(j as f64 * 2.5 * TS, 2.5 * TS), OK);
+
+    // Steps of 0.6 ms: three samples each on the input held over the step.
+    let triple = Fmu::ready("triple");
+    let mut sensor = VirtualSensor::new(&p);
+    for j in 0..500 {
+        let held = input(3 * j);
+        set(&triple, held);
+        assert_eq!(triple.do_step(3.0 * j as f64 * TS, 3.0 * TS), OK);
+        let e = (0..3).map(|_| expected(&mut sensor, held)).last().unwrap();
+        assert_eq!(outputs(&triple), e, "step {j}");
     }
-    assert_eq!(coarse.get_real(&OUTPUTS), fine.get_real(&OUTPUTS));
+
+    // Steps of 0.2 ms after uneven ones: a short step may run no sample, a long one several.
+    let uneven = Fmu::ready("uneven");
+    let mut sensor = VirtualSensor::new(&p);
+    let (mut t, mut k) = (0.0, 0);
+    for h in [0.3, 0.4, 0.3, 2.0, 0.5, 0.5, 1.0]
+        .into_iter()
+        .cycle()
+        .take(700)
+    {
+        // The samples k*Ts with k < t + h (in sample periods), less the FMU's margin.
+        let n = (t + h - 1e-6_f64).ceil() as usize - k;
+        set(&uneven, input(k));
+        let e = (0..n).map(|_| expected(&mut sensor, input(k))).last();
+        assert_eq!(uneven.do_step(t * TS, h * TS), OK);
+        t += h;
+        k += n;
+        if let Some(e) = e {
+            assert_eq!(outputs(&uneven), e, "sample {k}");
+        }
+    }
 }
 
 #[test]
@@ -101,7 +151,7 @@ fn bad_arguments_give_error_naming_the_call() {
     type Call = fn(&Fmu) -> u32;
     let cases: [(&str, Call); 6] = [
         ("value reference 999", |f| f.set_real(&[999], &[1.0])),
-        ("is an output", |f| f.set_real(&[10], &[1.0])),
+        ("is an output", |f| f.set_real(&[CLAMP_FORCE], &[1.0])),
         ("fixed parameter", |f| f.set_real(&[A3], &[1.0])),
         ("step size must be > 0", |f| f.do_step(0.0, 0.0)),
         ("step size must be > 0", |f| f.do_step(0.0, -TS)),
@@ -117,9 +167,20 @@ fn bad_arguments_give_error_naming_the_call() {
         );
         assert_eq!(f.log.last().unwrap().1, "logStatusError");
     }
-    // A refused value is not applied, and a tunable parameter may change between steps.
-    let f = Fmu::ready("tunable");
-    assert_eq!(f.set_real(&[Q], &[-1.0]), ERROR);
+    // A refused value is not applied, nor any other of the same call; a tunable parameter may
+    // change between steps.
+    let f = Fmu::ready("refused");
+    let bits = |v: Vec<f64>| v.into_iter().map(f64::to_bits).collect::<Vec<_>>();
+    let (s, before) = f.get_real(&[ANGLE, Q]);
+    assert_eq!(s, OK);
+    assert_eq!(f.set_real(&[ANGLE, Q], &[1.25, -1.0]), ERROR);
+    let (s, after) = f.get_real(&[ANGLE, Q]);
+    assert_eq!(s, OK, "fmi2GetReal is legal in the error state");
+    assert_eq!(
+        bits(after),
+        bits(before),
+        "nothing of a refused call applied"
+    );
     assert_eq!(f.reset(), OK);
     let f = Fmu::ready("tunable");
     assert_eq!(f.set_real(&[Q], &[0.5]), OK);
@@ -251,6 +312,8 @@ fn wrong_guid_and_fmu_type_give_no_instance() {
         step_finished: None,
         component_environment: (&mut *log as *mut support::Log).cast(),
     };
+    // SAFETY: NULL or NUL-terminated strings, NULL or callbacks whose log outlives every
+    // instance; the one instance created is freed once, at the end.
     unsafe {
         assert!(api::instantiate::<EstimatorFmu>(
             name.as_ptr(),

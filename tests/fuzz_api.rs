@@ -1,7 +1,8 @@
 //! Seeded property test of the FMI API of both FMUs: random call sequences with random
-//! arguments, and random or mutated bytes fed to fmi2DeSerializeFMUstate. Invariants: no panic
-//! ever reaches the boundary (no fmi2Fatal), every status is one the standard allows for the
-//! call, and with default parameters no NaN reaches an output. The budget is fixed: 300 random
+//! arguments, and random or mutated bytes fed to fmi2DeSerializeFMUstate. Invariants: every
+//! status is one this FMU may give for the call (fmi2Warning only from fmi2DoStep, fmi2Discard
+//! only from the status getters, fmi2Fatal and fmi2Pending never: no panic reaches the
+//! boundary), and with default parameters no NaN reaches an output. The budget is fixed: 300 random
 //! sequences on the estimator, 100 on the plant and 20,000 random blobs (well under a second in
 //! release); `EMB_FUZZ_CASES=N` sets all three to N for a long run, and `--nocapture` prints
 //! the counts.
@@ -12,7 +13,14 @@ use fmi2::api;
 use fmi2::Model;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use support::{Slave, ERROR, OK};
+use support::{Slave, DISCARD, ERROR, OK, WARNING};
+
+/// What a call may return: the life-cycle, get/set and FMU-state calls succeed or fail.
+const OK_OR_ERROR: &[u32] = &[OK, ERROR];
+/// fmi2DoStep also warns (a rejected input sample).
+const STEP: &[u32] = &[OK, WARNING, ERROR];
+/// The status getters also discard (a status kind that does not exist here).
+const STATUS_GETTER: &[u32] = &[OK, DISCARD, ERROR];
 
 fn cases(default: usize) -> usize {
     std::env::var("EMB_FUZZ_CASES")
@@ -34,10 +42,10 @@ fn value(rng: &mut ChaCha8Rng) -> f64 {
 
 /// The calls, weighted so that sequences get far: 0 setup, 1 enter, 2 exit, 3 doStep, 6 set
 /// an input, 8 set a parameter, 9 get outputs, 10 terminate, 11 reset, 12 get state, 13 set
-/// state, 14 deserialize, 15 getInteger.
-const OPS: [u8; 33] = [
+/// state, 14 deserialize, 15 getInteger, 16 a status getter, 17 get/set Boolean, 18 cancel step.
+const OPS: [u8; 37] = [
     0, 1, 2, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 3, 6, 6, 6, 6, 6, 8, 9, 9, 9, 10, 11, 11, 11, 12, 13,
-    14, 15, 15,
+    14, 15, 15, 16, 16, 17, 18,
 ];
 
 /// One random sequence of calls on one instance, mostly started with a legal initialization;
@@ -59,7 +67,9 @@ fn sequence<M: Model>(
     let mut touched_parameters = false;
     let calls = rng.random_range(1..200);
     for _ in 0..calls {
-        let status = match OPS[rng.random_range(0..OPS.len())] {
+        let op = OPS[rng.random_range(0..OPS.len())];
+        let mut allowed = OK_OR_ERROR;
+        let status = match op {
             0 => s.setup(0.0),
             1 => s.enter_init(),
             2 => s.exit_init(),
@@ -76,8 +86,9 @@ fn sequence<M: Model>(
                 } else {
                     time
                 };
+                allowed = STEP;
                 let st = s.do_step(t, h);
-                if st <= 1 {
+                if st <= WARNING {
                     time = t + h;
                     steps += 1;
                 }
@@ -157,26 +168,63 @@ fn sequence<M: Model>(
                 }
                 st
             }
-            _ => unsafe {
-                let mut v = 0;
-                api::get_integer::<M>(s.c, [rng.random_range(0..200u32)].as_ptr(), 1, &mut v)
-            },
+            15 => s.get_integer(&[rng.random_range(0..200u32)]).0,
+            16 => {
+                allowed = STATUS_GETTER;
+                status_getter::<M>(&s, rng.random_range(0..5), rng.random_range(0..6))
+            }
+            17 => {
+                let vr = rng.random_range(0..200u32);
+                if rng.random() {
+                    s.get_boolean(&[vr]).0
+                } else {
+                    s.set_boolean(&[vr], &[rng.random_range(-1..3)])
+                }
+            }
+            // Legal in no state (doStep never returns fmi2Pending): always refused.
+            _ => {
+                allowed = &[ERROR];
+                s.cancel_step()
+            }
         };
         assert!(
-            status <= ERROR,
-            "status {status}: a panic or worse reached the boundary"
+            allowed.contains(&status),
+            "call {op}: status {status} is not one of {allowed:?}"
         );
         if time.is_nan() {
             // After fmi2SetFMUstate the time is the saved one: ask the FMU.
             let mut t = 0.0;
+            // SAFETY: a live instance and a writable Real.
             let st = unsafe { api::get_real_status::<M>(s.c, 2, &mut t) };
             time = if st == OK { t } else { 0.0 };
         }
     }
     for mut state in states {
-        assert!(s.free_state(&mut state) <= ERROR);
+        assert_eq!(s.free_state(&mut state), OK);
     }
     (calls, steps)
+}
+
+/// One of the five fmi2Get*Status functions with status kind `kind`; only the last successful
+/// time (Real, kind 2) and terminated (Boolean, kind 3) exist, the others discard.
+fn status_getter<M: Model>(s: &Slave<M>, which: u32, kind: u32) -> u32 {
+    let (mut status, mut real, mut integer, mut boolean) = (0, 0.0, 0, 0);
+    let mut string = std::ptr::null();
+    // SAFETY: a live instance and a writable value of the getter's type.
+    let got = unsafe {
+        match which {
+            0 => api::get_status::<M>(s.c, kind, &mut status),
+            1 => api::get_real_status::<M>(s.c, kind, &mut real),
+            2 => api::get_integer_status::<M>(s.c, kind, &mut integer),
+            3 => api::get_boolean_status::<M>(s.c, kind, &mut boolean),
+            _ => api::get_string_status::<M>(s.c, kind, &mut string),
+        }
+    };
+    let exists = matches!((which, kind), (1, 2) | (3, 3));
+    if got != ERROR {
+        assert_eq!(got == OK, exists, "getter {which}, kind {kind}: {got}");
+    }
+    got
 }
 
 /// `n` sequences; returns the calls made and the steps that succeeded.
@@ -196,12 +244,20 @@ fn run<M: Model>(
 #[test]
 fn random_call_sequences_never_crash_the_estimator() {
     let n = cases(300);
+    use estimator_fmu::vr::*;
     let (calls, steps) = run::<estimator_fmu::EstimatorFmu>(
         1,
         n,
-        &[0, 1],
-        &[10, 11, 12, 13, 14, 15],
-        &[100, 103, 116, 120, 121, 123],
+        &[MOTOR_ANGLE, MOTOR_CURRENT_Q],
+        &estimator_fmu::REAL_OUTPUTS,
+        &[
+            STIFFNESS_A3,
+            STIFFNESS_A0,
+            DIFFERENTIATOR_BANDWIDTH,
+            PROCESS_NOISE,
+            MEASUREMENT_NOISE,
+            SAMPLE_PERIOD,
+        ],
     );
     println!("estimator: {n} sequences, {calls} calls, {steps} steps, no crash");
     assert!(
@@ -213,12 +269,13 @@ fn random_call_sequences_never_crash_the_estimator() {
 #[test]
 fn random_call_sequences_never_crash_the_plant() {
     let n = cases(100);
+    use plant_fmu::vr::*;
     let (calls, steps) = run::<plant_fmu::PlantFmu>(
         2,
         n,
-        &[0, 1],
-        &[10, 11, 12, 13, 14],
-        &[110, 111, 119, 131, 140],
+        &[FORCE_DEMAND, FORCE_FEEDBACK],
+        &plant_fmu::OUTPUTS.map(|(_, vr)| vr),
+        &[DT, KM, GAMMA, K1, CURRENT_NOISE_STD],
     );
     println!("plant: {n} sequences, {calls} calls, {steps} steps, no crash");
     assert!(calls > 7_000 && steps > 300, "{calls} calls, {steps} steps");
@@ -231,7 +288,8 @@ fn random_bytes_never_deserialize() {
     let n = cases(20_000);
     for _ in 0..n {
         let len = rng.random_range(0..600);
-        let mut bytes: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        let mut bytes = vec![0u8; len];
+        rng.fill(bytes.as_mut_slice());
         if rng.random() && bytes.len() >= 4 {
             bytes[..4].copy_from_slice(b"FMI2");
         }

@@ -1,16 +1,18 @@
-//! Real-time discipline: `fmi2DoStep` and the per-step get/set calls of both FMUs allocate
-//! nothing, also on the rejected-input path that logs. Counted by a global allocator that
-//! counts the allocations of the measuring thread only.
+//! Real-time discipline: `fmi2DoStep` and the per-step get/set calls of both FMUs, and the
+//! Boolean get/set of the glue, allocate nothing, also on the rejected-input and refused-call
+//! paths that log. Counted by a global allocator that counts the allocations of the measuring
+//! thread only.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 use std::ffi::{c_char, c_void};
 
 use estimator_fmu::EstimatorFmu;
-use plant_fmu::PlantFmu;
 use fmi2::api;
-use fmi2::ffi::{CStatus, CallbackFunctions, CallbackLogger, CO_SIMULATION};
-use fmi2::{table, Model};
+use fmi2::ffi::{CStatus, CallbackFunctions, CallbackLogger, Component, CO_SIMULATION};
+use fmi2::{table, InitError, Logger, Model, ModelInfo, Status, Variable};
+use plant_fmu::PlantFmu;
+use serde::{Deserialize, Serialize};
 
 struct Counting;
 
@@ -19,14 +21,19 @@ thread_local! {
     static COUNT: Cell<u64> = const { Cell::new(0) };
 }
 
+// SAFETY: every request goes unchanged to the system allocator, which upholds the
+// `GlobalAlloc` contract; counting touches only const-initialized thread-locals, which do not
+// allocate.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if COUNTING.with(Cell::get) {
             COUNT.with(|c| c.set(c.get() + 1));
         }
+        // SAFETY: the caller's layout, which `GlobalAlloc::alloc` requires to be non-zero-sized.
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` came from `System.alloc` (via `alloc` above) with this `layout`.
         unsafe { System.dealloc(ptr, layout) }
     }
 }
@@ -52,7 +59,8 @@ extern "C" fn silent(
 }
 
 fn logger() -> CallbackLogger {
-    // SAFETY: the FMU passes no variadic arguments; on this ABI the calls are the same.
+    // SAFETY: the glue passes no variadic arguments, and on this ABI a call through the
+    // variadic type with none is a call of the non-variadic function.
     Some(unsafe {
         std::mem::transmute::<
             extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char),
@@ -68,14 +76,8 @@ fn logger() -> CallbackLogger {
     })
 }
 
-/// Runs `steps` communication steps of 0.2 ms, setting `inputs` (a NaN every 50th step)
-/// and reading `outputs` each step; returns the allocations counted and the worst status.
-fn count_steps<M: Model>(
-    inputs: [u32; 2],
-    outputs: &[u32],
-    value: impl Fn(usize) -> [f64; 2],
-    steps: usize,
-) -> (u64, CStatus) {
+/// An initialized instance of `M` with a silent logger; `f` runs on it, then it is freed.
+fn with_instance<M: Model, R>(f: impl FnOnce(Component) -> R) -> R {
     let callbacks = CallbackFunctions {
         logger: logger(),
         allocate_memory: None,
@@ -84,8 +86,8 @@ fn count_steps<M: Model>(
         component_environment: std::ptr::null_mut(),
     };
     let guid = std::ffi::CString::new(table::guid::<M>()).unwrap();
-    let mut out = vec![0.0; outputs.len()];
-    let mut worst = 0;
+    // SAFETY: NUL-terminated strings and callbacks that outlive the instance, which is freed
+    // once, at the end, and passed to `f` only while live.
     unsafe {
         let c = api::instantiate::<M>(
             c"rt".as_ptr(),
@@ -100,43 +102,142 @@ fn count_steps<M: Model>(
         assert_eq!(api::setup_experiment::<M>(c, 0, 0.0, 0.0, 0, 0.0), 0);
         assert_eq!(api::enter_initialization_mode::<M>(c), 0);
         assert_eq!(api::exit_initialization_mode::<M>(c), 0);
+        let result = f(c);
+        api::free_instance::<M>(c);
+        result
+    }
+}
+
+/// Runs `steps` communication steps of 0.2 ms, setting `inputs` (a NaN every 50th step)
+/// and reading `outputs` each step; returns the allocations counted and the worst status.
+fn count_steps<M: Model>(
+    inputs: [u32; 2],
+    outputs: &[u32],
+    value: impl Fn(usize) -> [f64; 2],
+    steps: usize,
+) -> (u64, CStatus) {
+    let mut out = vec![0.0; outputs.len()];
+    let mut worst = 0;
+    with_instance::<M, _>(|c| {
         let n = allocations_during(|| {
             for k in 0..steps {
                 let mut v = value(k);
                 if k % 50 == 49 {
                     v[0] = f64::NAN;
                 }
-                worst = worst.max(api::set_real::<M>(c, inputs.as_ptr(), 2, v.as_ptr()));
-                worst = worst.max(api::do_step::<M>(c, k as f64 * 2e-4, 2e-4, 1));
-                worst = worst.max(api::get_real::<M>(
-                    c,
-                    outputs.as_ptr(),
-                    outputs.len(),
-                    out.as_mut_ptr(),
-                ));
+                // SAFETY: a live instance; the arrays hold the lengths given.
+                unsafe {
+                    worst = worst.max(api::set_real::<M>(c, inputs.as_ptr(), 2, v.as_ptr()));
+                    worst = worst.max(api::do_step::<M>(c, k as f64 * 2e-4, 2e-4, 1));
+                    worst = worst.max(api::get_real::<M>(
+                        c,
+                        outputs.as_ptr(),
+                        outputs.len(),
+                        out.as_mut_ptr(),
+                    ));
+                }
             }
         });
-        api::free_instance::<M>(c);
         (n, worst)
+    })
+}
+
+/// A model with Boolean variables, for the glue's Boolean get/set.
+#[derive(Clone, Default, Serialize, Deserialize)]
+struct Switch {
+    on: bool,
+    invert: bool,
+    was_on: bool,
+}
+
+impl Model for Switch {
+    const INFO: ModelInfo = ModelInfo {
+        model_name: "Switch",
+        model_identifier: "Switch",
+        description: "",
+        version: "1",
+        state_version: 1,
+        default_experiment: fmi2::DefaultExperiment {
+            start_time: 0.0,
+            stop_time: 1.0,
+            step_size: 2e-4,
+        },
+    };
+    const VARIABLES: &'static [Variable<Self>] = &[
+        fmi2::boolean_input! { vr: 0, name: "on", description: "", field: on },
+        fmi2::boolean_output! { vr: 10, name: "was_on", description: "", get: |m| m.was_on },
+        fmi2::boolean_parameter! {
+            vr: 100, name: "invert", variability: Tunable, description: "", field: invert,
+        },
+    ];
+    fn initialize(&mut self, _: f64) -> Result<(), InitError> {
+        Ok(())
     }
+    fn do_step(&mut self, _: f64, _: f64, _: &Logger) -> Status {
+        self.was_on = self.on != self.invert;
+        Status::Ok
+    }
+}
+
+#[test]
+fn boolean_get_and_set_never_allocate() {
+    let (n, worst, refused) = with_instance::<Switch, _>(|c| {
+        let (vrs, mut out, mut worst, mut refused) = ([0u32, 100], [0; 3], 0, 0);
+        let n = allocations_during(|| {
+            for k in 0..2_000 {
+                let values = [k % 3, k % 2];
+                let (on, invert) = (values[0] != 0, values[1] != 0);
+                // SAFETY: a live instance; the arrays hold the lengths given.
+                unsafe {
+                    worst = worst.max(api::set_boolean::<Switch>(
+                        c,
+                        vrs.as_ptr(),
+                        2,
+                        values.as_ptr(),
+                    ));
+                    worst = worst.max(api::do_step::<Switch>(c, k as f64 * 2e-4, 2e-4, 1));
+                    worst = worst.max(api::get_boolean::<Switch>(
+                        c,
+                        [0, 10, 100].as_ptr(),
+                        3,
+                        out.as_mut_ptr(),
+                    ));
+                }
+                assert_eq!(out, [on, on != invert, invert].map(i32::from));
+            }
+            // A refused call (an output) logs and changes nothing, still without allocating.
+            // SAFETY: as above.
+            refused =
+                unsafe { api::set_boolean::<Switch>(c, [0, 10].as_ptr(), 2, [0, 0].as_ptr()) };
+        });
+        (n, worst, refused)
+    });
+    assert_eq!(
+        (worst, refused),
+        (0, 3),
+        "Booleans set and read, the output refused"
+    );
+    assert_eq!(n, 0, "Boolean get/set allocated {n} times");
 }
 
 #[test]
 fn do_step_and_per_step_get_set_never_allocate() {
     let probe = allocations_during(|| drop(std::hint::black_box(Vec::<u8>::with_capacity(8))));
     assert_eq!(probe, 1, "the counter sees allocations");
+    use estimator_fmu::vr::{MOTOR_ANGLE, MOTOR_CURRENT_Q};
     let (n, worst) = count_steps::<EstimatorFmu>(
-        [0, 1],
-        &[10, 11, 12, 13, 14, 15],
+        [MOTOR_ANGLE, MOTOR_CURRENT_Q],
+        &estimator_fmu::REAL_OUTPUTS,
         |k| [16.0 + k as f64 * 1e-3, 3.0],
         5_000,
     );
     assert_eq!(worst, 1, "NaN samples give fmi2Warning, nothing worse");
     assert_eq!(n, 0, "estimator allocated {n} times in 5,000 steps");
 
+    use plant_fmu::vr::{FORCE_DEMAND, FORCE_FEEDBACK};
     let (n, worst) = count_steps::<PlantFmu>(
-        [0, 1],
-        &[10, 11, 12, 13, 14],
+        [FORCE_DEMAND, FORCE_FEEDBACK],
+        &plant_fmu::OUTPUTS.map(|(_, vr)| vr),
         |k| [if k > 100 { 5000.0 } else { 0.0 }, 0.0],
         5_000,
     );

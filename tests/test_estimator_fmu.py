@@ -167,12 +167,12 @@ def test_archives_hold_exactly_the_three_entries_and_export_all_fmi2_functions(e
 
 def test_packaging_twice_gives_byte_identical_archives(fmu_pack, tmp_path):
     for model, crate in (("estimator", "EmbForceEstimator"), ("plant", "EmbPlant")):
-        library = cosim.RELEASE_DIR / f"lib{crate}.so"
+        library = cosim.require(cosim.RELEASE_DIR / f"lib{crate}.so")  # cargo's name of the cdylib
         archives = []
         for run in ("a", "b"):
             out = tmp_path / run / f"{model}.fmu"
             run = subprocess.run(
-                [fmu_pack, "pack", "--model", model, "--library", library, "--out", out], capture_output=True, text=True
+                [fmu_pack, "pack", "--model", model, "--library", f"linux64={library}", "--out", out], capture_output=True, text=True
             )
             assert run.returncode == 0, f"{run.stderr} (run ./build-fmu)"
             archives.append(out.read_bytes())

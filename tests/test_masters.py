@@ -1,5 +1,5 @@
 """The plant + estimator bench under independent FMI masters, against the fmpy run of
-tests/cosim.py (the `stepwise` fixture: 32 s, h = 0.2 ms):
+harness/cosim.py (the `stepwise` fixture: 32 s, h = 0.2 ms):
 
 - libcosim (libcosimpy, the Open Simulation Platform's co-simulation library on FMI Library),
   the two FMUs connected through its API;

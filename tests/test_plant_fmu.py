@@ -1,11 +1,13 @@
 """The plant FMU (EmbPlant) through fmpy: its physics on the ramp profile, fixed-position
-relaxation, closed-loop tracking and bandwidth, seeded noise, the co-simulation with the
-estimator (RMSE table) and bit-exact agreement with the native bench (`virtual-bench record`).
+relaxation, closed-loop tracking, bandwidth against the linearised force loop, seeded noise,
+the co-simulation with the estimator (RMSEs against the calibration report) and bit-exact
+agreement with the native bench (`virtual-bench record`).
 
 Physical constants are read from the FMU's own modelDescription.xml (start values), so the
 checks follow the documented parameters instead of copying them. The measured figures are
-printed in the terminal summary ("EmbPlant figures")."""
+printed in the terminal summary ("measured figures")."""
 
+import json
 import subprocess
 
 import numpy as np
@@ -14,11 +16,6 @@ import pytest
 from harness import cosim
 
 H = cosim.H
-
-# Small-signal force-loop bandwidth (-3 dB, +-250 N sine) documented for the default plant
-# (plant/src/lib.rs, `Plant`; README, The plant): mean force [N] -> bandwidth [Hz].
-DOCUMENTED_BANDWIDTH = {1000.0: 32.0, 5000.0: 52.0, 8000.0: 45.0}
-
 
 @pytest.fixture(scope="module")
 def params(plant_fmu) -> dict:
@@ -279,36 +276,106 @@ def test_stepwise_run_tracks_the_demand(stepwise, report):
     report("force tracking (stepwise)", "\n".join(lines))
 
 
-def small_signal_bandwidth(level: float, frequencies=(10, 20, 30, 40, 50, 60, 70, 80, 90)):
-    """-3 dB frequency of the force loop around `level` (+-250 N sines, 0.3 s each)."""
-    segment, lead, amplitude = 0.3, 0.5, 250.0
+SINE_AMPLITUDE = 250.0
+"""Small-signal test amplitude [N] (the documented +-250 N sines)."""
+
+
+def sine_response(level: float, frequencies, segment: float = 0.3, lead: float = 0.5) -> dict:
+    """Gain [dB] and phase [deg] of clamp force over demand at each frequency: the plant held at
+    `level`, then +-SINE_AMPLITUDE sines of `segment` seconds each (the first 0.1 s of each
+    dropped), each fitted by least squares."""
     t = np.arange(int((lead + segment * len(frequencies)) / H)) * H
     demand = np.where(t >= 0.05, level, 0.0)
     for j, f in enumerate(frequencies):
         m = (t >= lead + j * segment) & (t < lead + (j + 1) * segment)
-        demand[m] += amplitude * np.sin(2 * np.pi * f * (t[m] - lead - j * segment))
+        demand[m] += SINE_AMPLITUDE * np.sin(2 * np.pi * f * (t[m] - lead - j * segment))
     force = cosim.run_plant(demand)["clamp_force"]
-    gains, phases = [], []
+    out = {}
     for j, f in enumerate(frequencies):
         m = (t >= lead + j * segment + 0.1) & (t < lead + (j + 1) * segment)
         a = np.column_stack([np.sin(2 * np.pi * f * t[m]), np.cos(2 * np.pi * f * t[m]), np.ones(m.sum())])
         cd, cf = (np.linalg.lstsq(a, y[m], rcond=None)[0] for y in (demand, force))
         g = complex(cf[0], cf[1]) / complex(cd[0], cd[1])
-        gains.append(abs(g))
-        phases.append(np.degrees(np.angle(g)))
-    db = 20 * np.log10(gains)
+        out[f] = (20 * np.log10(abs(g)), np.degrees(np.angle(g)))
+    return out
+
+
+def small_signal_bandwidth(level: float, frequencies=(10, 20, 30, 40, 50, 60, 70, 80, 90)):
+    """-3 dB frequency of the force loop around `level`, interpolated between sine tests."""
+    response = sine_response(level, frequencies)
+    db = np.array([response[f][0] for f in frequencies])
     j = int(np.argmax(db < -3.0))
     assert j > 0, "the -3 dB point is not bracketed"
     f3 = np.interp(-3.0, [db[j], db[j - 1]], [frequencies[j], frequencies[j - 1]])
-    return f3, dict(zip(frequencies, zip(db, phases)))
+    return float(f3), response
 
 
-@pytest.mark.parametrize("level", sorted(DOCUMENTED_BANDWIDTH))
-def test_small_signal_bandwidth_is_the_documented_one(plant_fmu, level, report):
+def compression(p: dict, force: float, scale: float) -> float:
+    """Compression d [m] of the caliper curve scale*(k1 d + k3 d^3) = force (Newton)."""
+    d = 0.0
+    for _ in range(100):
+        d = max(d - (scale * (p["k1"] * d + p["k3"] * d**3) - force) / (scale * (p["k1"] + 3 * p["k3"] * d * d)), 0.0)
+    return d
+
+
+def hysteresis_element_sticks(p: dict, level: float) -> bool:
+    """Whether the elasto-plastic element stays stuck over the +-SINE_AMPLITUDE sine: the pad
+    travel (peak to peak, with the element as a parallel spring) is less than the travel
+    2*fraction*F_e/k_h over which it changes sides."""
+    sc = p["stiffness_scale"]
+    d = compression(p, level, sc)
+    k_total = sc * (p["k1"] + 3 * p["k3"] * d * d + p["hysteresis_stiffness"])
+    return 2 * SINE_AMPLITUDE / k_total < 2 * p["hysteresis_fraction"] * level / (sc * p["hysteresis_stiffness"])
+
+
+def linearised_closed_loop(p: dict, level: float, f) -> np.ndarray:
+    """F/F_demand of the cascade (plant/src/controller.rs) linearised around `level`, from the
+    FMU's parameters alone: scheduled force PI -> speed PI -> current loop (first order at
+    current_bandwidth: pole-zero cancellation, back-EMF fed forward) -> rotor J, viscous
+    friction and load torque gamma*F -> caliper: incremental stiffness with the two Maxwell
+    branches g_i s tau_i/(1 + s tau_i), plus the hysteresis element as a parallel spring
+    k_h if it sticks (else it adds nothing). Coulomb, Stribeck and load friction are left
+    out (not linearisable at the speed reversals of a sine)."""
+    s = 2j * np.pi * np.asarray(f, dtype=float)
+    g, sc = p["gamma"], p["stiffness_scale"]
+    d = compression(p, level, sc)
+    elastic = g * sc * (p["k1"] + 3 * p["k3"] * d * d)  # [N/rad]
+    visco = sum(p[f"maxwell_gain_{i}"] * s * p[f"maxwell_tau_{i}"] / (1 + s * p[f"maxwell_tau_{i}"]) for i in (1, 2))
+    stiffness = elastic * (1 + visco) + (g * sc * p["hysteresis_stiffness"] if hysteresis_element_sticks(p, level) else 0.0)
+    nominal = [p["k1"] + 3 * p["k3"] * compression(p, x, 1.0) ** 2 for x in (p["force_gain_reference"], level)]
+    schedule = np.clip(nominal[0] / nominal[1], 0.1, 10.0)
+    force_pi = schedule * (p["force_kp"] + p["force_ki"] / s)
+    speed_pi = p["speed_kp"] + p["speed_ki"] / s
+    current_loop = p["current_bandwidth"] / (s + p["current_bandwidth"])
+    rotor = 1 / (p["inertia"] * s + p["friction_scale"] * p["viscous_coeff"] + g * stiffness / s)  # omega/torque
+    speed_loop = p["km"] * speed_pi * current_loop * rotor
+    force_loop = force_pi * speed_loop / (1 + speed_loop) * stiffness / s
+    return force_loop / (1 + force_loop)
+
+
+def linearised_bandwidth(p: dict, level: float) -> float:
+    f = np.linspace(1.0, 300.0, 29_901)
+    db = 20 * np.log10(np.abs(linearised_closed_loop(p, level, f)))
+    return float(f[np.argmax(db < -3.0)])
+
+
+@pytest.mark.parametrize("level", [1000.0, 5000.0, 8000.0])
+def test_small_signal_bandwidth_is_the_linearised_loops(plant_fmu, params, level, report):
+    """The -3 dB frequency measured with +-250 N sines against the linearised force loop.
+    Measured at 1, 5, 8 kN: 31.9, 51.8, 44.6 Hz; linearised 35.0, 57.7, 49.6 Hz (the element
+    slips at 1 kN, sticks at 5 and 8 kN). The Coulomb friction the linear model leaves out
+    costs about 10 %, never adds. Definition check: a sine at the reported frequency itself
+    has -3 dB gain."""
     f3, response = small_signal_bandwidth(level)
-    assert f3 == pytest.approx(DOCUMENTED_BANDWIDTH[level], rel=0.15)
+    linear = linearised_bandwidth(params, level)
+    assert 0.85 * linear < f3 < linear, (f3, linear)
+    at_f3 = sine_response(level, (f3,))[f3][0]
+    assert at_f3 == pytest.approx(-3.0, abs=0.3), at_f3
     text = ", ".join(f"{f} Hz {db:+.1f} dB/{ph:.0f} deg" for f, (db, ph) in response.items())
-    report(f"bandwidth around {level:.0f} N", f"-3 dB at {f3:.1f} Hz (documented {DOCUMENTED_BANDWIDTH[level]:.0f} Hz)\n{text}")
+    report(
+        f"bandwidth around {level:.0f} N",
+        f"-3 dB at {f3:.1f} Hz (linearised loop {linear:.1f} Hz, ratio {f3 / linear:.3f}; gain measured at it {at_f3:+.2f} dB)\n{text}",
+    )
 
 
 # ------------------------------------------------------------------------------ noise
@@ -329,7 +396,8 @@ def test_same_seed_identical_other_seed_differs(plant_fmu, params, report):
     assert noise.std() == pytest.approx(params["force_noise_std"], rel=0.05)
     loaded = demand > 0
     diff = np.abs(a["clamp_force"] - c["clamp_force"])[loaded]
-    assert diff.max() < 200.0
+    # Measured: 1.27 N for seeds 1 vs 2 (seeds 3-7, 42 vs 1: 1.24-2.21 N); documented 1.3 N.
+    assert 0.5 < diff.max() < 3.0, diff.max()
     report(
         "noise",
         f"force-sensor noise std {noise.std():.2f} N (documented {params['force_noise_std']}); "
@@ -344,12 +412,25 @@ def bits(a) -> np.ndarray:
     return np.ascontiguousarray(a, dtype=np.float64).view(np.uint64)
 
 
-def test_stepwise_cosimulation_gives_finite_rmse(stepwise, report):
+REPORT = cosim.FMU_DIR / "report" / "report.json"
+
+
+def test_stepwise_cosimulation_rmse_is_the_calibration_reports(stepwise, report):
+    """The three RMSEs of the fmpy co-simulation (baked estimator) against the independent
+    offline evaluation of `emb-calibrate all` in report.json (row `bench:stepwise`): equal to
+    1e-9 relative; the fused estimate beats both models."""
     assert len(stepwise["time"]) == 160_000
+    if not REPORT.exists():
+        pytest.fail(f"{REPORT} is missing: run ./build-fmu", pytrace=False)
+    row = next(r for r in json.loads(REPORT.read_text())["rows"] if r["recording"] == "bench:stepwise")
     errors = cosim.rmse(stepwise)
-    assert set(errors) == set(cosim.ESTIMATES)
-    assert all(np.isfinite(v) and v > 0 for v in errors.values()), errors
-    report("stepwise co-simulation, estimator start parameters", cosim.rmse_table(stepwise))
+    fields = {"clamp_force_estimate": "tuned", "clamp_force_stiffness": "stiffness", "clamp_force_torque": "torque_balance"}
+    for name, field in fields.items():
+        assert errors[name] == pytest.approx(row[field], rel=1e-9, abs=0.0), (name, errors[name], row[field])
+    fused, stiffness, torque = (errors[n] for n in fields)
+    # Measured 125.48 < 138.22 < 712.35 (untuned filter, report only) < 1465.79 N.
+    assert fused < stiffness < row["untuned"] < torque, (errors, row["untuned"])
+    report("stepwise co-simulation, baked estimator (= report.json)", cosim.rmse_table(stepwise))
 
 
 def native_record(virtual_bench, profile: str, out, set_plant=()):

@@ -1,13 +1,20 @@
-"""The README states what the FMUs are: its variable tables equal the packaged
-modelDescription.xml (regenerate them with `python -m harness.readme_tables`)."""
+"""The documentation states what the build produces: each generated block (the variable
+tables of both FMUs, the results table) appears, current, in the file that holds it
+(`readme_tables.DOCS`; regenerate with `python -m harness.readme_tables --write`)."""
 
 import pytest
 
-from harness import cosim, readme_tables
-
-README = (cosim.ROOT / "README.md").read_text()
+from harness import readme_tables
 
 
-@pytest.mark.parametrize("name", sorted(readme_tables.FMUS))
-def test_readme_variable_table_equals_the_model_description(name):
-    assert readme_tables.marked(name) in README, f"README's {name} table is stale: python -m harness.readme_tables"
+@pytest.mark.parametrize("name", sorted(readme_tables.DOCS))
+def test_generated_block_is_current(name):
+    path = readme_tables.DOCS[name]
+    assert path.exists(), f"{path} is missing"
+    assert readme_tables.marked(name) in path.read_text(), (
+        f"{path.name}'s {name} block is stale or unmarked: python -m harness.readme_tables --write"
+    )
+
+
+def test_every_fmu_has_its_variable_table():
+    assert set(readme_tables.FMUS) <= set(readme_tables.DOCS)

@@ -5,7 +5,7 @@ master would (C calling convention, raw pointers, NULLs), plus a small C master
 
 The Rust tests (tests/estimator_fmu.rs, tests/fuzz_api.rs) check the same glue through its
 Rust API; here every property is checked on the .so as shipped, for both models. What each
-misuse returns is tabulated in the README (FMI behaviour).
+misuse returns is tabulated in docs/fmi.md.
 """
 
 import ctypes as C
@@ -179,6 +179,9 @@ class Library:
             f.restype, f.argtypes = restype, argtypes
         self.inputs = vrs(*(self.vr(n) for n in self.config["inputs"]))
         self.outputs = vrs(*(self.vr(n) for n in self.config["outputs"]))
+        self.all_reals = [v.valueReference for v in md.modelVariables if v.type == "Real"]
+        self.all_integers = [v.valueReference for v in md.modelVariables if v.type == "Integer"]
+        assert self.all_reals and self.all_integers
 
     def vr(self, name: str) -> int:
         return self.variables[name].valueReference
@@ -246,6 +249,16 @@ class Instance:
     def get_real(self, refs):
         out = (C.c_double * len(refs))()
         return self.lib.fmi2GetReal(self.c, vrs(*refs), len(refs), out), list(out)
+
+    def values(self) -> bytes:
+        """Every Real and Integer variable read back (fmi2GetReal, fmi2GetInteger), as raw
+        bytes: compared bit for bit. Legal after initialization, also in the error state."""
+        lib = self.lib
+        r = (C.c_double * len(lib.all_reals))()
+        n = (C.c_int * len(lib.all_integers))()
+        assert lib.fmi2GetReal(self.c, vrs(*lib.all_reals), len(r), r) == OK, self.log[-1:]
+        assert lib.fmi2GetInteger(self.c, vrs(*lib.all_integers), len(n), n) == OK, self.log[-1:]
+        return bytes(r) + bytes(n)
 
     def step(self, h=H):
         status = self.lib.fmi2DoStep(self.c, self.time, h, 1)
@@ -564,7 +577,8 @@ def test_instantiate_accepts_every_form_of_resource_location(lib, tmp_path):
 
 def test_value_access_misuse_gives_exact_statuses(lib):
     """Unknown value references, wrong-type access, n = 0, NULL arrays with n > 0, outputs
-    and fixed parameters after initialization: the status and the log line of each."""
+    and fixed parameters after initialization: the status and the log line of each, and
+    every Real and Integer variable read back bit-identical after each refused call."""
     cfg = lib.config
     real_out, real_in = lib.outputs[0], lib.inputs[0]
     integer = lib.vr(cfg["integer"])
@@ -575,7 +589,9 @@ def test_value_access_misuse_gives_exact_statuses(lib):
 
     def expect(status, needle, call):
         before = len(i.log)
+        values = i.values()
         assert call() == status, (needle, i.log[before:])
+        assert i.values() == values, needle  # nothing refused (or n = 0) is applied
         new = i.log[before:]
         if needle is None:
             assert new == [], new
@@ -609,23 +625,35 @@ def test_value_access_misuse_gives_exact_statuses(lib):
     # Outputs are never settable; fixed parameters only before initialization ends.
     expect(ERROR, "is an output and cannot be set", lambda: i.set_real([real_out], [1.0]))
     expect(ERROR, f"{cfg['fixed']} (value reference {fixed}) is a fixed parameter and cannot be set after initialization", lambda: i.set_real([fixed], [1.0]))
-    # A refused multi-value set changes nothing: the good value before the bad one is not applied.
-    before = i.get_real([real_in])[1]
-    assert i.set_real([real_in, unknown], [123.0, 1.0]) == ERROR
-    assert i.get_real([real_in]) == (OK, before)  # getters stay legal in the error state
-    assert F.fmi2Reset(i.c) == OK
+    # A refused multi-value set changes nothing: the good value before the bad one is not
+    # applied (read back bit for bit; getters stay legal in the error state).
+    for bad_ref, value, needle in ((unknown, 1.0, "is not a Real"), (fixed, 2.0, "is a fixed parameter")):
+        assert i.set_real([real_in], [-7.25]) == OK
+        assert i.get_real([real_in]) == (OK, [-7.25])  # an accepted set is applied
+        before = i.values()
+        assert i.set_real([real_in, bad_ref], [123.0, value]) == ERROR and needle in i.last()[2]
+        assert i.values() == before, needle
+        assert F.fmi2Reset(i.c) == OK and i.init() == OK
     i.free()
 
     # Fixed parameters are settable while instantiated and in initialization mode; out of
     # their bounds or NaN they are refused there too.
+    # Read back in the error state the refusal leaves (getters are illegal while
+    # instantiated): the accepted 2.0 is there, the refused value is not, the bounded
+    # parameter still holds its start value (restored by the reset too).
     bounded, bad = cfg["bounded"]
+    bounded_vr = lib.vr(bounded)
+    start = float(lib.variables[bounded].start)
     for state in ("instantiated", "initializationMode"):
         j = lib.instantiate()
         _enter(j, state)
         assert j.set_real([fixed], [2.0]) == OK, j.log
-        assert j.set_real([lib.vr(bounded)], [bad]) == ERROR and "outside [min, max]" in j.last()[2]
+        assert j.set_real([bounded_vr], [bad]) == ERROR and "outside [min, max]" in j.last()[2]
+        assert j.get_real([fixed, bounded_vr]) == (OK, [2.0, start])
+        assert same(j.get_real([bounded_vr])[1], [start])
         assert F.fmi2Reset(j.c) == OK
-        assert j.set_real([lib.vr(bounded)], [math.nan]) == ERROR and "is not finite" in j.last()[2]
+        assert j.set_real([bounded_vr], [math.nan]) == ERROR and "is not finite" in j.last()[2]
+        assert same(j.get_real([bounded_vr])[1], [start])
         j.free()
     # Tunable parameters in stepComplete: accepted and in effect at once (estimator); the
     # plant has none, so every parameter refuses.
@@ -635,9 +663,11 @@ def test_value_access_misuse_gives_exact_statuses(lib):
     else:
         vr = lib.vr(cfg["tunable"])
         assert j.set_real([vr], [0.5]) == OK and j.get_real([vr]) == (OK, [0.5])
-    # Setting any parameter after terminate: illegal call sequence.
+    # Setting any parameter after terminate: illegal call sequence, and not applied.
     assert F.fmi2Terminate(j.c) == OK
+    before = j.values()
     assert j.set_real([fixed], [1.0]) == ERROR and "fmi2SetReal: illegal call sequence" in j.last()[2]
+    assert j.values() == before
     j.free()
 
 
@@ -752,7 +782,7 @@ BAD_WINDOW = 500  # samples (0.1 s) of bad input
 # for good. The plant never returns exactly (its friction and hysteresis remember the path:
 # 0.3-0.7 N stay after a huge demand), hence its wider band.
 RECOVERY_TOLERANCE = {"estimator": 1.0, "plant": 10.0}  # [N]
-RECOVERY_BOUND = {"estimator": 500, "plant": 2_500}  # [samples], documented in the README (FMI behaviour)
+RECOVERY_BOUND = {"estimator": 500, "plant": 2_500}  # [samples], documented in docs/fmi.md
 
 
 def _recovery(dirty: np.ndarray, clean: np.ndarray, start: int, tolerance: float) -> int:

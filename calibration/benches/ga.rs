@@ -1,14 +1,14 @@
 //! One GA run with the method's settings (population 40, 20 generations, Section V.B) tuning Q
-//! and R on the 160,000-sample stepwise bench recording: the models' outputs once, then the
+//! and R on the 160,000-sample stepwise recording of the virtual bench: the models' outputs once, then the
 //! Kalman recursion per evaluation. Prints the evaluations per second of the measured run.
 
 use std::time::Instant;
 
-use criterion::{criterion_group, criterion_main, Criterion};
-use calibration::virtual_bench::record;
 use calibration::identify::identify;
 use calibration::tune::{run_ga, ModelOutputs, TuneOptions};
+use calibration::virtual_bench::record;
 use calibration::Reference;
+use criterion::{criterion_group, criterion_main, Criterion};
 use emb_force::estimator::EstimatorParams;
 use plant::{PlantParams, Profile};
 

@@ -1,4 +1,5 @@
-//! Identification of the model constants from bench recordings.
+//! Identification of the model constants from test-rig recordings (a real rig or the virtual
+//! bench).
 //!
 //! # Contact angle
 //! The contact threshold is `max(6 sigma, 0.5 % of the peak force)`, with sigma the standard
@@ -40,9 +41,9 @@
 use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
 
-use super::{check_sample_period, CalibrationError, Reference};
-use emb_force::estimator::EstimatorParams;
+use super::{check_sample_period, rmse_of_sse, CalibrationError, Reference};
 use crate::recording::Recording;
+use emb_force::estimator::EstimatorParams;
 use emb_force::stiffness::StiffnessParams;
 use emb_force::torque_balance::{Differentiator, LowPass, TorqueBalanceParams};
 
@@ -141,12 +142,12 @@ pub fn identify(
     params.stiffness = stiffness_fit.params;
     params.torque_balance.friction_torque = friction.friction_torque;
     params.torque_balance.friction_load_coefficient = friction.friction_load_coefficient;
-    params.validate().map_err(|e| {
-        CalibrationError::data(
-            stiffness.origin(),
-            format!("identified parameters rejected: {e}"),
-        )
-    })?;
+    params
+        .validate()
+        .map_err(|source| CalibrationError::Identified {
+            origin: stiffness.origin().to_owned(),
+            source,
+        })?;
     Ok(Identification {
         params,
         stiffness: stiffness_fit,
@@ -230,7 +231,7 @@ pub fn identify_stiffness(
         contact_threshold: threshold,
         threshold_angle,
         samples: fit.samples,
-        rmse: (sse / fit.samples as f64).sqrt(),
+        rmse: rmse_of_sse(sse, fit.samples),
         equation_error,
     })
 }
@@ -498,12 +499,12 @@ pub fn identify_friction(
         .sum();
     let slope = sxy / sxx;
     let intercept = mean_h - slope * mean_f;
-    let rmse = (bins
-        .iter()
-        .map(|b| (b.half_band - intercept - slope * b.force).powi(2))
-        .sum::<f64>()
-        / n)
-        .sqrt();
+    let rmse = rmse_of_sse(
+        bins.iter()
+            .map(|b| (b.half_band - intercept - slope * b.force).powi(2))
+            .sum(),
+        bins.len(),
+    );
     Ok(FrictionFit {
         friction_torque: intercept,
         friction_load_coefficient: slope,

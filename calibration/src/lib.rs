@@ -1,4 +1,5 @@
-//! Calibration of the virtual sensor from bench recordings, in three steps:
+//! Calibration of the virtual sensor from recordings of a test rig (a real one, or the virtual
+//! bench of [`virtual_bench`]), in three steps:
 //!
 //! 1. [`identify`]: the constants of the dynamic stiffness model, Eq. (14), and its contact
 //!    angle from a dynamic recording; the friction half-band of the torque balance model,
@@ -19,20 +20,19 @@ pub mod report;
 pub mod tune;
 pub mod virtual_bench;
 
-use std::fmt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::virtual_bench::run_estimator;
-use emb_force::estimator::EstimatorParams;
-use ga::{GaError, Generation};
 use crate::recording::{Column, Recording, RecordingError};
+use crate::virtual_bench::run_estimator;
+use emb_force::estimator::{EstimatorParams, ParamError};
+use ga::{GaError, Generation};
 
 /// The force a calibration fits to.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Reference {
-    /// The bench's force sensor, `clamp_force_sensor` (what a real bench has).
+    /// The rig's force sensor, `clamp_force_sensor` (what a real test rig has).
     #[default]
     Sensor,
     /// The plant's exact force, `clamp_force` (only a virtual bench has it).
@@ -49,17 +49,67 @@ impl Reference {
     }
 }
 
-/// Why a calibration step failed.
-#[derive(Clone, Debug, PartialEq)]
+/// Why a calibration step failed. The I/O, JSON, validation and drawing errors behind a failure
+/// are its [`source`](std::error::Error::source), not part of its message: print the chain
+/// (`{:#}` of `anyhow`) to see them.
+#[derive(Debug, thiserror::Error)]
 pub enum CalibrationError {
     /// A recording could not be read or lacks a column.
-    Recording(RecordingError),
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
     /// The GA settings are invalid.
-    Ga(GaError),
+    #[error(transparent)]
+    Ga(#[from] GaError),
     /// The data do not allow the step; `origin` names the recording or file.
+    #[error("{origin}: {message}")]
     Data { origin: String, message: String },
-    /// A file could not be read or written.
-    Io { path: String, message: String },
+    /// The parameters identified on the recording `origin` are not a valid estimator.
+    #[error("{origin}: identified parameters rejected")]
+    Identified {
+        origin: String,
+        #[source]
+        source: ParamError,
+    },
+    /// A file could not be read, written or created.
+    #[error("{}", path.display())]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// A JSON file could not be parsed or written.
+    #[error("{}", path.display())]
+    Json {
+        path: PathBuf,
+        #[source]
+        source: serde_json::Error,
+    },
+    /// A parameter file holds parameters the estimator refuses.
+    #[error("{}", path.display())]
+    Params {
+        path: PathBuf,
+        #[source]
+        source: ParamError,
+    },
+    /// A plot could not be drawn.
+    #[error("{}: cannot draw the plot", path.display())]
+    Plot {
+        path: PathBuf,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    /// The plots need a TrueType font of `family` and the system has none (install one, for
+    /// example the package `fonts-dejavu-core`).
+    #[error(
+        "{}: no {family} font found for the plot's text; install a TrueType font (for example the package fonts-dejavu-core)",
+        path.display()
+    )]
+    Font {
+        path: PathBuf,
+        family: &'static str,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
 }
 
 impl CalibrationError {
@@ -70,43 +120,26 @@ impl CalibrationError {
         }
     }
 
-    pub fn io(path: &Path, error: impl fmt::Display) -> Self {
+    /// The I/O error `source` on `path`.
+    pub fn io(path: &Path, source: std::io::Error) -> Self {
         CalibrationError::Io {
-            path: path.display().to_string(),
-            message: error.to_string(),
+            path: path.to_owned(),
+            source,
         }
     }
 }
 
-impl fmt::Display for CalibrationError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Recording(e) => e.fmt(f),
-            Self::Ga(e) => e.fmt(f),
-            Self::Data { origin, message } => write!(f, "{origin}: {message}"),
-            Self::Io { path, message } => write!(f, "{path}: {message}"),
-        }
-    }
-}
-
-impl std::error::Error for CalibrationError {}
-
-impl From<RecordingError> for CalibrationError {
-    fn from(e: RecordingError) -> Self {
-        CalibrationError::Recording(e)
-    }
-}
-
-impl From<GaError> for CalibrationError {
-    fn from(e: GaError) -> Self {
-        CalibrationError::Ga(e)
-    }
-}
-
-/// Root mean square of `a - b` (NaN for empty slices).
+/// The root mean square error of `a` against `b` over their common length (NaN for empty
+/// slices): the one RMSE of the calibration, the report and the tools.
 pub fn rmse(a: &[f64], b: &[f64]) -> f64 {
-    (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / a.len().min(b.len()) as f64)
-        .sqrt()
+    let sse = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    rmse_of_sse(sse, a.len().min(b.len()))
+}
+
+/// The RMSE from a sum of squared errors over `samples` samples, for errors accumulated on the
+/// fly (as the GA's objective does); [`rmse`] is this over the squared differences.
+pub fn rmse_of_sse(sse: f64, samples: usize) -> f64 {
+    (sse / samples as f64).sqrt()
 }
 
 /// Checks that a recording is sampled at the estimator's period: Eq. (14) and the
@@ -133,14 +166,21 @@ pub fn check_sample_period(rec: &Recording, p: &EstimatorParams) -> Result<(), C
 /// Reads a parameter file (the JSON of [`EstimatorParams`]) and validates it.
 ///
 /// # Errors
-/// [`CalibrationError::Io`] naming the file for a read, parse or validation failure.
+/// [`CalibrationError::Io`], [`CalibrationError::Json`] or [`CalibrationError::Params`] naming
+/// the file for a read, parse or validation failure.
 pub fn read_params(path: &Path) -> Result<EstimatorParams, CalibrationError> {
     let text = std::fs::read_to_string(path).map_err(|e| CalibrationError::io(path, e))?;
     let params: EstimatorParams =
-        serde_json::from_str(&text).map_err(|e| CalibrationError::io(path, e))?;
+        serde_json::from_str(&text).map_err(|source| CalibrationError::Json {
+            path: path.to_owned(),
+            source,
+        })?;
     params
         .validate()
-        .map_err(|e| CalibrationError::io(path, e))?;
+        .map_err(|source| CalibrationError::Params {
+            path: path.to_owned(),
+            source,
+        })?;
     Ok(params)
 }
 
@@ -158,7 +198,7 @@ pub(crate) fn write_json<T: serde::Serialize>(
     value: &T,
 ) -> Result<(), CalibrationError> {
     crate::recording::write_atomic(path, |out| {
-        serde_json::to_writer_pretty(&mut *out, value).map_err(std::io::Error::other)?;
+        serde_json::to_writer_pretty(&mut *out, value).map_err(std::io::Error::from)?;
         std::io::Write::write_all(out, b"\n")
     })
     .map_err(|e| CalibrationError::io(path, e))
@@ -248,7 +288,7 @@ pub fn calibrate(
         candidates.push(Candidate {
             bandwidth: p.differentiator_bandwidth,
             standstill_speed: p.torque_balance.standstill_speed,
-            torque_balance: (sse / stiffness.len() as f64).sqrt(),
+            torque_balance: rmse_of_sse(sse, stiffness.len()),
             tuned: tuning.rmse,
         });
         if best.as_ref().is_none_or(|(_, b, _)| tuning.rmse < b.rmse) {

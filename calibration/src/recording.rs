@@ -1,4 +1,5 @@
-//! Bench recordings: one column of `f64` per signal, sampled at the bench's 0.2 ms interval,
+//! Test-rig recordings (of a real rig or the virtual bench): one column of `f64` per signal,
+//! sampled at the rig's 0.2 ms interval,
 //! stored as CSV with a header row of the column names below.
 //!
 //! Reading validates every value it keeps and refuses a file with a clear error naming the file,
@@ -11,6 +12,8 @@ use std::fmt;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
+
+use emb_force::estimator::Output;
 
 /// The signals a recording may hold, in the order they are written.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -27,7 +30,7 @@ pub enum Column {
     MotorSpeed,
     /// Exact clamp force of the plant [N] (the ground truth of evaluation).
     ClampForce,
-    /// Force-sensor reading [N] (the reference of calibration on a real bench).
+    /// Force-sensor reading [N] (the reference of calibration on a real test rig).
     ClampForceSensor,
     /// Fused estimate x(k|k), Eq. (16) [N].
     ClampForceEstimate,
@@ -70,24 +73,51 @@ impl Column {
     /// Columns every recording holds: what the estimator needs.
     pub const ALWAYS: [Column; 3] = [Column::Time, Column::MotorAngle, Column::MotorCurrentQ];
 
-    /// The header name of the column.
+    /// The header name of the column. The estimator's columns are named after its FMU outputs
+    /// ([`Output::name`]), except the fused estimate (see [`Column::output`]).
     pub const fn name(self) -> &'static str {
-        match self {
-            Column::Time => "time",
-            Column::ForceDemand => "force_demand",
-            Column::MotorAngle => "motor_angle",
-            Column::MotorCurrentQ => "motor_current_q",
-            Column::MotorSpeed => "motor_speed",
-            Column::ClampForce => "clamp_force",
-            Column::ClampForceSensor => "clamp_force_sensor",
-            Column::ClampForceEstimate => "clamp_force_estimate",
-            Column::ClampForceStiffness => "clamp_force_stiffness",
-            Column::ClampForceTorque => "clamp_force_torque",
-            Column::KalmanGain => "kalman_gain",
-            Column::ErrorCovariance => "error_covariance",
-            Column::Innovation => "innovation",
-            Column::EstimatorStatus => "estimator_status",
+        match self.output() {
+            Some(Output::ClampForce) => "clamp_force_estimate",
+            Some(output) => output.name(),
+            None => match self {
+                Column::Time => "time",
+                Column::ForceDemand => "force_demand",
+                Column::MotorAngle => "motor_angle",
+                Column::MotorCurrentQ => "motor_current_q",
+                Column::MotorSpeed => "motor_speed",
+                Column::ClampForce => "clamp_force",
+                Column::ClampForceSensor => "clamp_force_sensor",
+                // The estimator's columns are named by their output, above.
+                _ => unreachable!(),
+            },
         }
+    }
+
+    /// The estimator output a column records, `None` for the plant's columns. The one place
+    /// where recording and FMU differ: a recording holds the plant's exact force and the
+    /// estimate side by side, so the estimator's `clamp_force` output is recorded as
+    /// `clamp_force_estimate` ([`Column::ClampForceEstimate`]), while `clamp_force`
+    /// ([`Column::ClampForce`]) is the plant's. Every other estimator column bears its
+    /// output's name.
+    pub const fn output(self) -> Option<Output> {
+        Some(match self {
+            Column::ClampForceEstimate => Output::ClampForce,
+            Column::ClampForceStiffness => Output::ClampForceStiffness,
+            Column::ClampForceTorque => Output::ClampForceTorque,
+            Column::KalmanGain => Output::KalmanGain,
+            Column::ErrorCovariance => Output::ErrorCovariance,
+            Column::Innovation => Output::Innovation,
+            Column::EstimatorStatus => Output::EstimatorStatus,
+            _ => return None,
+        })
+    }
+
+    /// The column recording the estimator output `output` (the inverse of [`Column::output`]).
+    pub fn of_output(output: Output) -> Column {
+        Column::ALL
+            .into_iter()
+            .find(|c| c.output() == Some(output))
+            .expect("every estimator output has a column")
     }
 
     fn from_name(name: &str) -> Option<Column> {
@@ -106,28 +136,43 @@ impl fmt::Display for Column {
 }
 
 /// Why a recording was refused. Every variant names where the data came from (`origin`: the
-/// file, or the in-memory source); row numbers count data rows from 1, after the header.
-#[derive(Clone, Debug, PartialEq)]
+/// file, or the in-memory source); row numbers count data rows from 1, after the header. The
+/// I/O and CSV errors behind a refusal are its [`source`](std::error::Error::source), not part
+/// of its message: print the chain (`{:#}` of `anyhow`) to see them.
+#[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     /// The file could not be opened, read or written.
-    Io { origin: String, message: String },
+    #[error("{origin}")]
+    Io {
+        origin: String,
+        #[source]
+        source: io::Error,
+    },
     /// The CSV structure is broken (for example a row with the wrong number of fields).
+    #[error("{origin}: {}malformed CSV", row.map(|r| format!("data row {r}: ")).unwrap_or_default())]
     Csv {
         origin: String,
         row: Option<usize>,
-        message: String,
+        #[source]
+        source: csv::Error,
     },
     /// A column the caller needs is not in the header.
+    #[error("{origin}: required column '{column}' is missing from the header")]
     MissingColumn {
         origin: String,
         column: &'static str,
     },
     /// A known column appears twice in the header.
+    #[error("{origin}: column '{column}' appears more than once in the header")]
     DuplicateColumn {
         origin: String,
         column: &'static str,
     },
     /// A value is not a number, or is NaN or infinite.
+    #[error(
+        "{origin}: data row {row}, column '{column}': '{text}': {}",
+        bad_value_reason(text)
+    )]
     BadValue {
         origin: String,
         row: usize,
@@ -135,6 +180,11 @@ pub enum RecordingError {
         text: String,
     },
     /// Time does not increase strictly from one row to the next.
+    #[error(
+        "{origin}: data row {row}, column 'time': {value:?} {} the previous row's {previous:?}; \
+         time must increase strictly",
+        if value == previous { "duplicates" } else { "is before" }
+    )]
     Time {
         origin: String,
         row: usize,
@@ -142,6 +192,7 @@ pub enum RecordingError {
         value: f64,
     },
     /// A column has another length than the time column (in-memory recordings only).
+    #[error("{origin}: column '{column}' has {len} samples, the time column {expected}")]
     Length {
         origin: String,
         column: &'static str,
@@ -149,6 +200,7 @@ pub enum RecordingError {
         expected: usize,
     },
     /// Fewer samples than [`Recording::MIN_SAMPLES`].
+    #[error("{origin}: {samples} data rows, at least {min} are needed")]
     TooFewSamples {
         origin: String,
         samples: usize,
@@ -156,93 +208,14 @@ pub enum RecordingError {
     },
 }
 
-impl fmt::Display for RecordingError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::Io { origin, message } => write!(f, "{origin}: {message}"),
-            Self::Csv {
-                origin,
-                row: Some(row),
-                message,
-            } => {
-                write!(f, "{origin}: data row {row}: malformed CSV: {message}")
-            }
-            Self::Csv {
-                origin,
-                row: None,
-                message,
-            } => write!(f, "{origin}: malformed CSV: {message}"),
-            Self::MissingColumn { origin, column } => {
-                write!(
-                    f,
-                    "{origin}: required column '{column}' is missing from the header"
-                )
-            }
-            Self::DuplicateColumn { origin, column } => {
-                write!(
-                    f,
-                    "{origin}: column '{column}' appears more than once in the header"
-                )
-            }
-            Self::BadValue {
-                origin,
-                row,
-                column,
-                text,
-            } => {
-                let why = match text.parse::<f64>() {
-                    Ok(v) if v.is_nan() => "NaN is not allowed",
-                    Ok(_) => "an infinite value is not allowed",
-                    Err(_) => "not a number",
-                };
-                write!(
-                    f,
-                    "{origin}: data row {row}, column '{column}': '{text}': {why}"
-                )
-            }
-            Self::Time {
-                origin,
-                row,
-                previous,
-                value,
-            } => {
-                let what = if value == previous {
-                    "duplicates"
-                } else {
-                    "is before"
-                };
-                write!(
-                    f,
-                    "{origin}: data row {row}, column 'time': {value:?} {what} the previous row's {previous:?}; \
-                     time must increase strictly"
-                )
-            }
-            Self::Length {
-                origin,
-                column,
-                len,
-                expected,
-            } => {
-                write!(
-                    f,
-                    "{origin}: column '{column}' has {len} samples, the time column {expected}"
-                )
-            }
-            Self::TooFewSamples {
-                origin,
-                samples,
-                min,
-            } => {
-                write!(
-                    f,
-                    "{origin}: {samples} data rows, at least {min} are needed"
-                )
-            }
-        }
+/// Why the text of a [`RecordingError::BadValue`] was refused.
+fn bad_value_reason(text: &str) -> &'static str {
+    match text.parse::<f64>() {
+        Ok(v) if v.is_nan() => "NaN is not allowed",
+        Ok(_) => "an infinite value is not allowed",
+        Err(_) => "not a number",
     }
 }
-
-impl std::error::Error for RecordingError {}
 
 /// A validated recording: equally long, finite columns with strictly increasing time and at
 /// least [`Recording::MIN_SAMPLES`] rows. `time`, `motor_angle` and `motor_current_q` are always
@@ -254,7 +227,7 @@ pub struct Recording {
 }
 
 impl Recording {
-    /// Fewest samples a recording may hold (20 ms at the bench's 0.2 ms interval).
+    /// Fewest samples a recording may hold (20 ms at the rig's 0.2 ms interval).
     pub const MIN_SAMPLES: usize = 100;
 
     /// Builds a recording from in-memory columns; `origin` names the source in errors.
@@ -291,21 +264,29 @@ impl Recording {
     /// The [`RecordingError`] naming the file and, where it applies, the data row and column.
     pub fn read(path: &Path, required: &[Column]) -> Result<Self, RecordingError> {
         let origin = path.display().to_string();
-        let io = |e: &dyn fmt::Display| RecordingError::Io {
+        let file = File::open(path).map_err(|source| RecordingError::Io {
             origin: origin.clone(),
-            message: e.to_string(),
-        };
-        let file = File::open(path).map_err(|e| io(&e))?;
+            source,
+        })?;
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .from_reader(io::BufReader::new(file));
-        let csv_error = |row: Option<usize>, e: csv::Error| match e.kind() {
-            csv::ErrorKind::Io(e) => io(e),
-            _ => RecordingError::Csv {
-                origin: origin.clone(),
-                row,
-                message: e.to_string(),
-            },
+        let csv_error = |row: Option<usize>, e: csv::Error| {
+            if e.is_io_error() {
+                match e.into_kind() {
+                    csv::ErrorKind::Io(source) => RecordingError::Io {
+                        origin: origin.clone(),
+                        source,
+                    },
+                    _ => unreachable!("is_io_error"),
+                }
+            } else {
+                RecordingError::Csv {
+                    origin: origin.clone(),
+                    row,
+                    source: e,
+                }
+            }
         };
         let header = reader
             .byte_headers()
@@ -396,13 +377,14 @@ impl Recording {
             }
             writer.flush()
         })
-        .map_err(|e| RecordingError::Io {
+        .map_err(|source| RecordingError::Io {
             origin: path.display().to_string(),
-            message: e.to_string(),
+            source,
         })
     }
 
-    /// Where the recording came from (a file name, or the bench profile it was recorded on).
+    /// Where the recording came from (a file name, or `bench:<profile>` for the virtual-bench
+    /// profile it was recorded on).
     pub fn origin(&self) -> &str {
         &self.origin
     }
@@ -621,6 +603,26 @@ mod tests {
             Recording::new("memory", ramp_columns(99)),
             Err(RecordingError::TooFewSamples { samples: 99, .. })
         ));
+    }
+
+    #[test]
+    fn estimator_columns_are_the_estimator_outputs_in_order() {
+        let estimator: Vec<Column> = Column::ALL
+            .into_iter()
+            .filter(|c| c.output().is_some())
+            .collect();
+        assert_eq!(estimator, Output::ALL.map(Column::of_output));
+        for output in Output::ALL {
+            let column = Column::of_output(output);
+            assert_eq!(column.output(), Some(output));
+            let expected = match output {
+                Output::ClampForce => "clamp_force_estimate",
+                other => other.name(),
+            };
+            assert_eq!(column.name(), expected);
+        }
+        assert_eq!(Column::ClampForce.name(), "clamp_force");
+        assert_eq!(Column::ClampForce.output(), None);
     }
 
     #[test]

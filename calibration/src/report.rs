@@ -6,21 +6,25 @@
 //! settings (linear genes, every default) reaches as well. Written as Markdown and JSON; the
 //! forces are plotted as PNG.
 //!
-//! Every figure comes from the estimator run as the FMU runs it ([`crate::virtual_bench::estimate`]):
+//! Every figure comes from the estimator run as the FMU runs it
+//! ([`crate::virtual_bench::estimate`]):
 //! the models' RMSE from its `clamp_force_stiffness` and `clamp_force_torque` outputs, the
 //! filters' from `clamp_force_estimate`.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
+#[cfg(feature = "plots")]
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::tune::{GeneScale, Tuning};
 use super::{rmse, CalibrationError, Candidate, Reference};
+#[cfg(feature = "plots")]
+use crate::recording::publish;
+use crate::recording::{write_atomic, Column, Recording};
 use crate::virtual_bench::estimate;
 use emb_force::estimator::{Estimate, EstimatorParams};
-use crate::recording::{publish, write_atomic, Column, Recording};
 
 /// One row of the table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -49,7 +53,7 @@ pub struct Row {
 /// The table and the filters it compares.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Report {
-    /// The virtual-bench plant the recordings were made on, as the `--set-plant` assignments
+    /// The virtual bench plant the recordings were made on, as the `--set-plant` assignments
     /// over its default parameters (empty: the defaults); `None` for recordings from files.
     pub plant: Option<Vec<String>>,
     /// The tuned estimator.
@@ -320,17 +324,34 @@ impl Report {
     }
 }
 
+/// The font family of the plots' text: whatever TrueType font the system's font configuration
+/// gives for it (plotters with its `ttf` feature, through fontconfig).
+#[cfg(feature = "plots")]
+pub const PLOT_FONT: &str = "sans-serif";
+
 /// Plots the exact clamp force, both models and the tuned filter over `window` (seconds; the
-/// whole recording if `None`) as a PNG, written atomically.
+/// whole recording if `None`) as a PNG, written atomically (feature `plots`).
 ///
 /// # Errors
-/// [`CalibrationError::Io`] naming the file if drawing or writing fails.
+/// [`CalibrationError::Font`] if the system has no font for the text; otherwise
+/// [`CalibrationError::Plot`] or [`CalibrationError::Io`] naming the file if drawing or
+/// writing fails.
+#[cfg(feature = "plots")]
 pub fn plot(
     path: &Path,
     traces: &Traces,
     window: Option<(f64, f64)>,
 ) -> Result<(), CalibrationError> {
-    let io = |e: &dyn std::fmt::Display| CalibrationError::io(path, e);
+    // Without a font, plotters fails deep inside the drawing with a backend error that does
+    // not say what is missing: look the font up first.
+    FontDesc::new(FontFamily::from(PLOT_FONT), 24.0, FontStyle::Normal)
+        .box_size("0")
+        .map_err(|e| CalibrationError::Font {
+            path: path.to_owned(),
+            family: PLOT_FONT,
+            source: Box::new(e),
+        })?;
+    let io = |e| CalibrationError::io(path, e);
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
@@ -339,19 +360,24 @@ pub fn plot(
         .prefix(".tmp-")
         .suffix(".png")
         .tempfile_in(dir)
-        .map_err(|e| io(&e))?;
-    draw(temp.path(), traces, window).map_err(|e| io(&e))?;
-    publish(temp, path).map_err(|e| io(&e))
+        .map_err(io)?;
+    draw(temp.path(), traces, window).map_err(|source| CalibrationError::Plot {
+        path: path.to_owned(),
+        source,
+    })?;
+    publish(temp, path).map_err(io)
 }
 
 /// A labelled, coloured line of `(time, force)` points.
+#[cfg(feature = "plots")]
 type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
 
+#[cfg(feature = "plots")]
 fn draw(
     path: &Path,
     traces: &Traces,
     window: Option<(f64, f64)>,
-) -> Result<(), Box<dyn std::error::Error>> {
+) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
     let time = traces.recording.time();
     let (t0, t1) = window.unwrap_or((time[0], time[time.len() - 1]));
     let range: Vec<usize> = (0..time.len())
@@ -400,7 +426,7 @@ fn draw(
         None => traces.recording.origin().to_owned(),
     };
     let mut chart = ChartBuilder::on(&root)
-        .caption(caption, ("sans-serif", 24))
+        .caption(caption, (PLOT_FONT, 24))
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(70)
@@ -427,4 +453,50 @@ fn draw(
         .draw()?;
     root.present()?;
     Ok(())
+}
+
+#[cfg(all(test, feature = "plots"))]
+mod tests {
+    use super::*;
+    use crate::virtual_bench::record;
+    use plant::{PlantParams, Profile};
+
+    /// The error and its sources, as `{:#}` of `anyhow` prints them.
+    fn anyhow_like(e: &dyn std::error::Error) -> String {
+        let mut text = e.to_string();
+        let mut source = e.source();
+        while let Some(s) = source {
+            text += &format!(": {s}");
+            source = s.source();
+        }
+        text
+    }
+
+    /// Needs a system font (see [`PLOT_FONT`]); without one, the error names it.
+    #[test]
+    fn plot_writes_a_png_atomically() {
+        let p = EstimatorParams::DOCUMENTED;
+        let rec = record(Profile::Panic, &PlantParams::default(), &p);
+        let (_, traces) = evaluate(&rec, &p, None, true).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("panic.png");
+        match plot(&path, &traces, Some((0.0, 1.0))) {
+            Ok(()) => {
+                let png = std::fs::read(&path).unwrap();
+                assert_eq!(&png[1..4], b"PNG");
+            }
+            Err(e @ CalibrationError::Font { .. }) => {
+                let message = e.to_string();
+                assert!(message.contains("no sans-serif font found"), "{message}");
+                println!("{:#}", anyhow_like(&e));
+                assert!(!path.exists());
+            }
+            Err(e) => panic!("{e}"),
+        }
+        // No temporary file is left behind.
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            usize::from(path.exists())
+        );
+    }
 }

@@ -38,12 +38,12 @@
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{check_sample_period, CalibrationError, Reference};
+use super::{check_sample_period, rmse_of_sse, CalibrationError, Reference};
+use crate::recording::Recording;
 use crate::virtual_bench::run_estimator;
 use emb_force::estimator::{fuse, EstimatorParams, SampleStatus};
-use ga::{GaOptions, GaResult, Generation};
 use emb_force::kalman::KalmanFilter;
-use crate::recording::Recording;
+use ga::{GaOptions, GaResult, Generation};
 use nalgebra::{Matrix1, Vector1, U1};
 
 /// How a gene maps onto Q or R.
@@ -189,7 +189,7 @@ fn filter_rmse_lanes<const L: usize>(
             *sse += d * d;
         }
     }
-    sse.map(|sse| (sse / models.len() as f64).sqrt())
+    sse.map(|sse| rmse_of_sse(sse, models.len()))
 }
 
 /// Tunes Q and R of `params` on `rec` against `reference` with the GA of `options`;
@@ -371,8 +371,8 @@ fn scan_ratio(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::virtual_bench::{estimate, record};
     use crate::recording::Column;
+    use crate::virtual_bench::{estimate, record};
     use plant::{PlantParams, Profile};
 
     #[test]

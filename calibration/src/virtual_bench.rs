@@ -1,5 +1,5 @@
 //! The virtual bench run natively: the plant of `plant` and the estimator of
-//! [`crate::estimator`] co-simulated with the very loop of the FMU co-simulation harness, so a
+//! [`emb_force::estimator`] co-simulated with the very loop of the FMU co-simulation harness, so a
 //! native recording is bit-identical with one made from the two FMUs.
 //!
 //! Per sample `k` (communication step `h` = 0.2 ms, `t = k*h`): the demand of the profile at
@@ -10,15 +10,30 @@
 use plant::profiles::SAMPLE_INTERVAL;
 use plant::{Inputs, Plant, PlantParams, Profile};
 
-use emb_force::estimator::{Estimate, EstimatorParams, VirtualSensor};
 use crate::recording::{Column, Recording};
+use emb_force::estimator::{Estimate, EstimatorParams, Output, VirtualSensor};
 
 /// Records `profile` on the virtual bench: the plant in closed loop on its force sensor, the
-/// estimator listening. Every [`Column`] is recorded; the origin is `bench:<profile>`.
+/// estimator listening. Every [`Column`] is recorded; the origin is `bench:<profile>` (the
+/// recording name of the report's rows).
 pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams) -> Recording {
     let n = (profile.duration() / SAMPLE_INTERVAL).round() as usize;
-    let mut columns: [Vec<f64>; Column::COUNT] = std::array::from_fn(|_| Vec::with_capacity(n));
-    let mut bench = Plant::new(plant.clone());
+    // The plant's columns in the order of `row` below, then one per estimator output.
+    let plant_columns = [
+        Column::Time,
+        Column::ForceDemand,
+        Column::MotorAngle,
+        Column::MotorCurrentQ,
+        Column::MotorSpeed,
+        Column::ClampForce,
+        Column::ClampForceSensor,
+    ];
+    let mut columns: Vec<(Column, Vec<f64>)> = plant_columns
+        .into_iter()
+        .chain(Output::ALL.map(Column::of_output))
+        .map(|c| (c, Vec::with_capacity(n)))
+        .collect();
+    let mut rig = Plant::new(plant.clone());
     let mut sensor = VirtualSensor::new(estimator);
     for k in 0..n {
         let t = k as f64 * SAMPLE_INTERVAL;
@@ -26,7 +41,7 @@ pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams
             force_demand: profile.demand(t),
             ..Inputs::default()
         };
-        let out = bench.outputs();
+        let out = rig.outputs();
         let e = *sensor.update(estimator, out.motor_angle, out.motor_current_q);
         let row = [
             t,
@@ -37,19 +52,17 @@ pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams
             out.clamp_force,
             out.clamp_force_sensor,
         ];
-        for (column, value) in columns
+        for ((_, column), value) in columns
             .iter_mut()
-            .zip(row.into_iter().chain(estimate_row(&e)))
+            .zip(row.into_iter().chain(Output::ALL.map(|o| o.of(&e))))
         {
             column.push(value);
         }
-        bench.advance(t + SAMPLE_INTERVAL, &inputs);
+        rig.advance(t + SAMPLE_INTERVAL, &inputs);
     }
-    Recording::new(
-        format!("bench:{profile}"),
-        Column::ALL.into_iter().zip(columns),
+    Recording::new(format!("bench:{profile}"), columns).expect(
+        "the virtual bench records finite values on an increasing time grid of a whole profile",
     )
-    .expect("the bench records finite values on an increasing time grid of a whole profile")
 }
 
 /// Runs a fresh estimator over `motor_angle` and `motor_current_q`, one
@@ -76,32 +89,15 @@ pub fn estimate(rec: &Recording, p: &EstimatorParams) -> Vec<Estimate> {
     out
 }
 
-/// The estimator output columns of a run, ready for [`Recording::with_columns`].
+/// The estimator output columns of a run, ready for [`Recording::with_columns`]: one per
+/// [`Output`], named by [`Column::of_output`].
 pub fn estimate_columns(estimates: &[Estimate]) -> impl Iterator<Item = (Column, Vec<f64>)> + '_ {
-    const OUTPUTS: [Column; 7] = [
-        Column::ClampForceEstimate,
-        Column::ClampForceStiffness,
-        Column::ClampForceTorque,
-        Column::KalmanGain,
-        Column::ErrorCovariance,
-        Column::Innovation,
-        Column::EstimatorStatus,
-    ];
-    OUTPUTS.into_iter().enumerate().map(move |(i, column)| {
+    Output::ALL.into_iter().map(move |output| {
         (
-            column,
-            estimates.iter().map(|e| estimate_row(e)[i]).collect(),
+            Column::of_output(output),
+            estimates.iter().map(|e| output.of(e)).collect(),
         )
     })
-}
-
-/// The estimator outputs of one sample in [`Column`] order.
-fn estimate_row(e: &Estimate) -> [f64; 7] {
-    let [force, stiffness, torque, gain, covariance, innovation] = e.reals();
-    let status = f64::from(e.status as u8);
-    [
-        force, stiffness, torque, gain, covariance, innovation, status,
-    ]
 }
 
 #[cfg(test)]

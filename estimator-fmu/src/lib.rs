@@ -1,7 +1,7 @@
 //! The estimator as an FMU model: its variable table and its step. The C side is the shared
 //! glue (`fmi2`); the cdylib in `fmus/estimator` exports it as `EmbForceEstimator`.
 
-use fmi2::{DefaultExperiment, Logger, Model, ModelInfo, Status, Variability, Variable};
+use fmi2::{bounds, DefaultExperiment, InitError, Logger, Model, ModelInfo, Status, Variable};
 use serde::{Deserialize, Serialize};
 
 use emb_force::estimator::{Estimate, EstimatorParams, SampleStatus, VirtualSensor};
@@ -71,13 +71,43 @@ impl EstimatorFmu {
     }
 }
 
-const FIXED: Variability = Variability::Fixed;
-const TUNABLE: Variability = Variability::Tunable;
-const ANY: (Option<f64>, Option<f64>) = (None, None);
-const POSITIVE: (Option<f64>, Option<f64>) = (Some(f64::MIN_POSITIVE), None);
-const NON_NEGATIVE: (Option<f64>, Option<f64>) = (Some(0.0), None);
+/// The value references of the variables: inputs 0-1, outputs 10-16, parameters from 100.
+pub mod vr {
+    pub const MOTOR_ANGLE: u32 = 0;
+    pub const MOTOR_CURRENT_Q: u32 = 1;
+    pub const CLAMP_FORCE: u32 = 10;
+    pub const CLAMP_FORCE_STIFFNESS: u32 = 11;
+    pub const CLAMP_FORCE_TORQUE: u32 = 12;
+    pub const KALMAN_GAIN: u32 = 13;
+    pub const ERROR_COVARIANCE: u32 = 14;
+    pub const INNOVATION: u32 = 15;
+    pub const ESTIMATOR_STATUS: u32 = 16;
+    pub const STIFFNESS_A3: u32 = 100;
+    pub const STIFFNESS_A2: u32 = 101;
+    pub const STIFFNESS_A1: u32 = 102;
+    pub const STIFFNESS_A0: u32 = 103;
+    pub const CONTACT_ANGLE: u32 = 104;
+    pub const TORQUE_CONSTANT: u32 = 110;
+    pub const INERTIA: u32 = 111;
+    pub const GEAR_GAIN: u32 = 112;
+    pub const FRICTION_TORQUE: u32 = 113;
+    pub const FRICTION_LOAD_COEFFICIENT: u32 = 114;
+    pub const STANDSTILL_SPEED: u32 = 115;
+    pub const DIFFERENTIATOR_BANDWIDTH: u32 = 116;
+    pub const PROCESS_NOISE: u32 = 120;
+    pub const MEASUREMENT_NOISE: u32 = 121;
+    pub const INITIAL_COVARIANCE: u32 = 122;
+    pub const SAMPLE_PERIOD: u32 = 123;
+    pub const ANGLE_LIMIT: u32 = 124;
+    pub const CURRENT_LIMIT: u32 = 125;
+}
 
-type V = Variable<EstimatorFmu>;
+/// The outputs in table order: the six Reals of [`Estimate::reals`] in its order, then
+/// `estimator_status`.
+pub const OUTPUTS: [(&str, u32); 7] = fmi2::table::outputs::<EstimatorFmu, 7>();
+
+/// The value references of the Real outputs, in the order of [`Estimate::reals`].
+pub const REAL_OUTPUTS: [u32; 6] = fmi2::table::real_outputs::<EstimatorFmu, 6>();
 
 impl Model for EstimatorFmu {
     const INFO: ModelInfo = ModelInfo {
@@ -89,38 +119,234 @@ impl Model for EstimatorFmu {
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
-    #[rustfmt::skip]
-    const VARIABLES: &'static [V] = &[
-        V::real_input(0, "motor_angle", "rad", "Encoder angle of the motor, zero at the fully released position", |m| m.motor_angle, |m, v| m.motor_angle = v),
-        V::real_input(1, "motor_current_q", "A", "Measured q-axis current of the motor", |m| m.motor_current_q, |m, v| m.motor_current_q = v),
-        V::real_output(10, "clamp_force", "N", "Fused clamping-force estimate x(k|k), Eq. (16)", |m| m.out().clamp_force),
-        V::real_output(11, "clamp_force_stiffness", "N", "Dynamic stiffness model alone, Eq. (14)", |m| m.out().stiffness),
-        V::real_output(12, "clamp_force_torque", "N", "Torque balance model alone, Eq. (8)-(10): the measurement z(k)", |m| m.out().torque),
-        V::real_output(13, "kalman_gain", "", "Kalman gain K(k), Eq. (17) [1]", |m| m.out().gain),
-        V::real_output(14, "error_covariance", "N2", "Error covariance P(k|k), Eq. (19)", |m| m.out().covariance),
-        V::real_output(15, "innovation", "N", "Innovation z(k) - x(k|k-1), Eq. (16)", |m| m.out().innovation),
-        V::integer_output(16, "estimator_status", "0 = last sample used; 1 = an input was NaN/Inf, 2 = an input beyond angle_limit/current_limit (sample skipped, estimate held); 3 = singular update", |m| m.out().status as i32),
-        V::real_parameter(100, "stiffness_a3", "N/rad3", FIXED, ANY, "alpha_3 of Eq. (14)", |m| m.params.stiffness.a3, |m, v| m.params.stiffness.a3 = v),
-        V::real_parameter(101, "stiffness_a2", "N/rad2", FIXED, ANY, "alpha_2 of Eq. (14)", |m| m.params.stiffness.a2, |m, v| m.params.stiffness.a2 = v),
-        V::real_parameter(102, "stiffness_a1", "N/rad", FIXED, ANY, "alpha_1 of Eq. (14)", |m| m.params.stiffness.a1, |m, v| m.params.stiffness.a1 = v),
-        V::real_parameter(103, "stiffness_a0", "", FIXED, ANY, "alpha_0 of Eq. (14), the transition A of Eq. (20) [1]", |m| m.params.stiffness.a0, |m, v| m.params.stiffness.a0 = v),
-        V::real_parameter(104, "contact_angle", "rad", FIXED, ANY, "Motor angle where the pads touch the disc; Eq. (14) uses the angle past it", |m| m.params.stiffness.contact_angle, |m, v| m.params.stiffness.contact_angle = v),
-        V::real_parameter(110, "torque_constant", "N.m/A", FIXED, POSITIVE, "Motor torque constant km, Eq. (3)", |m| m.params.torque_balance.torque_constant, |m, v| m.params.torque_balance.torque_constant = v),
-        V::real_parameter(111, "inertia", "kg.m2", FIXED, NON_NEGATIVE, "Lumped inertia J on the motor side, Eq. (5)", |m| m.params.torque_balance.inertia, |m, v| m.params.torque_balance.inertia = v),
-        V::real_parameter(112, "gear_gain", "m", FIXED, POSITIVE, "Gear-train gain gamma, Eq. (6)", |m| m.params.torque_balance.gear_gain, |m, v| m.params.torque_balance.gear_gain = v),
-        V::real_parameter(113, "friction_torque", "N.m", FIXED, NON_NEGATIVE, "Load-independent half-band of apply/release torque, Eq. (9)", |m| m.params.torque_balance.friction_torque, |m, v| m.params.torque_balance.friction_torque = v),
-        V::real_parameter(114, "friction_load_coefficient", "m", FIXED, NON_NEGATIVE, "Load-dependent half-band of apply/release torque per newton [N.m/N], Eq. (9)", |m| m.params.torque_balance.friction_load_coefficient, |m, v| m.params.torque_balance.friction_load_coefficient = v),
-        V::real_parameter(115, "standstill_speed", "rad/s", FIXED, POSITIVE, "Speed below which the friction sign of Eq. (9) fades to 0 (standstill)", |m| m.params.torque_balance.standstill_speed, |m, v| m.params.torque_balance.standstill_speed = v),
-        V::real_parameter(116, "differentiator_bandwidth", "rad/s", FIXED, POSITIVE, "Bandwidth of the encoder differentiator giving speed and acceleration for Eq. (8)", |m| m.params.differentiator_bandwidth, |m, v| m.params.differentiator_bandwidth = v),
-        V::real_parameter(120, "process_noise", "N2", TUNABLE, NON_NEGATIVE, "Q of Eq. (18)", |m| m.params.process_noise, |m, v| m.params.process_noise = v),
-        V::real_parameter(121, "measurement_noise", "N2", TUNABLE, POSITIVE, "R of Eq. (17)", |m| m.params.measurement_noise, |m, v| m.params.measurement_noise = v),
-        V::real_parameter(122, "initial_covariance", "N2", FIXED, NON_NEGATIVE, "P(0|0)", |m| m.params.initial_covariance, |m, v| m.params.initial_covariance = v),
-        V::real_parameter(123, "sample_period", "s", FIXED, POSITIVE, "Period of one estimator update; each fmi2DoStep runs every update that falls into it", |m| m.params.sample_period, |m, v| m.params.sample_period = v),
-        V::real_parameter(124, "angle_limit", "rad", FIXED, POSITIVE, "Largest plausible |motor_angle|; beyond it a sample is rejected", |m| m.params.angle_limit, |m, v| m.params.angle_limit = v),
-        V::real_parameter(125, "current_limit", "A", FIXED, POSITIVE, "Largest plausible |motor_current_q|; beyond it a sample is rejected", |m| m.params.current_limit, |m, v| m.params.current_limit = v),
+    const VARIABLES: &'static [Variable<Self>] = &[
+        fmi2::real_input! {
+            vr: vr::MOTOR_ANGLE,
+            name: "motor_angle",
+            unit: "rad",
+            description: "Encoder angle of the motor, zero at the fully released position",
+            field: motor_angle,
+        },
+        fmi2::real_input! {
+            vr: vr::MOTOR_CURRENT_Q,
+            name: "motor_current_q",
+            unit: "A",
+            description: "Measured q-axis current of the motor",
+            field: motor_current_q,
+        },
+        fmi2::real_output! {
+            vr: vr::CLAMP_FORCE,
+            name: "clamp_force",
+            unit: "N",
+            description: "Fused clamping-force estimate x(k|k), Eq. (16)",
+            get: |m| m.out().clamp_force,
+        },
+        fmi2::real_output! {
+            vr: vr::CLAMP_FORCE_STIFFNESS,
+            name: "clamp_force_stiffness",
+            unit: "N",
+            description: "Dynamic stiffness model alone, Eq. (14)",
+            get: |m| m.out().stiffness,
+        },
+        fmi2::real_output! {
+            vr: vr::CLAMP_FORCE_TORQUE,
+            name: "clamp_force_torque",
+            unit: "N",
+            description: "Torque balance model alone, Eq. (8)-(10): the measurement z(k)",
+            get: |m| m.out().torque,
+        },
+        fmi2::real_output! {
+            vr: vr::KALMAN_GAIN,
+            name: "kalman_gain",
+            unit: "",
+            description: "Kalman gain K(k), Eq. (17) [1]",
+            get: |m| m.out().gain,
+        },
+        fmi2::real_output! {
+            vr: vr::ERROR_COVARIANCE,
+            name: "error_covariance",
+            unit: "N2",
+            description: "Error covariance P(k|k), Eq. (19)",
+            get: |m| m.out().covariance,
+        },
+        fmi2::real_output! {
+            vr: vr::INNOVATION,
+            name: "innovation",
+            unit: "N",
+            description: "Innovation z(k) - x(k|k-1), Eq. (16)",
+            get: |m| m.out().innovation,
+        },
+        fmi2::integer_output! {
+            vr: vr::ESTIMATOR_STATUS,
+            name: "estimator_status",
+            description: "0 = last sample used; 1 = an input was NaN/Inf, 2 = an input beyond angle_limit/current_limit (sample skipped, estimate held); 3 = singular update",
+            get: |m| m.out().status as i32,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STIFFNESS_A3,
+            name: "stiffness_a3",
+            unit: "N/rad3",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "alpha_3 of Eq. (14)",
+            field: params.stiffness.a3,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STIFFNESS_A2,
+            name: "stiffness_a2",
+            unit: "N/rad2",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "alpha_2 of Eq. (14)",
+            field: params.stiffness.a2,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STIFFNESS_A1,
+            name: "stiffness_a1",
+            unit: "N/rad",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "alpha_1 of Eq. (14)",
+            field: params.stiffness.a1,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STIFFNESS_A0,
+            name: "stiffness_a0",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "alpha_0 of Eq. (14), the transition A of Eq. (20) [1]",
+            field: params.stiffness.a0,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CONTACT_ANGLE,
+            name: "contact_angle",
+            unit: "rad",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "Motor angle where the pads touch the disc; Eq. (14) uses the angle past it",
+            field: params.stiffness.contact_angle,
+        },
+        fmi2::real_parameter! {
+            vr: vr::TORQUE_CONSTANT,
+            name: "torque_constant",
+            unit: "N.m/A",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Motor torque constant km, Eq. (3)",
+            field: params.torque_balance.torque_constant,
+        },
+        fmi2::real_parameter! {
+            vr: vr::INERTIA,
+            name: "inertia",
+            unit: "kg.m2",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Lumped inertia J on the motor side, Eq. (5)",
+            field: params.torque_balance.inertia,
+        },
+        fmi2::real_parameter! {
+            vr: vr::GEAR_GAIN,
+            name: "gear_gain",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Gear-train gain gamma, Eq. (6)",
+            field: params.torque_balance.gear_gain,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FRICTION_TORQUE,
+            name: "friction_torque",
+            unit: "N.m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Load-independent half-band of apply/release torque, Eq. (9)",
+            field: params.torque_balance.friction_torque,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FRICTION_LOAD_COEFFICIENT,
+            name: "friction_load_coefficient",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Load-dependent half-band of apply/release torque per newton [N.m/N], Eq. (9)",
+            field: params.torque_balance.friction_load_coefficient,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STANDSTILL_SPEED,
+            name: "standstill_speed",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Speed below which the friction sign of Eq. (9) fades to 0 (standstill)",
+            field: params.torque_balance.standstill_speed,
+        },
+        fmi2::real_parameter! {
+            vr: vr::DIFFERENTIATOR_BANDWIDTH,
+            name: "differentiator_bandwidth",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Bandwidth of the encoder differentiator giving speed and acceleration for Eq. (8)",
+            field: params.differentiator_bandwidth,
+        },
+        fmi2::real_parameter! {
+            vr: vr::PROCESS_NOISE,
+            name: "process_noise",
+            unit: "N2",
+            variability: Tunable,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Q of Eq. (18)",
+            field: params.process_noise,
+        },
+        fmi2::real_parameter! {
+            vr: vr::MEASUREMENT_NOISE,
+            name: "measurement_noise",
+            unit: "N2",
+            variability: Tunable,
+            bounds: bounds::POSITIVE,
+            description: "R of Eq. (17)",
+            field: params.measurement_noise,
+        },
+        fmi2::real_parameter! {
+            vr: vr::INITIAL_COVARIANCE,
+            name: "initial_covariance",
+            unit: "N2",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "P(0|0)",
+            field: params.initial_covariance,
+        },
+        fmi2::real_parameter! {
+            vr: vr::SAMPLE_PERIOD,
+            name: "sample_period",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Period of one estimator update; each fmi2DoStep runs every update that falls into it",
+            field: params.sample_period,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ANGLE_LIMIT,
+            name: "angle_limit",
+            unit: "rad",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Largest plausible |motor_angle|; beyond it a sample is rejected",
+            field: params.angle_limit,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_LIMIT,
+            name: "current_limit",
+            unit: "A",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Largest plausible |motor_current_q|; beyond it a sample is rejected",
+            field: params.current_limit,
+        },
     ];
 
-    fn initialize(&mut self, start_time: f64) -> Result<(), String> {
+    fn initialize(&mut self, start_time: f64) -> Result<(), InitError> {
         self.params.validate()?;
         self.sensor = VirtualSensor::new(&self.params);
         self.start_time = start_time;
@@ -163,5 +389,7 @@ mod tests {
     #[test]
     fn variable_table_is_consistent() {
         fmi2::table::validate::<EstimatorFmu>().unwrap();
+        assert_eq!(REAL_OUTPUTS, [10, 11, 12, 13, 14, 15]);
+        assert_eq!(OUTPUTS[6], ("estimator_status", vr::ESTIMATOR_STATUS));
     }
 }

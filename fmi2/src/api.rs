@@ -29,7 +29,9 @@ unsafe fn call<M: Model>(
     }
     let instance = c.cast::<Instance<M>>();
     let result = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: the caller guarantees `c` is a live instance of this model.
+        // SAFETY: `c` is not NULL, so by the contract it is a live `Instance<M>` from
+        // `instantiate`; the master never calls one instance from two threads at once, so this
+        // is the only reference for the duration of the call.
         let instance = unsafe { &mut *instance };
         match instance.check(f) {
             Ok(()) => body(instance),
@@ -38,7 +40,8 @@ unsafe fn call<M: Model>(
     }));
     match result {
         Ok(status) => status.to_c(),
-        // SAFETY: as above; the panic left the instance allocated.
+        // SAFETY: as above; the reference taken inside the closure died with the unwinding, and
+        // a panic frees nothing, so the instance is still allocated and now unaliased.
         Err(_) => unsafe { &mut *instance }.fatal(f.name()).to_c(),
     }
 }
@@ -48,16 +51,19 @@ unsafe fn array<'a, T>(p: *const T, n: usize) -> Option<&'a [T]> {
     match (n, p.is_null()) {
         (0, _) => Some(&[]),
         (_, true) => None,
-        // SAFETY: the caller guarantees `n` readable elements.
+        // SAFETY: `p` is not NULL and the caller guarantees `n` initialized elements there that
+        // the master does not change during the call (FMI array arguments).
         _ => Some(unsafe { slice::from_raw_parts(p, n) }),
     }
 }
 
+/// As [`array`], for an output array.
 unsafe fn array_mut<'a, T>(p: *mut T, n: usize) -> Option<&'a mut [T]> {
     match (n, p.is_null()) {
         (0, _) => Some(&mut []),
         (_, true) => None,
-        // SAFETY: the caller guarantees `n` writable elements.
+        // SAFETY: `p` is not NULL and the caller guarantees `n` writable elements there, which
+        // nothing else reads or writes during the call (FMI output arrays).
         _ => Some(unsafe { slice::from_raw_parts_mut(p, n) }),
     }
 }
@@ -87,14 +93,16 @@ pub unsafe fn instantiate<M: Model>(
     logging_on: Boolean,
 ) -> Component {
     catch_unwind(|| {
-        // SAFETY: a non-NULL callback structure is valid per the standard.
+        // SAFETY: `functions` is NULL or points to an `fmi2CallbackFunctions` of the master
+        // (contract), whose layout `CallbackFunctions` repeats; it is only read here and copied.
         let Some(functions) = (unsafe { functions.as_ref() }) else {
             return std::ptr::null_mut();
         };
         if functions.logger.is_none() {
             return std::ptr::null_mut();
         }
-        // SAFETY: non-NULL strings from the master are NUL-terminated.
+        // SAFETY: checked non-NULL; a string argument of the master is NUL-terminated and valid
+        // for the call (contract); it is copied into the logger before returning.
         let name = (!instance_name.is_null()).then(|| unsafe { CStr::from_ptr(instance_name) });
         let logger = Logger::new(
             functions.logger,
@@ -122,7 +130,7 @@ pub unsafe fn instantiate<M: Model>(
             ));
         }
         let expected = table::guid::<M>();
-        // SAFETY: as for the instance name.
+        // SAFETY: as for the instance name: non-NULL, NUL-terminated, only read during the call.
         let given = (!guid.is_null()).then(|| unsafe { CStr::from_ptr(guid) }.to_string_lossy());
         if given.as_deref() != Some(expected.as_str()) {
             let given = given.map_or_else(|| "NULL".to_owned(), |g| format!("{g:?}"));
@@ -131,7 +139,8 @@ pub unsafe fn instantiate<M: Model>(
             ));
         }
         if !resource_location.is_null() {
-            // SAFETY: as for the instance name.
+            // SAFETY: as for the instance name: non-NULL, NUL-terminated, only read during the
+            // call.
             let location = unsafe { CStr::from_ptr(resource_location) }.to_string_lossy();
             match uri::resource_directory(&location) {
                 Ok(dir) => logger.log(
@@ -152,7 +161,8 @@ pub unsafe fn instantiate<M: Model>(
 
 pub unsafe fn free_instance<M: Model>(c: Component) {
     if !c.is_null() {
-        // SAFETY: `c` came from Box::into_raw in `instantiate` and is freed once.
+        // SAFETY: a non-NULL `c` is an instance from `Box::into_raw` in `instantiate` (contract)
+        // that the master frees exactly once and never uses afterwards.
         let _ = catch_unwind(|| drop(unsafe { Box::from_raw(c.cast::<Instance<M>>()) }));
     }
 }
@@ -164,6 +174,9 @@ pub unsafe fn set_debug_logging<M: Model>(
     categories: *const FmiString,
 ) -> CStatus {
     let f = Function::SetDebugLogging;
+    // SAFETY: `c` is NULL or live (contract; `call` checks NULL); `categories` holds `n`
+    // pointers (contract), each checked non-NULL before `CStr::from_ptr` and NUL-terminated as
+    // FMI strings are; the names are only compared, not kept.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(categories) = array(categories, n) else {
@@ -175,7 +188,7 @@ pub unsafe fn set_debug_logging<M: Model>(
             let names = categories.iter().map(|&p| CStr::from_ptr(p));
             match i.logger.set_debug_logging(on != FMI2_FALSE, names) {
                 Ok(()) => Status::Ok,
-                Err(e) => i.fail(format_args!("{e}")),
+                Err(e) => i.fail(format_args!("{}: {e}", f.name())),
             }
         })
     }
@@ -189,6 +202,8 @@ pub unsafe fn setup_experiment<M: Model>(
     stop_defined: Boolean,
     stop: Real,
 ) -> CStatus {
+    // SAFETY: `c` is NULL or a live instance of `M` (contract); `call` checks NULL and the
+    // state machine before touching it, and no other pointer is involved.
     unsafe {
         call::<M>(c, Function::SetupExperiment, |i| {
             i.setup_experiment(start, (stop_defined != FMI2_FALSE).then_some(stop))
@@ -197,6 +212,8 @@ pub unsafe fn setup_experiment<M: Model>(
 }
 
 pub unsafe fn enter_initialization_mode<M: Model>(c: Component) -> CStatus {
+    // SAFETY: `c` is NULL or a live instance of `M` (contract); `call` checks NULL and the
+    // state machine before touching it, and no other pointer is involved.
     unsafe {
         call::<M>(c, Function::EnterInitializationMode, |i| {
             i.core.state = State::InitializationMode;
@@ -206,6 +223,8 @@ pub unsafe fn enter_initialization_mode<M: Model>(c: Component) -> CStatus {
 }
 
 pub unsafe fn exit_initialization_mode<M: Model>(c: Component) -> CStatus {
+    // SAFETY: `c` is NULL or a live instance of `M` (contract); `call` checks NULL and the
+    // state machine before touching it, and no other pointer is involved.
     unsafe {
         call::<M>(c, Function::ExitInitializationMode, |i| {
             i.exit_initialization_mode()
@@ -214,6 +233,8 @@ pub unsafe fn exit_initialization_mode<M: Model>(c: Component) -> CStatus {
 }
 
 pub unsafe fn terminate<M: Model>(c: Component) -> CStatus {
+    // SAFETY: `c` is NULL or a live instance of `M` (contract); `call` checks NULL and the
+    // state machine before touching it, and no other pointer is involved.
     unsafe {
         call::<M>(c, Function::Terminate, |i| {
             i.core.state = State::Terminated;
@@ -223,16 +244,21 @@ pub unsafe fn terminate<M: Model>(c: Component) -> CStatus {
 }
 
 pub unsafe fn reset<M: Model>(c: Component) -> CStatus {
+    // SAFETY: `c` is NULL or a live instance of `M` (contract); `call` checks NULL and the
+    // state machine before touching it, and no other pointer is involved.
     unsafe { call::<M>(c, Function::Reset, |i| i.reset()) }
 }
 
+/// `fmi2Get{Real,Integer,Boolean}`: converted element by element, nothing allocated.
 unsafe fn get<M: Model, T: ScalarType>(
     c: Component,
     f: Function,
     vr: *const ValueReference,
     n: usize,
-    out: *mut T,
+    out: *mut T::C,
 ) -> CStatus {
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `vr` and `out` hold `n`
+    // elements (contract), turned into slices by `array`/`array_mut` after a NULL check.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(vrs) = array(vr, n) else {
@@ -241,18 +267,21 @@ unsafe fn get<M: Model, T: ScalarType>(
             let Some(values) = array_mut(out, n) else {
                 return null_argument(i, f, "value");
             };
-            i.get(f, vrs, values)
+            i.get::<T>(f, vrs, values)
         })
     }
 }
 
+/// `fmi2Set{Real,Integer,Boolean}`: all values checked before any is applied, nothing allocated.
 unsafe fn set<M: Model, T: ScalarType>(
     c: Component,
     f: Function,
     vr: *const ValueReference,
     n: usize,
-    values: *const T,
+    values: *const T::C,
 ) -> CStatus {
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `vr` and `values` hold
+    // `n` elements (contract), turned into slices by `array` after a NULL check.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(vrs) = array(vr, n) else {
@@ -261,7 +290,7 @@ unsafe fn set<M: Model, T: ScalarType>(
             let Some(values) = array(values, n) else {
                 return null_argument(i, f, "value");
             };
-            i.set(f, vrs, values)
+            i.set::<T>(f, vrs, values)
         })
     }
 }
@@ -272,6 +301,8 @@ pub unsafe fn get_real<M: Model>(
     n: usize,
     value: *mut Real,
 ) -> CStatus {
+    // SAFETY: the same contract as `get`'s, passed on: `c` NULL or live, `vr` and `value`
+    // holding `n` elements.
     unsafe { get::<M, f64>(c, Function::GetReal, vr, n, value) }
 }
 
@@ -281,6 +312,8 @@ pub unsafe fn get_integer<M: Model>(
     n: usize,
     value: *mut Integer,
 ) -> CStatus {
+    // SAFETY: the same contract as `get`'s, passed on: `c` NULL or live, `vr` and `value`
+    // holding `n` elements.
     unsafe { get::<M, i32>(c, Function::GetInteger, vr, n, value) }
 }
 
@@ -290,26 +323,9 @@ pub unsafe fn get_boolean<M: Model>(
     n: usize,
     value: *mut Boolean,
 ) -> CStatus {
-    let f = Function::GetBoolean;
-    unsafe {
-        call::<M>(c, f, |i| {
-            let Some(vrs) = array(vr, n) else {
-                return null_argument(i, f, "vr");
-            };
-            let Some(out) = array_mut(value, n) else {
-                return null_argument(i, f, "value");
-            };
-            for (vr, out) in vrs.iter().zip(out.iter_mut()) {
-                let mut b = [false];
-                let status = i.get(f, slice::from_ref(vr), &mut b);
-                if status != Status::Ok {
-                    return status;
-                }
-                *out = Boolean::from(b[0]);
-            }
-            Status::Ok
-        })
-    }
+    // SAFETY: the same contract as `get`'s, passed on: `c` NULL or live, `vr` and `value`
+    // holding `n` elements.
+    unsafe { get::<M, bool>(c, Function::GetBoolean, vr, n, value) }
 }
 
 pub unsafe fn set_real<M: Model>(
@@ -318,6 +334,8 @@ pub unsafe fn set_real<M: Model>(
     n: usize,
     value: *const Real,
 ) -> CStatus {
+    // SAFETY: the same contract as `set`'s, passed on: `c` NULL or live, `vr` and `value`
+    // holding `n` elements.
     unsafe { set::<M, f64>(c, Function::SetReal, vr, n, value) }
 }
 
@@ -327,6 +345,8 @@ pub unsafe fn set_integer<M: Model>(
     n: usize,
     value: *const Integer,
 ) -> CStatus {
+    // SAFETY: the same contract as `set`'s, passed on: `c` NULL or live, `vr` and `value`
+    // holding `n` elements.
     unsafe { set::<M, i32>(c, Function::SetInteger, vr, n, value) }
 }
 
@@ -336,19 +356,9 @@ pub unsafe fn set_boolean<M: Model>(
     n: usize,
     value: *const Boolean,
 ) -> CStatus {
-    let f = Function::SetBoolean;
-    unsafe {
-        call::<M>(c, f, |i| {
-            let Some(vrs) = array(vr, n) else {
-                return null_argument(i, f, "vr");
-            };
-            let Some(values) = array(value, n) else {
-                return null_argument(i, f, "value");
-            };
-            let bools: Vec<bool> = values.iter().map(|&b| b != FMI2_FALSE).collect();
-            i.set(f, vrs, &bools)
-        })
-    }
+    // SAFETY: the same contract as `set`'s, passed on: `c` NULL or live, `vr` and `value`
+    // holding `n` elements.
+    unsafe { set::<M, bool>(c, Function::SetBoolean, vr, n, value) }
 }
 
 /// The models have no String variables: any value reference is unknown.
@@ -359,6 +369,8 @@ unsafe fn no_strings<M: Model>(
     n: usize,
     value_is_null: bool,
 ) -> CStatus {
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `vr` holds `n` elements
+    // (contract), made a slice by `array` after a NULL check; `value` is never dereferenced.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(vrs) = array(vr, n) else {
@@ -384,6 +396,8 @@ pub unsafe fn get_string<M: Model>(
     n: usize,
     value: *mut FmiString,
 ) -> CStatus {
+    // SAFETY: the contract of `no_strings`, passed on: `c` NULL or live, `vr` holding `n`
+    // elements; only `value`'s NULL-ness is used.
     unsafe { no_strings::<M>(c, Function::GetString, vr, n, value.is_null()) }
 }
 
@@ -393,11 +407,16 @@ pub unsafe fn set_string<M: Model>(
     n: usize,
     value: *const FmiString,
 ) -> CStatus {
+    // SAFETY: the contract of `no_strings`, passed on: `c` NULL or live, `vr` holding `n`
+    // elements; only `value`'s NULL-ness is used.
     unsafe { no_strings::<M>(c, Function::SetString, vr, n, value.is_null()) }
 }
 
 pub unsafe fn get_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> CStatus {
     let f = Function::GetFmuState;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `state` is NULL (refused)
+    // or a writable slot holding NULL or a state this glue allocated for `M` (contract), which
+    // is reused in place or replaced by a new box.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(slot) = state.as_mut() else {
@@ -414,6 +433,9 @@ pub unsafe fn get_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> CSt
 
 pub unsafe fn set_fmu_state<M: Model>(c: Component, state: FmuState) -> CStatus {
     let f = Function::SetFmuState;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `state` is NULL (refused)
+    // or a state of `M` from `get_fmu_state`/`deserialize_fmu_state` not yet freed (contract),
+    // only read; it is a separate allocation, so it does not alias the instance.
     unsafe {
         call::<M>(c, f, |i| match state.cast::<Core<M>>().as_ref() {
             Some(saved) => {
@@ -427,6 +449,9 @@ pub unsafe fn set_fmu_state<M: Model>(c: Component, state: FmuState) -> CStatus 
 
 pub unsafe fn free_fmu_state<M: Model>(c: Component, state: *mut FmuState) -> CStatus {
     let f = Function::FreeFmuState;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `state` is NULL (refused)
+    // or a slot holding NULL or a state this glue boxed for `M` (contract), dropped once and
+    // the slot set to NULL so that it cannot be freed twice.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(slot) = state.as_mut() else {
@@ -447,6 +472,8 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
     size: *mut usize,
 ) -> CStatus {
     let f = Function::SerializedFmuStateSize;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `state` is NULL (refused)
+    // or a live state of `M`, only read; `size` is NULL (refused) or writable (contract).
     unsafe {
         call::<M>(c, f, |i| {
             let Some(saved) = state.cast::<Core<M>>().as_ref() else {
@@ -468,6 +495,9 @@ pub unsafe fn serialize_fmu_state<M: Model>(
     size: usize,
 ) -> CStatus {
     let f = Function::SerializeFmuState;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `state` is NULL (refused)
+    // or a live state of `M`, only read; `bytes` holds `size` writable bytes (contract), of
+    // which only the blob's length, checked to fit, is written.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(saved) = state.cast::<Core<M>>().as_ref() else {
@@ -497,6 +527,9 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
     state: *mut FmuState,
 ) -> CStatus {
     let f = Function::DeSerializeFmuState;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `bytes` holds `size`
+    // readable bytes (contract), made a slice by `array`; `state` is NULL (refused) or a
+    // writable slot holding NULL or a state this glue allocated for `M`.
     unsafe {
         call::<M>(c, f, |i| {
             let Some(blob) = array(bytes.cast::<u8>(), size) else {
@@ -535,6 +568,8 @@ pub unsafe fn get_directional_derivative<M: Model>(
     _dv_unknown: *mut Real,
 ) -> CStatus {
     let f = Function::GetDirectionalDerivative;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); the other pointers are
+    // never touched, as the call is refused.
     unsafe {
         call::<M>(c, f, |i| {
             unsupported(i, f, "providesDirectionalDerivative=\"false\"")
@@ -550,6 +585,8 @@ pub unsafe fn set_real_input_derivatives<M: Model>(
     _value: *const Real,
 ) -> CStatus {
     let f = Function::SetRealInputDerivatives;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); the other pointers are
+    // never touched, as the call is refused.
     unsafe {
         call::<M>(c, f, |i| {
             unsupported(i, f, "canInterpolateInputs=\"false\"")
@@ -565,6 +602,8 @@ pub unsafe fn get_real_output_derivatives<M: Model>(
     _value: *mut Real,
 ) -> CStatus {
     let f = Function::GetRealOutputDerivatives;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); the other pointers are
+    // never touched, as the call is refused.
     unsafe {
         call::<M>(c, f, |i| {
             unsupported(i, f, "maxOutputDerivativeOrder=\"0\"")
@@ -578,12 +617,21 @@ pub unsafe fn do_step<M: Model>(
     step: Real,
     _no_set_prior: Boolean,
 ) -> CStatus {
+    // SAFETY: `c` is NULL or a live instance of `M` (contract); `call` checks NULL and the
+    // state machine before touching it, and no other pointer is involved.
     unsafe { call::<M>(c, Function::DoStep, |i| i.do_step(time, step)) }
 }
 
+/// Legal in no state of the machine, as `fmi2DoStep` never returns fmi2Pending: the state
+/// machine answers fmi2Error with a log line naming the call, and the body never runs.
 pub unsafe fn cancel_step<M: Model>(c: Component) -> CStatus {
-    // Never legal: fmi2DoStep never returns fmi2Pending.
-    unsafe { call::<M>(c, Function::CancelStep, |_| Status::Ok) }
+    // SAFETY: `c` is NULL or a live instance of `M` (contract); `call` checks NULL and the
+    // state machine before touching it, and no other pointer is involved.
+    unsafe {
+        call::<M>(c, Function::CancelStep, |_| {
+            unreachable!("the state machine allows fmi2CancelStep in no state")
+        })
+    }
 }
 
 /// Status kinds that only exist after an asynchronous or discarded step, which never happen.
@@ -604,6 +652,8 @@ pub unsafe fn get_status<M: Model>(
     value: *mut CStatus,
 ) -> CStatus {
     let f = Function::GetStatus;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `value` is NULL
+    // (refused) or writable (contract).
     unsafe {
         call::<M>(c, f, |i| match value.as_mut() {
             None => null_argument(i, f, "value"),
@@ -618,6 +668,8 @@ pub unsafe fn get_real_status<M: Model>(
     value: *mut Real,
 ) -> CStatus {
     let f = Function::GetRealStatus;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `value` is NULL
+    // (refused) or writable (contract).
     unsafe {
         call::<M>(c, f, |i| match (kind, value.as_mut()) {
             (_, None) => null_argument(i, f, "value"),
@@ -636,6 +688,8 @@ pub unsafe fn get_integer_status<M: Model>(
     value: *mut Integer,
 ) -> CStatus {
     let f = Function::GetIntegerStatus;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `value` is NULL
+    // (refused) or writable (contract).
     unsafe {
         call::<M>(c, f, |i| match value.as_mut() {
             None => null_argument(i, f, "value"),
@@ -650,6 +704,8 @@ pub unsafe fn get_boolean_status<M: Model>(
     value: *mut Boolean,
 ) -> CStatus {
     let f = Function::GetBooleanStatus;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `value` is NULL
+    // (refused) or writable (contract).
     unsafe {
         call::<M>(c, f, |i| match (kind, value.as_mut()) {
             (_, None) => null_argument(i, f, "value"),
@@ -668,6 +724,8 @@ pub unsafe fn get_string_status<M: Model>(
     value: *mut FmiString,
 ) -> CStatus {
     let f = Function::GetStringStatus;
+    // SAFETY: `c` is NULL or live (contract, NULL checked by `call`); `value` is NULL
+    // (refused) or writable (contract).
     unsafe {
         call::<M>(c, f, |i| match value.as_mut() {
             None => null_argument(i, f, "value"),

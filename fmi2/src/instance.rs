@@ -5,6 +5,7 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::ffi::{Boolean, Integer, Real, FMI2_FALSE, FMI2_TRUE};
 use crate::machine::{Function, State};
 use crate::{snapshot, table, Causality, Kind, Logger, Model, Status, Variability, Variable};
 
@@ -38,9 +39,13 @@ pub struct Instance<M> {
     pub(crate) core: Core<M>,
 }
 
-/// A value type the get/set functions move.
+/// A value type the get/set functions move, and its C representation.
 pub(crate) trait ScalarType: Copy + fmt::Debug {
     const NAME: &'static str;
+    /// The element type of the C arrays (`fmi2Real`, `fmi2Integer`, `fmi2Boolean`).
+    type C: Copy;
+    fn from_c(c: Self::C) -> Self;
+    fn to_c(self) -> Self::C;
     fn get<M>(kind: &Kind<M>, model: &M) -> Option<Self>;
     /// The setter after a range check, `Err` naming the problem.
     fn setter<M>(
@@ -52,6 +57,13 @@ pub(crate) trait ScalarType: Copy + fmt::Debug {
 
 impl ScalarType for f64 {
     const NAME: &'static str = "Real";
+    type C = Real;
+    fn from_c(c: Real) -> f64 {
+        c
+    }
+    fn to_c(self) -> Real {
+        self
+    }
     fn get<M>(kind: &Kind<M>, model: &M) -> Option<f64> {
         match kind {
             Kind::Real { get, .. } => Some(get(model)),
@@ -88,6 +100,13 @@ impl ScalarType for f64 {
 
 impl ScalarType for i32 {
     const NAME: &'static str = "Integer";
+    type C = Integer;
+    fn from_c(c: Integer) -> i32 {
+        c
+    }
+    fn to_c(self) -> Integer {
+        self
+    }
     fn get<M>(kind: &Kind<M>, model: &M) -> Option<i32> {
         match kind {
             Kind::Integer { get, .. } => Some(get(model)),
@@ -120,6 +139,18 @@ impl ScalarType for i32 {
 
 impl ScalarType for bool {
     const NAME: &'static str = "Boolean";
+    type C = Boolean;
+    /// Any value other than fmi2False is true, as in C.
+    fn from_c(c: Boolean) -> bool {
+        c != FMI2_FALSE
+    }
+    fn to_c(self) -> Boolean {
+        if self {
+            FMI2_TRUE
+        } else {
+            FMI2_FALSE
+        }
+    }
     fn get<M>(kind: &Kind<M>, model: &M) -> Option<bool> {
         match kind {
             Kind::Boolean { get, .. } => Some(get(model)),
@@ -214,20 +245,27 @@ impl<M: Model> Instance<M> {
         &mut self,
         f: Function,
         vrs: &[u32],
-        values: &mut [T],
+        values: &mut [T::C],
     ) -> Status {
         for (vr, out) in vrs.iter().zip(values.iter_mut()) {
             match table::find::<M>(*vr).and_then(|v| T::get(&v.kind, &self.core.model)) {
-                Some(value) => *out = value,
+                Some(value) => *out = value.to_c(),
                 None => return self.unknown(f, *vr, T::NAME),
             }
         }
         Status::Ok
     }
 
-    /// Checks every value first, so that a refused call changes nothing.
-    pub(crate) fn set<T: ScalarType>(&mut self, f: Function, vrs: &[u32], values: &[T]) -> Status {
+    /// Checks every value first, so that a refused call changes nothing; converts element by
+    /// element, without allocating.
+    pub(crate) fn set<T: ScalarType>(
+        &mut self,
+        f: Function,
+        vrs: &[u32],
+        values: &[T::C],
+    ) -> Status {
         for (&vr, &value) in vrs.iter().zip(values) {
+            let value = T::from_c(value);
             let Some(var) = table::find::<M>(vr) else {
                 return self.unknown(f, vr, T::NAME);
             };
@@ -248,6 +286,7 @@ impl<M: Model> Instance<M> {
             }
         }
         for (&vr, &value) in vrs.iter().zip(values) {
+            let value = T::from_c(value);
             let var = table::find::<M>(vr).expect("checked above");
             let set = T::setter(&var.kind, value, false).expect("checked above");
             set(&mut self.core.model, value);

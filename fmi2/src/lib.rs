@@ -7,6 +7,7 @@
 //! versioned blobs). It knows nothing about brakes.
 
 pub mod api;
+pub mod declare;
 pub mod ffi;
 mod instance;
 mod logger;
@@ -17,9 +18,12 @@ mod status;
 pub mod table;
 pub mod uri;
 
-pub use logger::{Category, Logger};
+pub use declare::bounds;
+pub use logger::{Category, Logger, UnknownCategory};
 pub use machine::State;
-pub use model::{Causality, DefaultExperiment, Kind, Model, ModelInfo, Variability, Variable};
+pub use model::{
+    Causality, DefaultExperiment, InitError, Kind, Model, ModelInfo, Variability, Variable,
+};
 pub use status::Status;
 
 /// Exports the 34 `fmi2*` functions of the common and Co-Simulation API for `$model`.
@@ -49,6 +53,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 categories: *const FmiString,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::set_debug_logging` requires: `c` NULL or a live instance of this
+                // library's model, `categories` valid for the lengths the call gives.
                 unsafe { api::set_debug_logging::<M>(c, on, n, categories) }
             }
             #[no_mangle]
@@ -61,6 +68,9 @@ macro_rules! export_fmi2 {
                 visible: Boolean,
                 logging_on: Boolean,
             ) -> Component {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass NULL or
+                // NUL-terminated strings and NULL or a valid callback structure, all that
+                // `api::instantiate` requires.
                 unsafe {
                     api::instantiate::<M>(
                         name, fmu_type, guid, resources, functions, visible, logging_on,
@@ -69,6 +79,9 @@ macro_rules! export_fmi2 {
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2FreeInstance(c: Component) {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::free_instance` requires: `c` NULL or a live instance of this library's
+                // model.
                 unsafe { api::free_instance::<M>(c) }
             }
             #[no_mangle]
@@ -80,24 +93,38 @@ macro_rules! export_fmi2 {
                 stop_defined: Boolean,
                 stop: Real,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::setup_experiment` requires: `c` NULL or a live instance of this
+                // library's model.
                 unsafe {
                     api::setup_experiment::<M>(c, tol_defined, tol, start, stop_defined, stop)
                 }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Component) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::enter_initialization_mode` requires: `c` NULL or a live instance of
+                // this library's model.
                 unsafe { api::enter_initialization_mode::<M>(c) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Component) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::exit_initialization_mode` requires: `c` NULL or a live instance of this
+                // library's model.
                 unsafe { api::exit_initialization_mode::<M>(c) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2Terminate(c: Component) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::terminate` requires: `c` NULL or a live instance of this library's
+                // model.
                 unsafe { api::terminate::<M>(c) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2Reset(c: Component) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::reset` requires: `c` NULL or a live instance of this library's model.
                 unsafe { api::reset::<M>(c) }
             }
             #[no_mangle]
@@ -107,6 +134,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *mut Real,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_real` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::get_real::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -116,6 +146,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *mut Integer,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_integer` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::get_integer::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -125,6 +158,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *mut Boolean,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_boolean` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::get_boolean::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -134,6 +170,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *mut FmiString,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_string` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::get_string::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -143,6 +182,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *const Real,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::set_real` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::set_real::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -152,6 +194,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *const Integer,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::set_integer` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::set_integer::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -161,6 +206,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *const Boolean,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::set_boolean` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::set_boolean::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -170,6 +218,9 @@ macro_rules! export_fmi2 {
                 n: usize,
                 value: *const FmiString,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::set_string` requires: `c` NULL or a live instance of this library's
+                // model, `vr` and `value` valid for the lengths the call gives.
                 unsafe { api::set_string::<M>(c, vr, n, value) }
             }
             #[no_mangle]
@@ -177,10 +228,16 @@ macro_rules! export_fmi2 {
                 c: Component,
                 state: *mut FmuState,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_fmu_state` requires: `c` NULL or a live instance of this library's
+                // model, `state` valid for the lengths the call gives.
                 unsafe { api::get_fmu_state::<M>(c, state) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2SetFMUstate(c: Component, state: FmuState) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::set_fmu_state` requires: `c` NULL or a live instance of this library's
+                // model, `state` valid for the lengths the call gives.
                 unsafe { api::set_fmu_state::<M>(c, state) }
             }
             #[no_mangle]
@@ -188,6 +245,9 @@ macro_rules! export_fmi2 {
                 c: Component,
                 state: *mut FmuState,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::free_fmu_state` requires: `c` NULL or a live instance of this library's
+                // model, `state` valid for the lengths the call gives.
                 unsafe { api::free_fmu_state::<M>(c, state) }
             }
             #[no_mangle]
@@ -196,6 +256,9 @@ macro_rules! export_fmi2 {
                 state: FmuState,
                 size: *mut usize,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::serialized_fmu_state_size` requires: `c` NULL or a live instance of
+                // this library's model, `state` valid for the lengths the call gives.
                 unsafe { api::serialized_fmu_state_size::<M>(c, state, size) }
             }
             #[no_mangle]
@@ -205,6 +268,9 @@ macro_rules! export_fmi2 {
                 bytes: *mut Byte,
                 size: usize,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::serialize_fmu_state` requires: `c` NULL or a live instance of this
+                // library's model, `state` and `bytes` valid for the lengths the call gives.
                 unsafe { api::serialize_fmu_state::<M>(c, state, bytes, size) }
             }
             #[no_mangle]
@@ -214,6 +280,9 @@ macro_rules! export_fmi2 {
                 size: usize,
                 state: *mut FmuState,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::deserialize_fmu_state` requires: `c` NULL or a live instance of this
+                // library's model, `bytes` and `state` valid for the lengths the call gives.
                 unsafe { api::deserialize_fmu_state::<M>(c, bytes, size, state) }
             }
             #[no_mangle]
@@ -226,6 +295,10 @@ macro_rules! export_fmi2 {
                 dv_known: *const Real,
                 dv_unknown: *mut Real,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_directional_derivative` requires: `c` NULL or a live instance of
+                // this library's model, `unknowns` and `knowns` and `dv_known` and `dv_unknown`
+                // valid for the lengths the call gives.
                 unsafe {
                     api::get_directional_derivative::<M>(
                         c, unknowns, n_unknowns, knowns, n_knowns, dv_known, dv_unknown,
@@ -240,6 +313,10 @@ macro_rules! export_fmi2 {
                 order: *const Integer,
                 value: *const Real,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::set_real_input_derivatives` requires: `c` NULL or a live instance of
+                // this library's model, `vr` and `order` and `value` valid for the lengths the
+                // call gives.
                 unsafe { api::set_real_input_derivatives::<M>(c, vr, n, order, value) }
             }
             #[no_mangle]
@@ -250,6 +327,10 @@ macro_rules! export_fmi2 {
                 order: *const Integer,
                 value: *mut Real,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_real_output_derivatives` requires: `c` NULL or a live instance of
+                // this library's model, `vr` and `order` and `value` valid for the lengths the
+                // call gives.
                 unsafe { api::get_real_output_derivatives::<M>(c, vr, n, order, value) }
             }
             #[no_mangle]
@@ -259,10 +340,15 @@ macro_rules! export_fmi2 {
                 step: Real,
                 no_set_prior: Boolean,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::do_step` requires: `c` NULL or a live instance of this library's model.
                 unsafe { api::do_step::<M>(c, time, step, no_set_prior) }
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi2CancelStep(c: Component) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::cancel_step` requires: `c` NULL or a live instance of this library's
+                // model.
                 unsafe { api::cancel_step::<M>(c) }
             }
             #[no_mangle]
@@ -271,6 +357,9 @@ macro_rules! export_fmi2 {
                 kind: CStatusKind,
                 value: *mut CStatus,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_status` requires: `c` NULL or a live instance of this library's
+                // model, `value` valid for the lengths the call gives.
                 unsafe { api::get_status::<M>(c, kind, value) }
             }
             #[no_mangle]
@@ -279,6 +368,9 @@ macro_rules! export_fmi2 {
                 kind: CStatusKind,
                 value: *mut Real,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_real_status` requires: `c` NULL or a live instance of this
+                // library's model, `value` valid for the lengths the call gives.
                 unsafe { api::get_real_status::<M>(c, kind, value) }
             }
             #[no_mangle]
@@ -287,6 +379,9 @@ macro_rules! export_fmi2 {
                 kind: CStatusKind,
                 value: *mut Integer,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_integer_status` requires: `c` NULL or a live instance of this
+                // library's model, `value` valid for the lengths the call gives.
                 unsafe { api::get_integer_status::<M>(c, kind, value) }
             }
             #[no_mangle]
@@ -295,6 +390,9 @@ macro_rules! export_fmi2 {
                 kind: CStatusKind,
                 value: *mut Boolean,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_boolean_status` requires: `c` NULL or a live instance of this
+                // library's model, `value` valid for the lengths the call gives.
                 unsafe { api::get_boolean_status::<M>(c, kind, value) }
             }
             #[no_mangle]
@@ -303,6 +401,9 @@ macro_rules! export_fmi2 {
                 kind: CStatusKind,
                 value: *mut FmiString,
             ) -> CStatus {
+                // SAFETY: handed on unchanged; FMI 2.0 obliges the master to pass what
+                // `api::get_string_status` requires: `c` NULL or a live instance of this
+                // library's model, `value` valid for the lengths the call gives.
                 unsafe { api::get_string_status::<M>(c, kind, value) }
             }
 

@@ -56,6 +56,11 @@ impl Category {
     }
 }
 
+/// A category name `fmi2SetDebugLogging` does not know.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown log category {0:?}")]
+pub struct UnknownCategory(pub CString);
+
 /// The logger callback with everything needed to call it for one instance.
 pub struct Logger {
     callback: CallbackLogger,
@@ -96,12 +101,13 @@ impl Logger {
         }
     }
 
-    /// `fmi2SetDebugLogging`: no categories means all of them; `logAll` too.
+    /// `fmi2SetDebugLogging`: no categories means all of them; `logAll` too. An unknown name
+    /// is refused, the categories before it switched.
     pub fn set_debug_logging<'a>(
         &mut self,
         on: bool,
         categories: impl IntoIterator<Item = &'a CStr>,
-    ) -> Result<(), String> {
+    ) -> Result<(), UnknownCategory> {
         let mut any = false;
         for name in categories {
             any = true;
@@ -111,11 +117,7 @@ impl Logger {
             }
             match Category::ALL.iter().find(|c| c.name() == name) {
                 Some(&c) => self.enable(c, on),
-                None => {
-                    return Err(format!(
-                        "fmi2SetDebugLogging: unknown log category {name:?}"
-                    ))
-                }
+                None => return Err(UnknownCategory(name.to_owned())),
             }
         }
         if !any {
@@ -228,6 +230,9 @@ mod tests {
         assert_eq!(logger.enabled, 0);
         logger.set_debug_logging(true, [c"logAll"]).unwrap();
         assert_eq!(logger.enabled, 0b1111);
-        assert!(logger.set_debug_logging(true, [c"logNothing"]).is_err());
+        assert_eq!(
+            logger.set_debug_logging(true, [c"logNothing"]),
+            Err(UnknownCategory(c"logNothing".into()))
+        );
     }
 }

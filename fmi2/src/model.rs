@@ -5,6 +5,9 @@ use serde::{de::DeserializeOwned, Serialize};
 
 use crate::{Logger, Status};
 
+/// Why [`Model::initialize`] refused: any error of the model, e.g. its parameter check's.
+pub type InitError = Box<dyn std::error::Error + Send + Sync>;
+
 /// `causality` of a variable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Causality {
@@ -48,7 +51,8 @@ pub enum Kind<M> {
 
 /// One row of a model's variable table: the single source of the variable's name, value
 /// reference, causality, variability, unit, description and accessors, from which both the
-/// `fmi2Get*`/`fmi2Set*` dispatch and `modelDescription.xml` are derived.
+/// `fmi2Get*`/`fmi2Set*` dispatch and `modelDescription.xml` are derived. Declare rows with
+/// the macros of [`crate::declare`], which name every attribute and write the field once.
 pub struct Variable<M> {
     pub name: &'static str,
     pub value_reference: u32,
@@ -56,150 +60,6 @@ pub struct Variable<M> {
     pub causality: Causality,
     pub variability: Variability,
     pub kind: Kind<M>,
-}
-
-impl<M> Variable<M> {
-    const fn new(
-        value_reference: u32,
-        name: &'static str,
-        description: &'static str,
-        causality: Causality,
-        variability: Variability,
-        kind: Kind<M>,
-    ) -> Self {
-        Variable {
-            name,
-            value_reference,
-            description,
-            causality,
-            variability,
-            kind,
-        }
-    }
-
-    pub const fn real_input(
-        value_reference: u32,
-        name: &'static str,
-        unit: &'static str,
-        description: &'static str,
-        get: fn(&M) -> f64,
-        set: fn(&mut M, f64),
-    ) -> Self {
-        let kind = Kind::Real {
-            unit,
-            min: None,
-            max: None,
-            get,
-            set: Some(set),
-        };
-        Self::new(
-            value_reference,
-            name,
-            description,
-            Causality::Input,
-            Variability::Continuous,
-            kind,
-        )
-    }
-
-    pub const fn real_output(
-        value_reference: u32,
-        name: &'static str,
-        unit: &'static str,
-        description: &'static str,
-        get: fn(&M) -> f64,
-    ) -> Self {
-        let kind = Kind::Real {
-            unit,
-            min: None,
-            max: None,
-            get,
-            set: None,
-        };
-        Self::new(
-            value_reference,
-            name,
-            description,
-            Causality::Output,
-            Variability::Continuous,
-            kind,
-        )
-    }
-
-    /// A parameter with optional bounds `[min, max]` that the glue enforces on every set.
-    #[allow(clippy::too_many_arguments)]
-    pub const fn real_parameter(
-        value_reference: u32,
-        name: &'static str,
-        unit: &'static str,
-        variability: Variability,
-        (min, max): (Option<f64>, Option<f64>),
-        description: &'static str,
-        get: fn(&M) -> f64,
-        set: fn(&mut M, f64),
-    ) -> Self {
-        let kind = Kind::Real {
-            unit,
-            min,
-            max,
-            get,
-            set: Some(set),
-        };
-        Self::new(
-            value_reference,
-            name,
-            description,
-            Causality::Parameter,
-            variability,
-            kind,
-        )
-    }
-
-    pub const fn integer_output(
-        value_reference: u32,
-        name: &'static str,
-        description: &'static str,
-        get: fn(&M) -> i32,
-    ) -> Self {
-        let kind = Kind::Integer {
-            min: None,
-            max: None,
-            get,
-            set: None,
-        };
-        Self::new(
-            value_reference,
-            name,
-            description,
-            Causality::Output,
-            Variability::Discrete,
-            kind,
-        )
-    }
-
-    pub const fn integer_parameter(
-        value_reference: u32,
-        name: &'static str,
-        (min, max): (i32, i32),
-        description: &'static str,
-        get: fn(&M) -> i32,
-        set: fn(&mut M, i32),
-    ) -> Self {
-        let kind = Kind::Integer {
-            min: Some(min),
-            max: Some(max),
-            get,
-            set: Some(set),
-        };
-        Self::new(
-            value_reference,
-            name,
-            description,
-            Causality::Parameter,
-            Variability::Fixed,
-            kind,
-        )
-    }
 }
 
 /// `DefaultExperiment` of the model description.
@@ -231,8 +91,9 @@ pub trait Model: Default + Clone + Serialize + DeserializeOwned + Send + 'static
     const INFO: ModelInfo;
     const VARIABLES: &'static [Variable<Self>];
 
-    /// `fmi2ExitInitializationMode`: check the parameters and prepare the first step.
-    fn initialize(&mut self, start_time: f64) -> Result<(), String>;
+    /// `fmi2ExitInitializationMode`: check the parameters and prepare the first step. The glue
+    /// logs a refusal's `Display` in one line and answers fmi2Error.
+    fn initialize(&mut self, start_time: f64) -> Result<(), InitError>;
 
     /// `fmi2DoStep` from `time` over `step` (> 0) seconds with the inputs held. Must not
     /// allocate; anything unusual is logged through `log` and reflected in the status returned

@@ -9,48 +9,26 @@ const MAGIC: &[u8; 4] = b"FMI2";
 const FORMAT_VERSION: u16 = 1;
 
 /// Why a blob was refused.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum BlobError {
+    #[error("blob of {0} bytes is too short to be an FMU state")]
     TooShort(usize),
+    #[error("blob is not a serialized FMU state of this glue (bad magic)")]
     BadMagic,
+    #[error("blob format version {0} is not {FORMAT_VERSION}")]
     FormatVersion(u16),
+    #[error("model state version {found} does not match this FMU's {expected}")]
     StateVersion { found: u16, expected: u16 },
+    #[error("blob belongs to another model (GUID {0})")]
     ForeignModel(String),
+    #[error("blob declares {declared} bytes of payload but has {actual}")]
     Length { declared: usize, actual: usize },
+    #[error("blob checksum mismatch (corrupted state)")]
     Checksum,
-    Payload(String),
-}
-
-impl std::fmt::Display for BlobError {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            BlobError::TooShort(n) => {
-                write!(f, "blob of {n} bytes is too short to be an FMU state")
-            }
-            BlobError::BadMagic => write!(
-                f,
-                "blob is not a serialized FMU state of this glue (bad magic)"
-            ),
-            BlobError::FormatVersion(v) => {
-                write!(f, "blob format version {v} is not {FORMAT_VERSION}")
-            }
-            BlobError::StateVersion { found, expected } => {
-                write!(
-                    f,
-                    "model state version {found} does not match this FMU's {expected}"
-                )
-            }
-            BlobError::ForeignModel(g) => write!(f, "blob belongs to another model (GUID {g})"),
-            BlobError::Length { declared, actual } => {
-                write!(
-                    f,
-                    "blob declares {declared} bytes of payload but has {actual}"
-                )
-            }
-            BlobError::Checksum => write!(f, "blob checksum mismatch (corrupted state)"),
-            BlobError::Payload(e) => write!(f, "blob payload does not decode: {e}"),
-        }
-    }
+    #[error("blob payload does not decode: {0}")]
+    Payload(#[source] postcard::Error),
+    #[error("blob payload does not decode: {0} trailing bytes")]
+    TrailingBytes(usize),
 }
 
 /// Writes `value` as a blob of the model with `guid` and `state_version`.
@@ -115,11 +93,8 @@ pub fn deserialize<T: DeserializeOwned>(
     let payload = r.take(payload_len)?;
     match postcard::take_from_bytes::<T>(payload) {
         Ok((value, [])) => Ok(value),
-        Ok((_, extra)) => Err(BlobError::Payload(format!(
-            "{} trailing bytes",
-            extra.len()
-        ))),
-        Err(e) => Err(BlobError::Payload(e.to_string())),
+        Ok((_, extra)) => Err(BlobError::TrailingBytes(extra.len())),
+        Err(e) => Err(BlobError::Payload(e)),
     }
 }
 

@@ -86,20 +86,45 @@ pub fn start<M: Model>(v: &Variable<M>) -> Option<Start> {
     }
 }
 
+/// A broken rule of a variable table.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TableError {
+    #[error("{name}: name or value reference {value_reference} declared twice")]
+    Duplicate {
+        name: &'static str,
+        value_reference: u32,
+    },
+    #[error("{0}: parameters and inputs need a setter, outputs none")]
+    Setter(&'static str),
+    #[error("{name}: start value {start} is not finite or outside [{min:?}, {max:?}]")]
+    Start {
+        name: &'static str,
+        start: f64,
+        min: Option<f64>,
+        max: Option<f64>,
+    },
+    #[error("{name}: variability {variability:?} does not fit causality {causality:?}")]
+    Variability {
+        name: &'static str,
+        variability: Variability,
+        causality: Causality,
+    },
+}
+
 /// Checks the rules the glue and the XML rely on: unique names and value references, a setter
 /// exactly for parameters and inputs, parameter start values finite and within their bounds,
 /// variability fitting causality.
-pub fn validate<M: Model>() -> Result<(), String> {
+pub fn validate<M: Model>() -> Result<(), TableError> {
     let vars = M::VARIABLES;
     for (i, v) in vars.iter().enumerate() {
         if vars[..i]
             .iter()
             .any(|w| w.name == v.name || w.value_reference == v.value_reference)
         {
-            return Err(format!(
-                "{}: name or value reference {} declared twice",
-                v.name, v.value_reference
-            ));
+            return Err(TableError::Duplicate {
+                name: v.name,
+                value_reference: v.value_reference,
+            });
         }
         let settable = matches!(v.causality, Causality::Parameter | Causality::Input);
         let has_set = match &v.kind {
@@ -108,19 +133,18 @@ pub fn validate<M: Model>() -> Result<(), String> {
             Kind::Boolean { set, .. } => set.is_some(),
         };
         if has_set != settable {
-            return Err(format!(
-                "{}: parameters and inputs need a setter, outputs none",
-                v.name
-            ));
+            return Err(TableError::Setter(v.name));
         }
         if let (Some(Start::Real(s)), Kind::Real { min, max, .. }) = (start(v), &v.kind) {
             let below = min.is_some_and(|m| s < m);
             let above = max.is_some_and(|m| s > m);
             if (v.causality == Causality::Parameter && !s.is_finite()) || below || above {
-                return Err(format!(
-                    "{}: start value {s} is not finite or outside [{min:?}, {max:?}]",
-                    v.name
-                ));
+                return Err(TableError::Start {
+                    name: v.name,
+                    start: s,
+                    min: *min,
+                    max: *max,
+                });
             }
         }
         let variability_ok = match v.causality {
@@ -133,11 +157,47 @@ pub fn validate<M: Model>() -> Result<(), String> {
             ),
         };
         if !variability_ok {
-            return Err(format!(
-                "{}: variability {:?} does not fit causality {:?}",
-                v.name, v.variability, v.causality
-            ));
+            return Err(TableError::Variability {
+                name: v.name,
+                variability: v.variability,
+                causality: v.causality,
+            });
         }
     }
     Ok(())
+}
+
+/// Name and value reference of every output of `M`, in table order. Meant for a `const`, where
+/// a table with other than `N` outputs fails the build.
+pub const fn outputs<M: Model, const N: usize>() -> [(&'static str, u32); N] {
+    select::<M, N>(false)
+}
+
+/// The value references of the Real outputs of `M`, in table order; as [`outputs`].
+pub const fn real_outputs<M: Model, const N: usize>() -> [u32; N] {
+    let selected = select::<M, N>(true);
+    let mut vrs = [0; N];
+    let mut i = 0;
+    while i < N {
+        vrs[i] = selected[i].1;
+        i += 1;
+    }
+    vrs
+}
+
+const fn select<M: Model, const N: usize>(real_only: bool) -> [(&'static str, u32); N] {
+    let mut out = [("", 0); N];
+    let (mut n, mut i) = (0, 0);
+    while i < M::VARIABLES.len() {
+        let v = &M::VARIABLES[i];
+        let real = matches!(v.kind, Kind::Real { .. });
+        if matches!(v.causality, Causality::Output) && (real || !real_only) {
+            assert!(n < N, "the table has more outputs than declared");
+            out[n] = (v.name, v.value_reference);
+            n += 1;
+        }
+        i += 1;
+    }
+    assert!(n == N, "the table has fewer outputs than declared");
+    out
 }

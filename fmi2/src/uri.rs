@@ -5,15 +5,31 @@ use std::path::PathBuf;
 
 use url::Url;
 
+/// Why a resource location names no local directory.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum UriError {
+    #[error("resource location {location:?} is not a URI: {source}")]
+    NotUri {
+        location: String,
+        source: url::ParseError,
+    },
+    #[error("resource location {0:?} is not a file: URI")]
+    NotFile(String),
+    #[error("resource location {0:?} names no local path")]
+    NotLocal(String),
+}
+
 /// The local directory a resource location URI names.
-pub fn resource_directory(location: &str) -> Result<PathBuf, String> {
-    let url = Url::parse(location)
-        .map_err(|e| format!("resource location {location:?} is not a URI: {e}"))?;
+pub fn resource_directory(location: &str) -> Result<PathBuf, UriError> {
+    let url = Url::parse(location).map_err(|source| UriError::NotUri {
+        location: location.into(),
+        source,
+    })?;
     if url.scheme() != "file" {
-        return Err(format!("resource location {location:?} is not a file: URI"));
+        return Err(UriError::NotFile(location.into()));
     }
     url.to_file_path()
-        .map_err(|()| format!("resource location {location:?} names no local path"))
+        .map_err(|()| UriError::NotLocal(location.into()))
 }
 
 #[cfg(test)]
@@ -35,8 +51,17 @@ mod tests {
 
     #[test]
     fn refuses_what_is_not_a_local_file() {
-        assert!(resource_directory("http://example.org/r").is_err());
-        assert!(resource_directory("/tmp/plain/path").is_err());
-        assert!(resource_directory("file://remotehost/tmp").is_err());
+        assert!(matches!(
+            resource_directory("http://example.org/r"),
+            Err(UriError::NotFile(_))
+        ));
+        assert!(matches!(
+            resource_directory("/tmp/plain/path"),
+            Err(UriError::NotUri { .. })
+        ));
+        assert!(matches!(
+            resource_directory("file://remotehost/tmp"),
+            Err(UriError::NotLocal(_))
+        ));
     }
 }

@@ -16,7 +16,6 @@ mod reinsertion;
 mod sus;
 
 use std::cmp::Ordering;
-use std::fmt;
 
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -118,13 +117,16 @@ impl GaOptions {
 }
 
 /// Why the GA cannot run with the given settings.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum GaError {
     /// The population holds fewer than two individuals.
+    #[error("GA population must hold at least 2 individuals, got {0}")]
     PopulationTooSmall(usize),
     /// The objective has no genes to optimise.
+    #[error("GA needs at least one gene to optimise")]
     NoGenes,
     /// A probability lies outside [0, 1].
+    #[error("GA {name} probability must lie in [0, 1], got {value}")]
     Probability {
         /// Which probability: `"crossover"` or `"mutation"`.
         name: &'static str,
@@ -132,53 +134,24 @@ pub enum GaError {
         value: f64,
     },
     /// The selective pressure lies outside [1, 2].
+    #[error("GA selective pressure must lie in [1, 2], got {0}")]
     SelectivePressure(f64),
     /// The generation gap lies outside (0, 1].
+    #[error("GA generation gap must lie in (0, 1], got {0}")]
     GenerationGap(f64),
     /// The initial range (lower, upper) is not a finite interval with lower < upper.
+    #[error("GA initial range must be finite with lower < upper, got [{0}, {1}]")]
     InitialRange(f64, f64),
     /// The mutation range is not a positive finite fraction.
+    #[error("GA mutation range must be a positive finite fraction of the search range, got {0}")]
     MutationRange(f64),
     /// The mutation precision is 0.
+    #[error("GA mutation precision must be at least 1")]
     MutationPrecision,
     /// The convergence tolerance is negative or NaN.
+    #[error("GA convergence tolerance must be non-negative (0 disables it), got {0}")]
     ConvergenceTolerance(f64),
 }
-
-impl fmt::Display for GaError {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            Self::PopulationTooSmall(n) => {
-                write!(f, "GA population must hold at least 2 individuals, got {n}")
-            }
-            Self::NoGenes => write!(f, "GA needs at least one gene to optimise"),
-            Self::Probability { name, value } => {
-                write!(f, "GA {name} probability must lie in [0, 1], got {value}")
-            }
-            Self::SelectivePressure(sp) => {
-                write!(f, "GA selective pressure must lie in [1, 2], got {sp}")
-            }
-            Self::GenerationGap(gap) => {
-                write!(f, "GA generation gap must lie in (0, 1], got {gap}")
-            }
-            Self::InitialRange(lower, upper) => write!(
-                f,
-                "GA initial range must be finite with lower < upper, got [{lower}, {upper}]"
-            ),
-            Self::MutationRange(range) => write!(
-                f,
-                "GA mutation range must be a positive finite fraction of the search range, got {range}"
-            ),
-            Self::MutationPrecision => write!(f, "GA mutation precision must be at least 1"),
-            Self::ConvergenceTolerance(tol) => write!(
-                f,
-                "GA convergence tolerance must be non-negative (0 disables it), got {tol}"
-            ),
-        }
-    }
-}
-
-impl std::error::Error for GaError {}
 
 /// The population after one generation.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

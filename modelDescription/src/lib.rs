@@ -9,6 +9,30 @@ use fmi2::{Category, Causality, Kind, Model, Variability, Variable};
 
 pub use schema::{FmiModelDescription, ScalarVariable};
 
+/// Why a model description could not be made, read, or does not match the code.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("variable table: {0}")]
+    Table(#[from] table::TableError),
+    #[error("unit {0:?} has no SI decomposition in model-description's unit table")]
+    Unit(String),
+    #[error("modelDescription.xml cannot be written: {0}")]
+    Write(#[from] quick_xml::SeError),
+    #[error("modelDescription.xml does not parse: {0}")]
+    Parse(#[from] quick_xml::DeError),
+    #[error("guid {xml} in the XML, {code} in the code")]
+    Guid { xml: String, code: String },
+    #[error("{xml} variables in the XML, {code} in the code")]
+    VariableCount { xml: usize, code: usize },
+    #[error("variable {} differs: XML {xml:?}, code {code:?}", code.name)]
+    Variable {
+        xml: Box<ScalarVariable>,
+        code: Box<ScalarVariable>,
+    },
+    #[error("model attributes, capabilities, units or model structure differ from the code")]
+    Attributes,
+}
+
 fn causality(c: Causality) -> &'static str {
     match c {
         Causality::Parameter => "parameter",
@@ -78,7 +102,7 @@ fn scalar_variable<M: Model>(v: &Variable<M>) -> ScalarVariable {
 }
 
 /// The model description of `M`, as a data structure.
-pub fn describe<M: Model>() -> Result<FmiModelDescription, String> {
+pub fn describe<M: Model>() -> Result<FmiModelDescription, Error> {
     table::validate::<M>()?;
     let info = M::INFO;
     let vars = M::VARIABLES;
@@ -151,64 +175,60 @@ pub fn describe<M: Model>() -> Result<FmiModelDescription, String> {
 }
 
 /// `modelDescription.xml` of `M`.
-pub fn generate<M: Model>() -> Result<String, String> {
+pub fn generate<M: Model>() -> Result<String, Error> {
     let md = describe::<M>()?;
     let mut body = String::new();
-    let mut ser = quick_xml::se::Serializer::with_root(&mut body, Some("fmiModelDescription"))
-        .map_err(|e| e.to_string())?;
+    let mut ser = quick_xml::se::Serializer::with_root(&mut body, Some("fmiModelDescription"))?;
     ser.indent(' ', 2);
-    serde::Serialize::serialize(&md, ser).map_err(|e| e.to_string())?;
+    serde::Serialize::serialize(&md, ser)?;
     Ok(format!(
         "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n{body}\n"
     ))
 }
 
 /// Reads a `modelDescription.xml`.
-pub fn parse(xml: &str) -> Result<FmiModelDescription, String> {
-    quick_xml::de::from_str(xml).map_err(|e| format!("modelDescription.xml does not parse: {e}"))
+pub fn parse(xml: &str) -> Result<FmiModelDescription, Error> {
+    Ok(quick_xml::de::from_str(xml)?)
 }
 
 /// Fails, naming the first difference, unless `xml` describes exactly the variables, GUID and
 /// capabilities that the code of `M` declares.
-pub fn check<M: Model>(xml: &str) -> Result<(), String> {
+pub fn check<M: Model>(xml: &str) -> Result<(), Error> {
     let found = parse(xml)?;
     let expected = describe::<M>()?;
     if found.guid != expected.guid {
-        return Err(format!(
-            "guid {} in the XML, {} in the code",
-            found.guid, expected.guid
-        ));
+        return Err(Error::Guid {
+            xml: found.guid,
+            code: expected.guid,
+        });
     }
     let (f, e) = (
         &found.model_variables.variables,
         &expected.model_variables.variables,
     );
     if f.len() != e.len() {
-        return Err(format!(
-            "{} variables in the XML, {} in the code",
-            f.len(),
-            e.len()
-        ));
+        return Err(Error::VariableCount {
+            xml: f.len(),
+            code: e.len(),
+        });
     }
     for (x, c) in f.iter().zip(e) {
         if x != c {
-            return Err(format!(
-                "variable {} differs: XML {x:?}, code {c:?}",
-                c.name
-            ));
+            return Err(Error::Variable {
+                xml: Box::new(x.clone()),
+                code: Box::new(c.clone()),
+            });
         }
     }
     if found != expected {
-        return Err(
-            "model attributes, capabilities, units or model structure differ from the code".into(),
-        );
+        return Err(Error::Attributes);
     }
     Ok(())
 }
 
 /// `documentation/index.html`: the model's description, its variable table and `body_html`
 /// (the equations, written by the model).
-pub fn documentation<M: Model>(body_html: &str) -> Result<String, String> {
+pub fn documentation<M: Model>(body_html: &str) -> Result<String, Error> {
     use quick_xml::escape::escape;
     let md = describe::<M>()?;
     let mut rows = String::new();

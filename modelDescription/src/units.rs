@@ -1,9 +1,10 @@
 //! SI decomposition of the unit names the models use, for `UnitDefinitions`.
 
 use crate::schema::{BaseUnit, Unit};
+use crate::Error;
 
 /// Exponents of kg, m, s, A, rad for a unit name.
-pub fn unit(name: &str) -> Result<Unit, String> {
+pub fn unit(name: &str) -> Result<Unit, Error> {
     let (kg, m, s, a, rad) = match name {
         "rad" => (0, 0, 0, 0, 1),
         "rad/s" => (0, 0, -1, 0, 1),
@@ -33,11 +34,7 @@ pub fn unit(name: &str) -> Result<Unit, String> {
         "V.s/rad" => (1, 2, -2, -1, -1),
         "(rad/s)/(N.s)" => (-1, -1, 0, 0, 1),
         "A/rad" => (0, 0, 0, 1, -1),
-        _ => {
-            return Err(format!(
-                "unit {name:?} has no SI decomposition in model-description's unit table"
-            ))
-        }
+        _ => return Err(Error::Unit(name.into())),
     };
     let nz = |e: i32| (e != 0).then_some(e);
     Ok(Unit {

@@ -2,7 +2,8 @@
 //! (`fmi2`); the cdylib in `fmus/plant` exports it as `EmbPlant`.
 
 use fmi2::{
-    Causality, DefaultExperiment, Kind, Logger, Model, ModelInfo, Status, Variability, Variable,
+    bounds, Causality, DefaultExperiment, InitError, Kind, Logger, Model, ModelInfo, Status,
+    Variable,
 };
 use serde::{Deserialize, Serialize};
 
@@ -53,18 +54,69 @@ impl Default for PlantFmu {
     }
 }
 
-const FIXED: Variability = Variability::Fixed;
-const ANY: (Option<f64>, Option<f64>) = (None, None);
-const POSITIVE: (Option<f64>, Option<f64>) = (Some(f64::MIN_POSITIVE), None);
-const NON_NEGATIVE: (Option<f64>, Option<f64>) = (Some(0.0), None);
-
-type V = Variable<PlantFmu>;
-
-macro_rules! parameter {
-    ($vr:expr, $name:literal, $unit:literal, $range:expr, $desc:literal, $($field:tt)+) => {
-        V::real_parameter($vr, $name, $unit, FIXED, $range, $desc, |m| m.params.$($field)+, |m, v| m.params.$($field)+ = v)
-    };
+/// The value references of the variables: inputs 0-1, outputs 10-14, parameters from 100.
+pub mod vr {
+    pub const FORCE_DEMAND: u32 = 0;
+    pub const FORCE_FEEDBACK: u32 = 1;
+    pub const MOTOR_ANGLE: u32 = 10;
+    pub const MOTOR_CURRENT_Q: u32 = 11;
+    pub const MOTOR_SPEED: u32 = 12;
+    pub const CLAMP_FORCE: u32 = 13;
+    pub const CLAMP_FORCE_SENSOR: u32 = 14;
+    pub const FEEDBACK_SOURCE: u32 = 100;
+    pub const NOISE_SEED: u32 = 101;
+    pub const ENCODER_COUNTS: u32 = 102;
+    pub const CURRENT_ADC_BITS: u32 = 103;
+    pub const DT: u32 = 110;
+    pub const KM: u32 = 111;
+    pub const KE: u32 = 112;
+    pub const RESISTANCE: u32 = 113;
+    pub const INDUCTANCE: u32 = 114;
+    pub const SUPPLY_VOLTAGE: u32 = 115;
+    pub const COGGING_AMPLITUDE: u32 = 116;
+    pub const COGGING_PERIODS: u32 = 117;
+    pub const INERTIA: u32 = 118;
+    pub const GAMMA: u32 = 119;
+    pub const COULOMB_TORQUE: u32 = 120;
+    pub const STICTION_TORQUE: u32 = 121;
+    pub const STRIBECK_SPEED: u32 = 122;
+    pub const VISCOUS_COEFF: u32 = 123;
+    pub const LOAD_FRICTION_APPLY: u32 = 124;
+    pub const LOAD_FRICTION_RELEASE: u32 = 125;
+    pub const STICK_SPEED_BAND: u32 = 126;
+    pub const FRICTION_SCALE: u32 = 127;
+    pub const AIR_GAP: u32 = 130;
+    pub const K1: u32 = 131;
+    pub const K3: u32 = 132;
+    pub const STIFFNESS_SCALE: u32 = 133;
+    pub const MAXWELL_GAIN_1: u32 = 134;
+    pub const MAXWELL_GAIN_2: u32 = 135;
+    pub const MAXWELL_TAU_1: u32 = 136;
+    pub const MAXWELL_TAU_2: u32 = 137;
+    pub const HYSTERESIS_FRACTION: u32 = 138;
+    pub const HYSTERESIS_STIFFNESS: u32 = 139;
+    pub const CURRENT_NOISE_STD: u32 = 140;
+    pub const CURRENT_OFFSET: u32 = 141;
+    pub const CURRENT_ADC_RANGE: u32 = 142;
+    pub const FORCE_NOISE_STD: u32 = 143;
+    pub const FORCE_KP: u32 = 150;
+    pub const FORCE_KI: u32 = 151;
+    pub const FORCE_GAIN_REFERENCE: u32 = 152;
+    pub const FORCE_INTEGRATION_BAND: u32 = 153;
+    pub const SPEED_LIMIT: u32 = 154;
+    pub const SPEED_KP: u32 = 155;
+    pub const SPEED_KI: u32 = 156;
+    pub const CURRENT_LIMIT: u32 = 157;
+    pub const CURRENT_BANDWIDTH: u32 = 158;
+    pub const CLEARANCE_THRESHOLD: u32 = 159;
+    pub const POSITION_KP: u32 = 160;
+    pub const RELEASE_SPEED_LIMIT: u32 = 161;
+    pub const APPROACH_SPEED: u32 = 162;
+    pub const APPROACH_FORCE: u32 = 163;
 }
+
+/// The outputs in table order.
+pub const OUTPUTS: [(&str, u32); 5] = fmi2::table::outputs::<PlantFmu, 5>();
 
 impl Model for PlantFmu {
     const INFO: ModelInfo = ModelInfo {
@@ -76,68 +128,509 @@ impl Model for PlantFmu {
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
-    #[rustfmt::skip]
-    const VARIABLES: &'static [V] = &[
-        V::real_input(0, "force_demand", "N", "Clamp-force demand", |m| m.force_demand, |m, v| m.force_demand = v),
-        V::real_input(1, "force_feedback", "N", "External force feedback (e.g. an estimator), used when feedback_source = 1", |m| m.force_feedback, |m, v| m.force_feedback = v),
-        V::real_output(10, "motor_angle", "rad", "Encoder angle, 1,000 counts per turn, zero at the released position", |m| m.plant.outputs().motor_angle),
-        V::real_output(11, "motor_current_q", "A", "Measured q-axis current (noise, offset, ADC quantisation)", |m| m.plant.outputs().motor_current_q),
-        V::real_output(12, "motor_speed", "rad/s", "Motor speed", |m| m.plant.outputs().motor_speed),
-        V::real_output(13, "clamp_force", "N", "Exact clamp force", |m| m.plant.outputs().clamp_force),
-        V::real_output(14, "clamp_force_sensor", "N", "Force-sensor reading", |m| m.plant.outputs().clamp_force_sensor),
-        V::integer_parameter(100, "feedback_source", (0, 1), "0 = force loop on the plant's force sensor, 1 = on force_feedback", |m| m.feedback_source, |m, v| m.feedback_source = v),
-        V::integer_parameter(101, "noise_seed", (0, i32::MAX), "Seed of every sensor-noise source", |m| m.params.noise_seed as i32, |m, v| m.params.noise_seed = v as u64),
-        V::integer_parameter(102, "encoder_counts", (1, i32::MAX), "Encoder counts per motor turn (bench)", |m| m.params.encoder_counts as i32, |m, v| m.params.encoder_counts = v as u32),
-        V::integer_parameter(103, "current_adc_bits", (1, 24), "Current ADC resolution [bit]", |m| m.params.current_adc_bits as i32, |m, v| m.params.current_adc_bits = v as u32),
-        parameter!(110, "dt", "s", (Some(1e-7), Some(1e-4)), "Internal integration step", dt),
-        parameter!(111, "km", "N.m/A", POSITIVE, "Motor torque constant, Eq. (3) (published EMB models)", km),
-        parameter!(112, "ke", "V.s/rad", NON_NEGATIVE, "Back-EMF constant, Eq. (1)", ke),
-        parameter!(113, "resistance", "Ohm", POSITIVE, "Winding resistance R, Eq. (1)", resistance),
-        parameter!(114, "inductance", "H", POSITIVE, "q-axis inductance L, Eq. (1)", inductance),
-        parameter!(115, "supply_voltage", "V", POSITIVE, "Supply voltage limit on |v_q|", supply_voltage),
-        parameter!(116, "cogging_amplitude", "N.m", NON_NEGATIVE, "Cogging torque amplitude", cogging_amplitude),
-        parameter!(117, "cogging_periods", "", NON_NEGATIVE, "Cogging periods per turn [1]", cogging_periods),
-        parameter!(118, "inertia", "kg.m2", POSITIVE, "Lumped inertia J on the motor side, Eq. (5) (published EMB models)", inertia),
-        parameter!(119, "gamma", "m", POSITIVE, "Gear-train gain, Eq. (6) (published EMB models)", gamma),
-        parameter!(120, "coulomb_torque", "N.m", NON_NEGATIVE, "Coulomb friction T_c, Eq. (7) (published EMB models)", coulomb_torque),
-        parameter!(121, "stiction_torque", "N.m", NON_NEGATIVE, "Stiction friction T_s, Eq. (7) (published EMB models)", stiction_torque),
-        parameter!(122, "stribeck_speed", "rad/s", POSITIVE, "Stribeck speed, Eq. (7)", stribeck_speed),
-        parameter!(123, "viscous_coeff", "N.m.s/rad", NON_NEGATIVE, "Viscous friction B_v, Eq. (7) (published EMB models)", viscous_coeff),
-        parameter!(124, "load_friction_apply", "m", NON_NEGATIVE, "Load-dependent friction while applying [N.m/N] (published EMB models)", load_friction_apply),
-        parameter!(125, "load_friction_release", "m", NON_NEGATIVE, "Load-dependent friction while releasing [N.m/N]", load_friction_release),
-        parameter!(126, "stick_speed_band", "rad/s", POSITIVE, "Karnopp stick band", stick_speed_band),
-        parameter!(127, "friction_scale", "", NON_NEGATIVE, "Multiplies every friction term (robustness knob) [1]", friction_scale),
-        parameter!(130, "air_gap", "m", NON_NEGATIVE, "Pad clearance (robustness knob)", air_gap),
-        parameter!(131, "k1", "N/m", NON_NEGATIVE, "Linear caliper stiffness", k1),
-        parameter!(132, "k3", "N/m3", NON_NEGATIVE, "Cubic caliper stiffness", k3),
-        parameter!(133, "stiffness_scale", "", POSITIVE, "Multiplies the caliper stiffness (robustness knob) [1]", stiffness_scale),
-        parameter!(134, "maxwell_gain_1", "", NON_NEGATIVE, "Gain of the fast viscoelastic branch [1]", maxwell_gain[0]),
-        parameter!(135, "maxwell_gain_2", "", NON_NEGATIVE, "Gain of the slow viscoelastic branch [1]", maxwell_gain[1]),
-        parameter!(136, "maxwell_tau_1", "s", POSITIVE, "Time constant of the fast viscoelastic branch", maxwell_tau[0]),
-        parameter!(137, "maxwell_tau_2", "s", POSITIVE, "Time constant of the slow viscoelastic branch", maxwell_tau[1]),
-        parameter!(138, "hysteresis_fraction", "", NON_NEGATIVE, "Hysteresis force bound as a fraction of F_e [1]", hysteresis_fraction),
-        parameter!(139, "hysteresis_stiffness", "N/m", POSITIVE, "Stiffness of the hysteresis element before it slips", hysteresis_stiffness),
-        parameter!(140, "current_noise_std", "A", NON_NEGATIVE, "Current-sensor noise standard deviation (robustness knob)", current_noise_std),
-        parameter!(141, "current_offset", "A", ANY, "Current-sensor offset (robustness knob)", current_offset),
-        parameter!(142, "current_adc_range", "A", POSITIVE, "Current ADC full scale, symmetric", current_adc_range),
-        parameter!(143, "force_noise_std", "N", NON_NEGATIVE, "Force-sensor noise standard deviation", force_noise_std),
-        parameter!(150, "force_kp", "(rad/s)/N", NON_NEGATIVE, "Force PI proportional gain", force_kp),
-        parameter!(151, "force_ki", "(rad/s)/(N.s)", NON_NEGATIVE, "Force PI integral gain", force_ki),
-        parameter!(152, "force_gain_reference", "N", POSITIVE, "Force at which the scheduled force gains equal force_kp, force_ki", force_gain_reference),
-        parameter!(153, "force_integration_band", "N", NON_NEGATIVE, "Force error below which the force integrator integrates", force_integration_band),
-        parameter!(154, "speed_limit", "rad/s", POSITIVE, "Speed-command limit", speed_limit),
-        parameter!(155, "speed_kp", "A/(rad/s)", NON_NEGATIVE, "Speed PI proportional gain", speed_kp),
-        parameter!(156, "speed_ki", "A/rad", NON_NEGATIVE, "Speed PI integral gain", speed_ki),
-        parameter!(157, "current_limit", "A", POSITIVE, "q-current command limit", current_limit),
-        parameter!(158, "current_bandwidth", "rad/s", POSITIVE, "Current-loop bandwidth", current_bandwidth),
-        parameter!(159, "clearance_threshold", "N", NON_NEGATIVE, "Demand below which the controller releases to the rest position", clearance_threshold),
-        parameter!(160, "position_kp", "1/s", NON_NEGATIVE, "Clearance-mode position gain", position_kp),
-        parameter!(161, "release_speed_limit", "rad/s", POSITIVE, "Clearance-mode speed limit", release_speed_limit),
-        parameter!(162, "approach_speed", "rad/s", NON_NEGATIVE, "Minimum closing speed before contact", approach_speed),
-        parameter!(163, "approach_force", "N", NON_NEGATIVE, "Fed-back force below which the pads count as not in contact", approach_force),
+    const VARIABLES: &'static [Variable<Self>] = &[
+        fmi2::real_input! {
+            vr: vr::FORCE_DEMAND,
+            name: "force_demand",
+            unit: "N",
+            description: "Clamp-force demand",
+            field: force_demand,
+        },
+        fmi2::real_input! {
+            vr: vr::FORCE_FEEDBACK,
+            name: "force_feedback",
+            unit: "N",
+            description: "External force feedback (e.g. an estimator), used when feedback_source = 1",
+            field: force_feedback,
+        },
+        fmi2::real_output! {
+            vr: vr::MOTOR_ANGLE,
+            name: "motor_angle",
+            unit: "rad",
+            description: "Encoder angle, 1,000 counts per turn, zero at the released position",
+            get: |m| m.plant.outputs().motor_angle,
+        },
+        fmi2::real_output! {
+            vr: vr::MOTOR_CURRENT_Q,
+            name: "motor_current_q",
+            unit: "A",
+            description: "Measured q-axis current (noise, offset, ADC quantisation)",
+            get: |m| m.plant.outputs().motor_current_q,
+        },
+        fmi2::real_output! {
+            vr: vr::MOTOR_SPEED,
+            name: "motor_speed",
+            unit: "rad/s",
+            description: "Motor speed",
+            get: |m| m.plant.outputs().motor_speed,
+        },
+        fmi2::real_output! {
+            vr: vr::CLAMP_FORCE,
+            name: "clamp_force",
+            unit: "N",
+            description: "Exact clamp force",
+            get: |m| m.plant.outputs().clamp_force,
+        },
+        fmi2::real_output! {
+            vr: vr::CLAMP_FORCE_SENSOR,
+            name: "clamp_force_sensor",
+            unit: "N",
+            description: "Force-sensor reading",
+            get: |m| m.plant.outputs().clamp_force_sensor,
+        },
+        fmi2::integer_parameter! {
+            vr: vr::FEEDBACK_SOURCE,
+            name: "feedback_source",
+            variability: Fixed,
+            min: 0,
+            max: 1,
+            description: "0 = force loop on the plant's force sensor, 1 = on force_feedback",
+            field: feedback_source,
+        },
+        fmi2::integer_parameter! {
+            vr: vr::NOISE_SEED,
+            name: "noise_seed",
+            variability: Fixed,
+            min: 0,
+            max: i32::MAX,
+            description: "Seed of every sensor-noise source",
+            field: params.noise_seed,
+        },
+        fmi2::integer_parameter! {
+            vr: vr::ENCODER_COUNTS,
+            name: "encoder_counts",
+            variability: Fixed,
+            min: 1,
+            max: i32::MAX,
+            description: "Encoder counts per motor turn (bench)",
+            field: params.encoder_counts,
+        },
+        fmi2::integer_parameter! {
+            vr: vr::CURRENT_ADC_BITS,
+            name: "current_adc_bits",
+            variability: Fixed,
+            min: 1,
+            max: 24,
+            description: "Current ADC resolution [bit]",
+            field: params.current_adc_bits,
+        },
+        fmi2::real_parameter! {
+            vr: vr::DT,
+            name: "dt",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::between(1e-7, 1e-4),
+            description: "Internal integration step",
+            field: params.dt,
+        },
+        fmi2::real_parameter! {
+            vr: vr::KM,
+            name: "km",
+            unit: "N.m/A",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Motor torque constant, Eq. (3) (published EMB models)",
+            field: params.km,
+        },
+        fmi2::real_parameter! {
+            vr: vr::KE,
+            name: "ke",
+            unit: "V.s/rad",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Back-EMF constant, Eq. (1)",
+            field: params.ke,
+        },
+        fmi2::real_parameter! {
+            vr: vr::RESISTANCE,
+            name: "resistance",
+            unit: "Ohm",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Winding resistance R, Eq. (1)",
+            field: params.resistance,
+        },
+        fmi2::real_parameter! {
+            vr: vr::INDUCTANCE,
+            name: "inductance",
+            unit: "H",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "q-axis inductance L, Eq. (1)",
+            field: params.inductance,
+        },
+        fmi2::real_parameter! {
+            vr: vr::SUPPLY_VOLTAGE,
+            name: "supply_voltage",
+            unit: "V",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Supply voltage limit on |v_q|",
+            field: params.supply_voltage,
+        },
+        fmi2::real_parameter! {
+            vr: vr::COGGING_AMPLITUDE,
+            name: "cogging_amplitude",
+            unit: "N.m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Cogging torque amplitude",
+            field: params.cogging_amplitude,
+        },
+        fmi2::real_parameter! {
+            vr: vr::COGGING_PERIODS,
+            name: "cogging_periods",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Cogging periods per turn [1]",
+            field: params.cogging_periods,
+        },
+        fmi2::real_parameter! {
+            vr: vr::INERTIA,
+            name: "inertia",
+            unit: "kg.m2",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Lumped inertia J on the motor side, Eq. (5) (published EMB models)",
+            field: params.inertia,
+        },
+        fmi2::real_parameter! {
+            vr: vr::GAMMA,
+            name: "gamma",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Gear-train gain, Eq. (6) (published EMB models)",
+            field: params.gamma,
+        },
+        fmi2::real_parameter! {
+            vr: vr::COULOMB_TORQUE,
+            name: "coulomb_torque",
+            unit: "N.m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Coulomb friction T_c, Eq. (7) (published EMB models)",
+            field: params.coulomb_torque,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STICTION_TORQUE,
+            name: "stiction_torque",
+            unit: "N.m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Stiction friction T_s, Eq. (7) (published EMB models)",
+            field: params.stiction_torque,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STRIBECK_SPEED,
+            name: "stribeck_speed",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Stribeck speed, Eq. (7)",
+            field: params.stribeck_speed,
+        },
+        fmi2::real_parameter! {
+            vr: vr::VISCOUS_COEFF,
+            name: "viscous_coeff",
+            unit: "N.m.s/rad",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Viscous friction B_v, Eq. (7) (published EMB models)",
+            field: params.viscous_coeff,
+        },
+        fmi2::real_parameter! {
+            vr: vr::LOAD_FRICTION_APPLY,
+            name: "load_friction_apply",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Load-dependent friction while applying [N.m/N] (published EMB models)",
+            field: params.load_friction_apply,
+        },
+        fmi2::real_parameter! {
+            vr: vr::LOAD_FRICTION_RELEASE,
+            name: "load_friction_release",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Load-dependent friction while releasing [N.m/N]",
+            field: params.load_friction_release,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STICK_SPEED_BAND,
+            name: "stick_speed_band",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Karnopp stick band",
+            field: params.stick_speed_band,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FRICTION_SCALE,
+            name: "friction_scale",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Multiplies every friction term (robustness knob) [1]",
+            field: params.friction_scale,
+        },
+        fmi2::real_parameter! {
+            vr: vr::AIR_GAP,
+            name: "air_gap",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Pad clearance (robustness knob)",
+            field: params.air_gap,
+        },
+        fmi2::real_parameter! {
+            vr: vr::K1,
+            name: "k1",
+            unit: "N/m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Linear caliper stiffness",
+            field: params.k1,
+        },
+        fmi2::real_parameter! {
+            vr: vr::K3,
+            name: "k3",
+            unit: "N/m3",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Cubic caliper stiffness",
+            field: params.k3,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STIFFNESS_SCALE,
+            name: "stiffness_scale",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Multiplies the caliper stiffness (robustness knob) [1]",
+            field: params.stiffness_scale,
+        },
+        fmi2::real_parameter! {
+            vr: vr::MAXWELL_GAIN_1,
+            name: "maxwell_gain_1",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Gain of the fast viscoelastic branch [1]",
+            field: params.maxwell_gain[0],
+        },
+        fmi2::real_parameter! {
+            vr: vr::MAXWELL_GAIN_2,
+            name: "maxwell_gain_2",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Gain of the slow viscoelastic branch [1]",
+            field: params.maxwell_gain[1],
+        },
+        fmi2::real_parameter! {
+            vr: vr::MAXWELL_TAU_1,
+            name: "maxwell_tau_1",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Time constant of the fast viscoelastic branch",
+            field: params.maxwell_tau[0],
+        },
+        fmi2::real_parameter! {
+            vr: vr::MAXWELL_TAU_2,
+            name: "maxwell_tau_2",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Time constant of the slow viscoelastic branch",
+            field: params.maxwell_tau[1],
+        },
+        fmi2::real_parameter! {
+            vr: vr::HYSTERESIS_FRACTION,
+            name: "hysteresis_fraction",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Hysteresis force bound as a fraction of F_e [1]",
+            field: params.hysteresis_fraction,
+        },
+        fmi2::real_parameter! {
+            vr: vr::HYSTERESIS_STIFFNESS,
+            name: "hysteresis_stiffness",
+            unit: "N/m",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Stiffness of the hysteresis element before it slips",
+            field: params.hysteresis_stiffness,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_NOISE_STD,
+            name: "current_noise_std",
+            unit: "A",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Current-sensor noise standard deviation (robustness knob)",
+            field: params.current_noise_std,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_OFFSET,
+            name: "current_offset",
+            unit: "A",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "Current-sensor offset (robustness knob)",
+            field: params.current_offset,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_ADC_RANGE,
+            name: "current_adc_range",
+            unit: "A",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Current ADC full scale, symmetric",
+            field: params.current_adc_range,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_NOISE_STD,
+            name: "force_noise_std",
+            unit: "N",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Force-sensor noise standard deviation",
+            field: params.force_noise_std,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_KP,
+            name: "force_kp",
+            unit: "(rad/s)/N",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Force PI proportional gain",
+            field: params.force_kp,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_KI,
+            name: "force_ki",
+            unit: "(rad/s)/(N.s)",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Force PI integral gain",
+            field: params.force_ki,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_GAIN_REFERENCE,
+            name: "force_gain_reference",
+            unit: "N",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Force at which the scheduled force gains equal force_kp, force_ki",
+            field: params.force_gain_reference,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_INTEGRATION_BAND,
+            name: "force_integration_band",
+            unit: "N",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Force error below which the force integrator integrates",
+            field: params.force_integration_band,
+        },
+        fmi2::real_parameter! {
+            vr: vr::SPEED_LIMIT,
+            name: "speed_limit",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Speed-command limit",
+            field: params.speed_limit,
+        },
+        fmi2::real_parameter! {
+            vr: vr::SPEED_KP,
+            name: "speed_kp",
+            unit: "A/(rad/s)",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Speed PI proportional gain",
+            field: params.speed_kp,
+        },
+        fmi2::real_parameter! {
+            vr: vr::SPEED_KI,
+            name: "speed_ki",
+            unit: "A/rad",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Speed PI integral gain",
+            field: params.speed_ki,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_LIMIT,
+            name: "current_limit",
+            unit: "A",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "q-current command limit",
+            field: params.current_limit,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_BANDWIDTH,
+            name: "current_bandwidth",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Current-loop bandwidth",
+            field: params.current_bandwidth,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CLEARANCE_THRESHOLD,
+            name: "clearance_threshold",
+            unit: "N",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Demand below which the controller releases to the rest position",
+            field: params.clearance_threshold,
+        },
+        fmi2::real_parameter! {
+            vr: vr::POSITION_KP,
+            name: "position_kp",
+            unit: "1/s",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Clearance-mode position gain",
+            field: params.position_kp,
+        },
+        fmi2::real_parameter! {
+            vr: vr::RELEASE_SPEED_LIMIT,
+            name: "release_speed_limit",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Clearance-mode speed limit",
+            field: params.release_speed_limit,
+        },
+        fmi2::real_parameter! {
+            vr: vr::APPROACH_SPEED,
+            name: "approach_speed",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Minimum closing speed before contact",
+            field: params.approach_speed,
+        },
+        fmi2::real_parameter! {
+            vr: vr::APPROACH_FORCE,
+            name: "approach_force",
+            unit: "N",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Fed-back force below which the pads count as not in contact",
+            field: params.approach_force,
+        },
     ];
 
-    fn initialize(&mut self, start_time: f64) -> Result<(), String> {
+    fn initialize(&mut self, start_time: f64) -> Result<(), InitError> {
         self.plant = Plant::new(self.params.clone());
         self.start_time = start_time;
         Ok(())
@@ -178,34 +671,62 @@ impl Model for PlantFmu {
     }
 }
 
+/// A `--set-plant NAME=VALUE` assignment that [`plant_params`] refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("--set-plant {assignment}: {reason}")]
+pub struct AssignmentError {
+    pub assignment: String,
+    pub reason: Refusal,
+}
+
+/// Why an assignment was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    #[error("expected NAME=VALUE")]
+    Syntax,
+    #[error("the native bench closes the force loop on the plant's force sensor")]
+    FeedbackSource,
+    #[error("EmbPlant has no parameter '{0}'")]
+    Unknown(String),
+    #[error("not a number")]
+    NotANumber(#[source] std::num::ParseFloatError),
+    #[error("not an integer")]
+    NotAnInteger(#[source] std::num::ParseIntError),
+    #[error("outside the parameter's range [{min}, {max}]")]
+    Range { min: String, max: String },
+    #[error("not a settable Real or Integer parameter")]
+    NotSettable,
+}
+
 /// The plant parameters after `name=value` assignments (the `--set-plant` option of the bench
 /// tools), each checked against [`PlantFmu`]'s variable table as `fmi2SetReal`/`fmi2SetInteger`
 /// would check it (name, type, bounds). `feedback_source` is refused: the native bench closes
 /// the force loop on the plant's force sensor.
 ///
 /// # Errors
-/// A message naming the assignment.
-pub fn plant_params(assignments: &[impl AsRef<str>]) -> Result<PlantParams, String> {
+/// The first refused assignment and why.
+pub fn plant_params(assignments: &[impl AsRef<str>]) -> Result<PlantParams, AssignmentError> {
     let mut model = PlantFmu::default();
     for item in assignments {
         let item = item.as_ref();
-        let bad = |why: &str| format!("--set-plant {item}: {why}");
-        let (name, value) = item
-            .split_once('=')
-            .ok_or_else(|| bad("expected NAME=VALUE"))?;
+        let bad = |reason: Refusal| AssignmentError {
+            assignment: item.into(),
+            reason,
+        };
+        let (name, value) = item.split_once('=').ok_or_else(|| bad(Refusal::Syntax))?;
         let (name, value) = (name.trim(), value.trim());
         if name == "feedback_source" {
-            return Err(bad(
-                "the native bench closes the force loop on the plant's force sensor",
-            ));
+            return Err(bad(Refusal::FeedbackSource));
         }
         let variable = PlantFmu::VARIABLES
             .iter()
             .find(|v| v.name == name && v.causality == Causality::Parameter)
-            .ok_or_else(|| bad(&format!("EmbPlant has no parameter '{name}'")))?;
+            .ok_or_else(|| bad(Refusal::Unknown(name.into())))?;
         let range = |min: Option<String>, max: Option<String>| {
-            let (min, max) = (min.unwrap_or("-inf".into()), max.unwrap_or("inf".into()));
-            bad(&format!("outside the parameter's range [{min}, {max}]"))
+            bad(Refusal::Range {
+                min: min.unwrap_or("-inf".into()),
+                max: max.unwrap_or("inf".into()),
+            })
         };
         match variable.kind {
             Kind::Real {
@@ -214,7 +735,7 @@ pub fn plant_params(assignments: &[impl AsRef<str>]) -> Result<PlantParams, Stri
                 set: Some(set),
                 ..
             } => {
-                let v: f64 = value.parse().map_err(|_| bad("not a number"))?;
+                let v: f64 = value.parse().map_err(|e| bad(Refusal::NotANumber(e)))?;
                 if !v.is_finite() || min.is_some_and(|m| v < m) || max.is_some_and(|m| v > m) {
                     return Err(range(
                         min.map(|m| m.to_string()),
@@ -229,7 +750,7 @@ pub fn plant_params(assignments: &[impl AsRef<str>]) -> Result<PlantParams, Stri
                 set: Some(set),
                 ..
             } => {
-                let v: i32 = value.parse().map_err(|_| bad("not an integer"))?;
+                let v: i32 = value.parse().map_err(|e| bad(Refusal::NotAnInteger(e)))?;
                 if min.is_some_and(|m| v < m) || max.is_some_and(|m| v > m) {
                     return Err(range(
                         min.map(|m| m.to_string()),
@@ -238,7 +759,7 @@ pub fn plant_params(assignments: &[impl AsRef<str>]) -> Result<PlantParams, Stri
                 }
                 set(&mut model, v);
             }
-            _ => return Err(bad("not a settable Real or Integer parameter")),
+            _ => return Err(bad(Refusal::NotSettable)),
         }
     }
     Ok(model.params)
@@ -251,6 +772,7 @@ mod tests {
     #[test]
     fn variable_table_is_consistent() {
         fmi2::table::validate::<PlantFmu>().unwrap();
+        assert_eq!(OUTPUTS.map(|(_, vr)| vr), [10, 11, 12, 13, 14]);
     }
 
     #[test]
@@ -269,7 +791,7 @@ mod tests {
             ("noise_seed=0.5", "not an integer"),
             ("motor_angle=1", "no parameter 'motor_angle'"),
         ] {
-            let err = plant_params(&[item]).unwrap_err();
+            let err = plant_params(&[item]).unwrap_err().to_string();
             assert!(
                 err.starts_with(&format!("--set-plant {item}: ")) && err.contains(why),
                 "{err}"

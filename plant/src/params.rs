@@ -1,7 +1,7 @@
 //! Every constant of the bench, in SI units, with its source.
 //!
-//! Sources are cited as: "published EMB models" (the magnitudes table of the plant reference,
-//! collected from published EMB simulation models), "bench" (Section V of the method paper:
+//! Sources are cited as: "published EMB models" (magnitudes collected from published EMB
+//! simulation models, listed in docs/plant.md), "bench" (Section V of the method paper:
 //! 200 W, 15,000 rpm four-pole PMSM of the maxon EC-4pole 30 class, 1,000 counts/turn encoder,
 //! force sensor between the pads, 0.2 ms sampling), or "chosen for this bench" with the reason.
 
@@ -101,7 +101,7 @@ pub struct PlantParams {
     pub maxwell_gain: [f64; 2],
     /// Relaxation time constants tau_i of the two Maxwell branches \[s\]. Chosen for this bench:
     /// 0.05 s and 0.8 s, i.e. within one pulse of the ABS profile and within one hold of the
-    /// stepwise profile (more than one time constant, as the plant reference requires).
+    /// stepwise profile (a relaxation with more than one time constant).
     pub maxwell_tau: [f64; 2],
     /// Bound of the elasto-plastic hysteresis force as a fraction of F_e. Chosen for this
     /// bench: 2.5 %.

@@ -6,9 +6,7 @@
 use std::ffi::{c_char, c_void, CStr, CString};
 
 use fmi2::api;
-use fmi2::ffi::{
-    CStatus, CallbackFunctions, CallbackLogger, Component, FmuState, CO_SIMULATION,
-};
+use fmi2::ffi::{CStatus, CallbackFunctions, CallbackLogger, Component, FmuState, CO_SIMULATION};
 use fmi2::{table, Model};
 
 pub const OK: CStatus = 0;
@@ -26,7 +24,9 @@ extern "C" fn record(
     category: *const c_char,
     message: *const c_char,
 ) {
-    // SAFETY: env is the Log the Slave owns; strings are NUL-terminated by the FMU.
+    // SAFETY: `env` is the `Log` a `Slave` owns in a box that outlives its instance, only
+    // touched here while the FMU calls back (the test reads it between calls); the glue passes
+    // NUL-terminated category and message strings, valid during the call.
     unsafe {
         assert!(!category.is_null(), "logger got a NULL category");
         let log = &mut *(env as *mut Log);
@@ -42,7 +42,8 @@ extern "C" fn record(
 /// The non-variadic recorder called through the variadic logger type: the FMU passes no
 /// variadic arguments, and on this ABI the two calls are the same.
 pub fn logger() -> CallbackLogger {
-    // SAFETY: see above.
+    // SAFETY: the glue passes no variadic arguments, and on this ABI a call through the
+    // variadic type with none is a call of the non-variadic function.
     Some(unsafe {
         std::mem::transmute::<
             extern "C" fn(*mut c_void, *const c_char, CStatus, *const c_char, *const c_char),
@@ -77,7 +78,8 @@ impl<M: Model> Slave<M> {
         });
         let name = CString::new(name).unwrap();
         let guid = CString::new(table::guid::<M>()).unwrap();
-        // SAFETY: valid strings and callbacks that outlive the instance.
+        // SAFETY: NUL-terminated strings, and callbacks that live in the `Slave` with the
+        // instance.
         let c = unsafe {
             api::instantiate::<M>(
                 name.as_ptr(),
@@ -107,59 +109,90 @@ impl<M: Model> Slave<M> {
     }
 
     pub fn setup(&self, start: f64) -> CStatus {
+        // SAFETY: `self.c` is a live instance of `M`, freed only in `Drop`.
         unsafe { api::setup_experiment::<M>(self.c, 0, 0.0, start, 0, 0.0) }
     }
     pub fn enter_init(&self) -> CStatus {
+        // SAFETY: `self.c` is a live instance of `M`, freed only in `Drop`.
         unsafe { api::enter_initialization_mode::<M>(self.c) }
     }
     pub fn exit_init(&self) -> CStatus {
+        // SAFETY: `self.c` is a live instance of `M`, freed only in `Drop`.
         unsafe { api::exit_initialization_mode::<M>(self.c) }
     }
     pub fn do_step(&self, t: f64, h: f64) -> CStatus {
+        // SAFETY: `self.c` is a live instance of `M`, freed only in `Drop`.
         unsafe { api::do_step::<M>(self.c, t, h, 1) }
     }
     pub fn terminate(&self) -> CStatus {
+        // SAFETY: `self.c` is a live instance of `M`, freed only in `Drop`.
         unsafe { api::terminate::<M>(self.c) }
     }
     pub fn reset(&self) -> CStatus {
+        // SAFETY: `self.c` is a live instance of `M`, freed only in `Drop`.
         unsafe { api::reset::<M>(self.c) }
     }
     pub fn set_real(&self, vr: &[u32], v: &[f64]) -> CStatus {
         assert_eq!(vr.len(), v.len());
+        // SAFETY: `self.c` is a live instance of `M`; both arrays hold `vr.len()` elements.
         unsafe { api::set_real::<M>(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) }
     }
     pub fn get_real(&self, vr: &[u32]) -> (CStatus, Vec<f64>) {
         let mut v = vec![0.0; vr.len()];
+        // SAFETY: `self.c` is a live instance of `M`; both arrays hold `vr.len()` elements.
         let s = unsafe { api::get_real::<M>(self.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) };
         (s, v)
     }
     pub fn get_integer(&self, vr: &[u32]) -> (CStatus, Vec<i32>) {
         let mut v = vec![0; vr.len()];
+        // SAFETY: `self.c` is a live instance of `M`; both arrays hold `vr.len()` elements.
         let s = unsafe { api::get_integer::<M>(self.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) };
         (s, v)
     }
+    pub fn get_boolean(&self, vr: &[u32]) -> (CStatus, Vec<i32>) {
+        let mut v = vec![0; vr.len()];
+        // SAFETY: `self.c` is a live instance of `M`; both arrays hold `vr.len()` elements.
+        let s = unsafe { api::get_boolean::<M>(self.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) };
+        (s, v)
+    }
+    pub fn set_boolean(&self, vr: &[u32], v: &[i32]) -> CStatus {
+        assert_eq!(vr.len(), v.len());
+        // SAFETY: `self.c` is a live instance of `M`; both arrays hold `vr.len()` elements.
+        unsafe { api::set_boolean::<M>(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) }
+    }
+    pub fn cancel_step(&self) -> CStatus {
+        // SAFETY: `self.c` is a live instance of `M`, freed only in `Drop`.
+        unsafe { api::cancel_step::<M>(self.c) }
+    }
     pub fn get_state(&self, state: &mut FmuState) -> CStatus {
+        // SAFETY: a live instance and a writable slot holding NULL or a state of `M`.
         unsafe { api::get_fmu_state::<M>(self.c, state) }
     }
     pub fn set_state(&self, state: FmuState) -> CStatus {
+        // SAFETY: a live instance; the callers pass states of `M` not yet freed.
         unsafe { api::set_fmu_state::<M>(self.c, state) }
     }
     pub fn free_state(&self, state: &mut FmuState) -> CStatus {
+        // SAFETY: a live instance and a slot holding NULL or a state of `M`.
         unsafe { api::free_fmu_state::<M>(self.c, state) }
     }
     pub fn serialize(&self, state: FmuState) -> (CStatus, Vec<u8>) {
         let mut size = 0;
+        // SAFETY: a live instance, a state of `M` (callers' promise) and a writable size.
         let s = unsafe { api::serialized_fmu_state_size::<M>(self.c, state, &mut size) };
         if s != OK {
             return (s, vec![]);
         }
         let mut bytes = vec![0u8; size];
+        // SAFETY: as above, and `bytes` holds the `size` bytes announced.
         let s = unsafe {
             api::serialize_fmu_state::<M>(self.c, state, bytes.as_mut_ptr().cast(), size)
         };
         (s, bytes)
     }
     pub fn deserialize(&self, bytes: &[u8], state: &mut FmuState) -> CStatus {
+        // SAFETY: a live instance, `bytes.len()` readable bytes and a writable slot holding
+        // NULL or a state of `M`.
         unsafe {
             api::deserialize_fmu_state::<M>(self.c, bytes.as_ptr().cast(), bytes.len(), state)
         }
@@ -175,6 +208,7 @@ impl<M: Model> Slave<M> {
 
 impl<M: Model> Drop for Slave<M> {
     fn drop(&mut self) {
+        // SAFETY: the instance is freed once, here, and never used afterwards.
         unsafe { api::free_instance::<M>(self.c) }
     }
 }

@@ -6,16 +6,45 @@ use std::path::Path;
 use std::process::Command;
 use std::sync::OnceLock;
 
-use calibration::virtual_bench::record;
+use calibration::recording::{Column, Recording};
 use calibration::report::{evaluate, Row};
 use calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
+use calibration::virtual_bench::record;
 use calibration::{calibrate, Reference, BANDWIDTHS, STANDSTILL_SPEEDS};
 use emb_force::estimator::EstimatorParams;
-use calibration::recording::{Column, Recording};
 use plant::{PlantParams, Profile};
 
-/// The method's improvement of the tuned over the untuned filter (Section V.B) [%].
-const METHOD_IMPROVEMENT: f64 = 21.44;
+/// The measured improvement of the tuned filter over the untuned one and over the better single
+/// model (the stiffness model) [%], per profile (README, Results); the method reports 21.44 %
+/// over the untuned filter. Asserted to within [`MARGIN_TOLERANCE`] below.
+const MEASURED_MARGINS: [(Profile, f64, f64); 4] = [
+    (Profile::Stepwise, 82.39, 9.22),
+    (Profile::Abs, 68.67, 14.33),
+    (Profile::Panic, 84.32, 4.96),
+    (Profile::Random, 75.13, 17.06),
+];
+
+/// How far a margin may fall below its measured value [percentage points].
+const MARGIN_TOLERANCE: f64 = 2.0;
+
+/// Asserts the row's margins over the untuned filter and over the better single model against
+/// the measured ones of its profile.
+fn assert_measured_margins(profile: Profile, r: &Row) {
+    let &(_, untuned, best_model) = MEASURED_MARGINS
+        .iter()
+        .find(|(p, _, _)| *p == profile)
+        .unwrap();
+    assert!(
+        r.improvement_vs_untuned >= untuned - MARGIN_TOLERANCE,
+        "{profile}: {:.2} % over the untuned filter, measured {untuned} %: {r:?}",
+        r.improvement_vs_untuned
+    );
+    assert!(
+        r.improvement_vs_best_model >= best_model - MARGIN_TOLERANCE,
+        "{profile}: {:.2} % over the better model, measured {best_model} %: {r:?}",
+        r.improvement_vs_best_model
+    );
+}
 
 /// The options `emb-calibrate all` tunes with: the method's GA on log-scale genes.
 fn options() -> TuneOptions {
@@ -25,8 +54,8 @@ fn options() -> TuneOptions {
     }
 }
 
-/// Identification on bench `stepwise` and `ramp` and tuning on `stepwise` at every candidate
-/// differentiator bandwidth, the best kept, as `all` does.
+/// Identification on the virtual bench's `stepwise` and `ramp` and tuning on `stepwise` at every
+/// candidate differentiator bandwidth, the best kept, as `all` does.
 fn calibrated() -> &'static Tuning {
     static TUNING: OnceLock<Tuning> = OnceLock::new();
     TUNING.get_or_init(|| {
@@ -57,11 +86,11 @@ fn row(profile: Profile) -> Row {
 }
 
 #[test]
-fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_margin() {
+fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_measured_margins() {
     let r = row(Profile::Stepwise);
     assert_eq!(r.samples, 160_000);
     assert!(r.tuned < r.stiffness && r.tuned < r.torque_balance, "{r:?}");
-    assert!(r.improvement_vs_untuned >= METHOD_IMPROVEMENT, "{r:?}");
+    assert_measured_margins(Profile::Stepwise, &r);
     // The measured figures (README, Results), as a regression guard.
     assert!(
         (r.tuned - 125.48).abs() < 0.01 && (r.stiffness - 138.22).abs() < 0.01,
@@ -78,15 +107,15 @@ fn stepwise_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_method_
     );
 }
 
-/// The profiles the tuning never saw. Measured margins over the better single model (the
-/// stiffness model): +14.33 % (abs), +4.96 % (panic), +17.06 % (random); asserted above 2 %.
+/// The profiles the tuning never saw, each by its measured margins ([`MEASURED_MARGINS`]).
 #[test]
-fn held_out_profiles_tuned_filter_beats_both_models_and_the_untuned_filter() {
+fn held_out_profiles_tuned_filter_beats_both_models_and_the_untuned_filter_by_the_measured_margins()
+{
     for profile in [Profile::Abs, Profile::Panic, Profile::Random] {
         let r = row(profile);
+        assert!(r.held_out, "{r:?}");
         assert!(r.tuned < r.stiffness && r.tuned < r.torque_balance, "{r:?}");
-        assert!(r.improvement_vs_untuned >= METHOD_IMPROVEMENT, "{r:?}");
-        assert!(r.improvement_vs_best_model > 2.0, "{r:?}");
+        assert_measured_margins(profile, &r);
     }
 }
 
@@ -180,8 +209,8 @@ fn all_writes_the_parameter_file_the_table_and_the_plots() {
 
 // ----- bad input -----
 
-/// A valid recording of `n` samples: the first part of bench `ramp` (apply only up to about
-/// 1.5 s), with the columns a bench file has.
+/// A valid recording of `n` samples: the first part of the virtual bench's `ramp` (apply only up
+/// to about 1.5 s), with the columns a test-rig file has.
 fn ramp_csv(
     dir: &Path,
     name: &str,
@@ -312,7 +341,7 @@ fn bad_recordings_are_refused_naming_file_row_and_column_and_leave_no_output() {
         );
         for err in [tune, evaluate] {
             assert!(
-                err.starts_with(&format!("error: {path}: {message}")) && err.contains(also),
+                err.starts_with(&format!("emb-calibrate: {path}: {message}")) && err.contains(also),
                 "{err}"
             );
         }
@@ -335,7 +364,7 @@ fn bad_recordings_are_refused_naming_file_row_and_column_and_leave_no_output() {
     );
     assert!(
         err.starts_with(&format!(
-            "error: {}: no release in the ramp",
+            "emb-calibrate: {}: no release in the ramp",
             apply_only.display()
         )),
         "{err}"
@@ -373,7 +402,9 @@ fn bad_recordings_are_refused_naming_file_row_and_column_and_leave_no_output() {
         &report,
     );
     assert!(
-        err.starts_with("error: --set-plant friction_scale=-1: outside the parameter's range"),
+        err.starts_with(
+            "emb-calibrate: --set-plant friction_scale=-1: outside the parameter's range"
+        ),
         "{err}"
     );
 }

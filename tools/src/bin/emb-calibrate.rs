@@ -1,27 +1,27 @@
 //! `emb-calibrate`: identification of the two models, GA tuning of Q and R and the method's RMSE
-//! table, from bench recordings or end to end on the built-in virtual bench (`all`).
+//! table, from test-rig recordings or end to end on the built-in virtual bench (`all`); and the
+//! timing of the GA (`bench`).
 
-use std::error::Error;
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use clap::{Args, Parser, Subcommand, ValueEnum};
-use calibration::virtual_bench::record;
 use calibration::identify::{identify, Identification};
+use calibration::recording::{Column, Recording};
 use calibration::report::{self, Report, Row, Traces, TuningSummary};
 use calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
+use calibration::virtual_bench::record;
 use calibration::{
     calibrate, read_params, write_params, CalibrationError, Reference, BANDWIDTHS,
     STANDSTILL_SPEEDS,
 };
+use clap::{Args, Parser, Subcommand, ValueEnum};
 use emb_force::estimator::EstimatorParams;
 use ga::{GaOptions, Generation};
-use calibration::recording::{Column, Recording};
-use plant_fmu::plant_params;
-use plant::{PlantParams, Profile};
 use indicatif::{ProgressBar, ProgressStyle};
+use plant::{PlantParams, Profile};
+use plant_fmu::plant_params;
 
 #[derive(Parser)]
 #[command(
@@ -84,13 +84,14 @@ enum Command {
         #[command(flatten)]
         ga: GaArgs,
         /// Genes are Q and R themselves (the method) or their decimal logarithms (see
-        /// the README's Calibration section for why this is the default here).
+        /// docs/calibration.md for why this is the default here).
         #[arg(long, value_enum, default_value_t = ScaleArg::Log)]
         scale: ScaleArg,
         #[command(flatten)]
         plant: PlantArgs,
     },
-    /// Time GA runs with the given settings on the 160,000-sample stepwise bench recording.
+    /// Time GA runs with the given settings on the 160,000-sample stepwise recording of the
+    /// virtual bench.
     Bench {
         #[arg(long, default_value_t = 5)]
         runs: usize,
@@ -113,7 +114,7 @@ struct PlantArgs {
 
 #[derive(Clone, Copy, ValueEnum)]
 enum RefArg {
-    /// The bench's force sensor (clamp_force_sensor).
+    /// The rig's force sensor (clamp_force_sensor).
     Sensor,
     /// The exact force (clamp_force; a virtual bench only).
     Exact,
@@ -194,13 +195,13 @@ fn main() -> ExitCode {
     match run(Cli::parse().command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            eprintln!("emb-calibrate: {e:#}");
             ExitCode::FAILURE
         }
     }
 }
 
-fn run(command: Command) -> Result<(), Box<dyn Error>> {
+fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Identify {
             stiffness,
@@ -273,7 +274,7 @@ fn run(command: Command) -> Result<(), Box<dyn Error>> {
         } => Ok(bench(
             runs,
             &ga.options(scale),
-            &plant_params(&plant.set_plant)?,
+            &plant_params(&plant.set_plant).map_err(anyhow::Error::msg)?,
         )?),
     }
 }
@@ -370,9 +371,9 @@ const EVALUATED: [(Profile, bool); 5] = [
 /// to 9 kN [s].
 const STEPWISE_ZOOM: (f64, f64) = (27.0, 30.0);
 
-fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> Result<(), Box<dyn Error>> {
+fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> anyhow::Result<()> {
     let start = Instant::now();
-    let plant = plant_params(set_plant)?;
+    let plant = plant_params(set_plant).map_err(anyhow::Error::msg)?;
     let base = EstimatorParams::DOCUMENTED;
     let ramp = record(Profile::Ramp, &plant, &base);
     let stepwise = record(Profile::Stepwise, &plant, &base);

@@ -1,4 +1,4 @@
-//! Bench helpers for the FMU test suite: the braking profiles as CSV, the native co-simulation
+//! Virtual bench helpers for the FMU test suite: the braking profiles as CSV, the native co-simulation
 //! of plant and estimator (the reference of the bit-exact comparison with the fmpy harness), and
 //! the estimator library run offline over a recording (the reference of the bit-exact estimator
 //! FMU comparison).
@@ -9,12 +9,13 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
-use clap::{Parser, Subcommand};
+use anyhow::{anyhow, Context};
 use calibration::virtual_bench;
-use emb_force::estimator::VirtualSensor;
-use plant_fmu::plant_params;
+use clap::{Parser, Subcommand};
+use emb_force::estimator::{Output, VirtualSensor};
 use plant::profiles::SAMPLE_INTERVAL;
 use plant::Profile;
+use plant_fmu::plant_params;
 
 #[derive(Parser)]
 #[command(
@@ -36,7 +37,7 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Co-simulate a profile natively: the plant in closed loop on its force sensor, the
-    /// estimator with the FMU's start values listening, in the order of tests/cosim.py (the
+    /// estimator with the FMU's start values listening, in the order of harness/cosim.py (the
     /// same numbers, bit for bit). Writes every recording column as CSV.
     Record {
         /// stepwise, ramp, abs, panic or random.
@@ -49,7 +50,8 @@ enum Command {
         set_plant: Vec<String>,
     },
     /// Run the estimator with the FMU's start values once per row of the `motor_angle` and
-    /// `motor_current_q` columns; write time, the 6 real outputs and estimator_status.
+    /// `motor_current_q` columns; write time and the estimator's outputs, named as the FMU's
+    /// (the 6 real outputs and estimator_status).
     Estimate {
         input: PathBuf,
         /// Output file (default: standard output).
@@ -58,24 +60,21 @@ enum Command {
     },
 }
 
-const ESTIMATE_HEADER: &str =
-    "time,clamp_force,clamp_force_stiffness,clamp_force_torque,kalman_gain,error_covariance,innovation,estimator_status";
-
-fn profile(name: Profile, out: &mut dyn Write) -> Result<(), String> {
-    writeln!(out, "time,force_demand").map_err(|e| e.to_string())?;
+fn profile(name: Profile, out: &mut dyn Write) -> io::Result<()> {
+    writeln!(out, "time,force_demand")?;
     for k in 0..name.sample_count() {
         let t = k as f64 * SAMPLE_INTERVAL;
-        writeln!(out, "{t:?},{:?}", name.demand(t)).map_err(|e| e.to_string())?;
+        writeln!(out, "{t:?},{:?}", name.demand(t))?;
     }
     Ok(())
 }
 
-fn record(name: Profile, out: &Path, set_plant: &[String]) -> Result<(), String> {
-    let plant = plant_params(set_plant)?;
+fn record(name: Profile, out: &Path, set_plant: &[String]) -> anyhow::Result<()> {
+    let plant = plant_params(set_plant).map_err(anyhow::Error::msg)?;
     let start = Instant::now();
     let recording = virtual_bench::record(name, &plant, &estimator_fmu::baked_params());
     let simulated = start.elapsed();
-    recording.write(out).map_err(|e| e.to_string())?;
+    recording.write(out)?;
     eprintln!(
         "{name}: {} samples, co-simulated in {:.3} s, written in {:.3} s",
         recording.len(),
@@ -88,18 +87,18 @@ fn record(name: Profile, out: &Path, set_plant: &[String]) -> Result<(), String>
 /// Reads its input with its own parser, not `Recording::read`: the estimator FMU's bit-exact
 /// test feeds NaN and infinite samples (to check how they are rejected), and a recording
 /// refuses non-finite values by design.
-fn estimate(input: &Path, out: &mut dyn Write) -> Result<(), String> {
+fn estimate(input: &Path, out: &mut dyn Write) -> anyhow::Result<()> {
     let origin = input.display();
-    let mut reader = csv::Reader::from_path(input).map_err(|e| format!("{origin}: {e}"))?;
+    let mut reader = csv::Reader::from_path(input).with_context(|| origin.to_string())?;
     let headers = reader
         .headers()
-        .map_err(|e| format!("{origin}: {e}"))?
+        .with_context(|| origin.to_string())?
         .clone();
     let column = |name: &str| {
         headers
             .iter()
             .position(|h| h == name)
-            .ok_or_else(|| format!("{origin}: no column '{name}'"))
+            .ok_or_else(|| anyhow!("{origin}: no column '{name}'"))
     };
     let columns = [
         column("time")?,
@@ -108,32 +107,35 @@ fn estimate(input: &Path, out: &mut dyn Write) -> Result<(), String> {
     ];
     let p = estimator_fmu::baked_params();
     let mut sensor = VirtualSensor::new(&p);
-    writeln!(out, "{ESTIMATE_HEADER}").map_err(|e| e.to_string())?;
+    let header: Vec<&str> = std::iter::once("time")
+        .chain(Output::ALL.map(Output::name))
+        .collect();
+    writeln!(out, "{}", header.join(","))?;
     for (row, record) in reader.records().enumerate() {
-        let record = record.map_err(|e| format!("{origin}: {e}"))?;
+        let record = record.with_context(|| origin.to_string())?;
         let [t, angle, current] = columns.map(|c| record[c].trim().parse::<f64>());
         let (Ok(t), Ok(angle), Ok(current)) = (t, angle, current) else {
-            return Err(format!("{origin}: data row {}: not a number", row + 1));
+            return Err(anyhow!("{origin}: data row {}: not a number", row + 1));
         };
         let e = sensor.update(&p, angle, current);
-        let values: Vec<String> = e.reals().iter().map(|v| format!("{v:?}")).collect();
-        writeln!(out, "{t:?},{},{}", values.join(","), e.status as i32)
-            .map_err(|e| e.to_string())?;
+        write!(out, "{t:?}")?;
+        for output in Output::REALS {
+            write!(out, ",{:?}", output.of(e))?;
+        }
+        writeln!(out, ",{}", e.status as i32)?;
     }
     Ok(())
 }
 
 /// A buffered writer on `path`, or on standard output.
-fn output(path: Option<PathBuf>) -> Result<BufWriter<Box<dyn Write>>, String> {
+fn output(path: Option<PathBuf>) -> anyhow::Result<BufWriter<Box<dyn Write>>> {
     Ok(BufWriter::new(match path {
-        Some(path) => {
-            Box::new(File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?)
-        }
+        Some(path) => Box::new(File::create(&path).with_context(|| path.display().to_string())?),
         None => Box::new(io::stdout().lock()),
     }))
 }
 
-fn run(command: Command) -> Result<(), String> {
+fn run(command: Command) -> anyhow::Result<()> {
     let mut out = match command {
         Command::Record {
             name,
@@ -151,14 +153,14 @@ fn run(command: Command) -> Result<(), String> {
             w
         }
     };
-    out.flush().map_err(|e| e.to_string())
+    Ok(out.flush()?)
 }
 
 fn main() -> ExitCode {
     match run(Cli::parse().command) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("virtual-bench: {e}");
+            eprintln!("virtual-bench: {e:#}");
             ExitCode::FAILURE
         }
     }
