@@ -153,11 +153,12 @@ def test_packaged_xml_agrees_with_the_code(estimator_fmu, plant_fmu, fmu_pack):
         assert run.returncode == 0, run.stderr
 
 
-def test_archives_hold_exactly_the_three_entries_and_export_all_fmi2_functions(estimator_fmu, plant_fmu, tmp_path):
+def test_archives_hold_exactly_their_entries_and_export_all_fmi2_functions(estimator_fmu, plant_fmu, tmp_path):
     for identifier, fmu in (("EmbForceEstimator", estimator_fmu), ("EmbPlant", plant_fmu)):
         library = f"binaries/linux64/{identifier}.so"
+        dll = f"binaries/win64/{identifier}.dll"
         with zipfile.ZipFile(fmu) as z:
-            assert sorted(z.namelist()) == sorted(["modelDescription.xml", library, "documentation/index.html"])
+            assert sorted(z.namelist()) == sorted(["modelDescription.xml", library, dll, "documentation/index.html"])
             so = z.extract(library, tmp_path / identifier)
         nm = subprocess.run(["nm", "-D", "--defined-only", so], check=True, capture_output=True, text=True).stdout
         exported = {fields[-1] for fields in map(str.split, nm.splitlines()) if fields and fields[-1].startswith("fmi2")}

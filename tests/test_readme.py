@@ -2,6 +2,8 @@
 tables of both FMUs, the results table) appears, current, in the file that holds it
 (`readme_tables.DOCS`; regenerate with `python -m harness.readme_tables --write`)."""
 
+import re
+
 import pytest
 
 from harness import readme_tables
@@ -18,3 +20,21 @@ def test_generated_block_is_current(name):
 
 def test_every_fmu_has_its_variable_table():
     assert set(readme_tables.FMUS) <= set(readme_tables.DOCS)
+
+
+DOCS = [readme_tables.ROOT / "README.md", *sorted((readme_tables.ROOT / "docs").glob("*.md"))]
+
+
+def test_readme_is_a_guide_of_at_most_200_lines():
+    assert len((readme_tables.ROOT / "README.md").read_text().splitlines()) <= 200
+
+
+@pytest.mark.parametrize("page", DOCS, ids=lambda p: p.name)
+def test_every_relative_link_points_into_the_repository(page):
+    """Markdown links and images: each relative target exists and lies inside the repository."""
+    root = readme_tables.ROOT.resolve()
+    for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text()):
+        if re.match(r"[a-z]+:", target):
+            continue
+        path = (page.parent / target).resolve()
+        assert path.is_relative_to(root) and path.exists(), f"{page.name}: link {target}"
