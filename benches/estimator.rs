@@ -17,7 +17,7 @@ fn inputs(k: u64) -> (f64, f64) {
 }
 
 fn update(c: &mut Criterion) {
-    let p = estimator_fmu::baked_params();
+    let p = emb_force::estimator::EstimatorParams::DOCUMENTED;
     let mut s = VirtualSensor::new(&p);
     let mut k = 0u64;
     c.bench_function("estimator update (one sample)", |b| {

@@ -2,7 +2,8 @@
 (EmbForceEstimator) listening, both through fmpy's FMU2Slave.
 
 Every communication step h = 0.2 ms, in exactly this order (the native bench loop,
-`calibration::virtual_bench::record` behind `virtual-bench record`, reproduces it bit for bit):
+`calibration::virtual_bench::record` behind `virtual-bench record --params FILE`, given the
+estimator FMU's parameter file, reproduces it bit for bit):
 
     t = k*h; plant.setReal(force_demand(t)); read the plant outputs at t;
     estimator.setReal(motor_angle, motor_current_q); estimator.doStep(t, h);
@@ -16,7 +17,6 @@ The braking profiles come from `virtual-bench profile NAME` (one definition, in 
 """
 
 import argparse
-import ctypes
 import shutil
 import subprocess
 import sys
@@ -37,7 +37,6 @@ from fmpy.fmi2 import (
     fmi2ValueReference,
     free,
 )
-from fmpy.logging import addLoggerProxy
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_DIR = ROOT / "target" / "fmu"
@@ -47,6 +46,9 @@ PLANT_FMU = FMU_DIR / "EmbPlant.fmu"
 VIRTUAL_BENCH = RELEASE_DIR / "virtual-bench"
 EMB_CALIBRATE = RELEASE_DIR / "emb-calibrate"
 FMU_PACK = RELEASE_DIR / "fmu-pack"
+PARAMS = FMU_DIR / "report" / "params.json"
+"""The calibrated parameter file that ./build-fmu packages into the estimator FMU (flat: the
+FMU's parameter names to numbers)."""
 
 H = 2e-4
 """Communication step = sample interval of the bench [s]."""
@@ -120,7 +122,7 @@ class Slave:
             modelIdentifier=self.model_description.coSimulation.modelIdentifier,
             instanceName=instance_name,
         )
-        self.fmu.instantiate(callbacks=None if logger is None else _callbacks(logger))
+        self.fmu.instantiate(callbacks=None if logger is None else callbacks(logger))
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
         for name, value in (parameters or {}).items():
@@ -168,18 +170,22 @@ class Slave:
         self.close()
 
 
-def _callbacks(logger) -> fmi2CallbackFunctions:
-    """FMI callbacks whose logger calls `logger(status, category, message)` (fmpy's proxy
-    formats the message)."""
+def callbacks(logger) -> fmi2CallbackFunctions:
+    """FMI callbacks whose logger calls `logger(status, category, message)`.
+
+    The project's FMUs pass each message as the format string itself, every '%' doubled, with
+    no arguments (fmi2/src/logger.rs), so the message is undoubled here and fmpy's native
+    formatting proxy is not used: that proxy (`fmpy.logging.addLoggerProxy`) holds one
+    process-wide logger, which these callbacks would overwrite for every later instance, fmpy's
+    default ones included, and leave dangling once freed (a crash at the next message)."""
 
     def log(_env, _instance, status, category, message):
-        logger(status, category.decode(), message.decode())
+        logger(status, category.decode(), message.decode().replace("%%", "%"))
 
     callbacks = fmi2CallbackFunctions()
     callbacks.logger = fmi2CallbackLoggerTYPE(log)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    addLoggerProxy(ctypes.byref(callbacks))
     return callbacks
 
 
@@ -261,6 +267,30 @@ def run_plant(demand, parameters=None, force_feedback=None) -> dict:
                 p_feedback.set(force_feedback(k, rows[k]))
             plant.do_step(t, H)
     return {name: rows[:, i].copy() for i, name in enumerate(PLANT_COLUMNS)}
+
+
+def run_estimator(fmu: Path, angle, current, step: float, parameters=None, logger=None) -> dict:
+    """An estimator FMU alone on recorded inputs: for sample k, set motor_angle[k] and
+    motor_current_q[k] (NaN passed as is), fmi2DoStep(k*step, step), read the outputs; returns
+    {output name: array} of ESTIMATOR_REAL_OUTPUTS, `estimator_status` and `do_step_status`."""
+    angle, current = np.asarray(angle, dtype=float), np.asarray(current, dtype=float)
+    n = len(angle)
+    with Slave(fmu, "estimator", parameters, logger=logger) as estimator:
+        inputs = estimator.reals(["motor_angle", "motor_current_q"])
+        outputs = estimator.reals(ESTIMATOR_REAL_OUTPUTS)
+        status_vr = (fmi2ValueReference * 1)(estimator.vr("estimator_status"))
+        code = (fmi2Integer * 1)()
+        efmu = estimator.fmu
+        reals, codes, statuses = np.empty((n, len(ESTIMATOR_REAL_OUTPUTS))), np.empty(n, int), np.empty(n, int)
+        for k in range(n):
+            inputs.set(angle[k], current[k])
+            statuses[k] = estimator.do_step(k * step, step)
+            reals[k] = outputs.get()
+            efmu.fmi2GetInteger(efmu.component, status_vr, 1, code)
+            codes[k] = code[0]
+    out = {name: reals[:, i].copy() for i, name in enumerate(ESTIMATOR_REAL_OUTPUTS)}
+    out["estimator_status"], out["do_step_status"] = codes, statuses
+    return out
 
 
 def run_profile(name: str, plant_parameters=None, estimator_parameters=None) -> dict:

@@ -1,9 +1,10 @@
-//! The estimator FMU through the FMI 2.0 API: call sequences, bad input, FMU states and
-//! equality with the library's offline results.
+//! The estimator FMU through the FMI 2.0 API: call sequences, bad input, FMU states, equality
+//! with the library's offline results, and its parameters read from the resources at
+//! instantiation. Without a resource location it starts from the documented defaults.
 
 mod support;
 
-use emb_force::estimator::VirtualSensor;
+use emb_force::estimator::{EstimatorParams, VirtualSensor};
 use estimator_fmu::vr::{
     CLAMP_FORCE, ESTIMATOR_STATUS as STATUS, MOTOR_ANGLE as ANGLE, MOTOR_CURRENT_Q as CURRENT,
     PROCESS_NOISE as Q, STIFFNESS_A3 as A3,
@@ -38,7 +39,7 @@ fn step(f: &Fmu, k: usize, (angle, current): (f64, f64)) -> (u32, Vec<f64>) {
 #[test]
 fn outputs_equal_the_offline_library_bit_for_bit() {
     let f = Fmu::ready("bit-exact");
-    let p = estimator_fmu::baked_params();
+    let p = EstimatorParams::DOCUMENTED;
     let mut sensor = VirtualSensor::new(&p);
     for k in 0..5000 {
         let (a, i) = input(k);
@@ -65,13 +66,13 @@ fn outputs(f: &Fmu) -> (Vec<u64>, i32) {
 
 /// The library's estimate after one update, in the same form.
 fn expected(sensor: &mut VirtualSensor, (angle, current): (f64, f64)) -> (Vec<u64>, i32) {
-    let e = *sensor.update(&estimator_fmu::baked_params(), angle, current);
+    let e = *sensor.update(&EstimatorParams::DOCUMENTED, angle, current);
     (e.reals().map(f64::to_bits).to_vec(), e.status as i32)
 }
 
 #[test]
 fn one_update_per_sample_whatever_the_communication_step() {
-    let p = estimator_fmu::baked_params();
+    let p = EstimatorParams::DOCUMENTED;
     let set = |f: &Fmu, (a, i): (f64, f64)| assert_eq!(f.set_real(&[ANGLE, CURRENT], &[a, i]), OK);
 
     // Halves of 0.1 ms: the sample at k*Ts runs in the first half on input(k); the value set
@@ -357,17 +358,158 @@ fn wrong_guid_and_fmu_type_give_no_instance() {
             0
         )
         .is_null());
-        let c = api::instantiate::<EstimatorFmu>(
-            name.as_ptr(),
-            1,
-            guid.as_ptr(),
-            c"file:///tmp/with%20space/resources".as_ptr(),
-            &cb,
-            0,
-            1,
-        );
-        assert!(!c.is_null());
-        assert!(log.last().unwrap().2.contains("/tmp/with space/resources"));
-        api::free_instance::<EstimatorFmu>(c);
     }
+}
+
+/// Tuned-looking parameters, other than the documented defaults in every group.
+fn tuned() -> EstimatorParams {
+    let mut p = EstimatorParams::DOCUMENTED;
+    p.stiffness.a1 = 147.770736939896;
+    p.torque_balance.friction_torque = 0.010983525022644084;
+    p.process_noise = 2.1122064901828042e-4;
+    p.measurement_noise = 5.390479656943713e-3;
+    p
+}
+
+/// A `resources` directory under a path with a space, holding `parameters.json` = `text` if
+/// given; the directory and its `file:` URI.
+fn resources(text: Option<&str>) -> (tempfile::TempDir, std::path::PathBuf, String) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("my brake").join("resources");
+    std::fs::create_dir_all(&dir).unwrap();
+    if let Some(text) = text {
+        std::fs::write(dir.join(estimator_fmu::PARAMETERS_FILE), text).unwrap();
+    }
+    let uri = format!("file://{}", dir.display()).replace(' ', "%20");
+    (tmp, dir, uri)
+}
+
+#[test]
+fn parameters_come_from_the_resources_and_reset_returns_to_them() {
+    use estimator_fmu::parameters::to_json;
+    let p = tuned();
+    let (_tmp, dir, uri) = resources(Some(&to_json(&p)));
+    let guid = fmi2::table::guid_of(&EstimatorFmu::new(&p));
+    assert_ne!(guid, fmi2::table::guid::<EstimatorFmu>());
+
+    // The documented defaults' GUID does not fit these start values.
+    let default_guid = fmi2::table::guid::<EstimatorFmu>();
+    let log = Fmu::instantiate_at("stale", &default_guid, Some(&uri))
+        .err()
+        .unwrap();
+    let (status, _, message) = log.last().unwrap();
+    assert_eq!(*status, ERROR);
+    assert!(
+        message.starts_with(&format!(
+            "fmi2Instantiate: fmuGUID \"{default_guid}\" does not match this binary's {guid}"
+        )),
+        "{message}"
+    );
+
+    let f = Fmu::instantiate_at("tuned", &guid, Some(&uri)).unwrap();
+    let file = dir.join("parameters.json");
+    assert!(
+        f.log.iter().any(|(s, _, m)| *s == OK
+            && *m == format!("fmi2Instantiate: parameters from {}", file.display())),
+        "{:?}",
+        f.log
+    );
+    let vrs = [
+        A3,
+        estimator_fmu::vr::STIFFNESS_A1,
+        estimator_fmu::vr::FRICTION_TORQUE,
+        Q,
+        estimator_fmu::vr::MEASUREMENT_NOISE,
+    ];
+    let start = [
+        p.stiffness.a3,
+        p.stiffness.a1,
+        p.torque_balance.friction_torque,
+        p.process_noise,
+        p.measurement_noise,
+    ];
+    assert_eq!(f.setup(0.0), OK);
+    assert_eq!(f.enter_init(), OK);
+    assert_eq!(f.get_real(&vrs), (OK, start.to_vec()));
+    assert_eq!(f.exit_init(), OK);
+    let mut sensor = VirtualSensor::new(&p);
+    let first: Vec<_> = (0..500).map(|k| step(&f, k, input(k))).collect();
+    for (k, (s, out)) in first.iter().enumerate() {
+        assert_eq!(*s, OK);
+        let e = sensor.update(&p, input(k).0, input(k).1).reals();
+        assert_eq!(
+            out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            e.map(f64::to_bits),
+            "sample {k}"
+        );
+    }
+
+    // Reset goes back to the parameters of the file, not to the documented defaults.
+    assert_eq!(f.set_real(&[Q], &[3.0]), OK);
+    assert_eq!(f.reset(), OK);
+    assert_eq!(f.setup(0.0), OK);
+    assert_eq!(f.enter_init(), OK);
+    assert_eq!(f.get_real(&vrs), (OK, start.to_vec()));
+    assert_eq!(f.exit_init(), OK);
+    let second: Vec<_> = (0..500).map(|k| step(&f, k, input(k))).collect();
+    assert_eq!(first, second);
+}
+
+#[test]
+fn a_missing_or_bad_parameter_file_gives_no_instance_and_one_line_naming_it() {
+    let guid = fmi2::table::guid::<EstimatorFmu>();
+    let refused = |text: Option<&str>| {
+        let (_tmp, dir, uri) = resources(text);
+        let log = Fmu::instantiate_at("bad", &guid, Some(&uri)).err().unwrap();
+        let (status, category, message) = log.last().unwrap().clone();
+        assert_eq!((status, category.as_str()), (ERROR, "logStatusError"));
+        let file = dir.join("parameters.json").display().to_string();
+        let message = message
+            .strip_prefix(&format!("fmi2Instantiate: {file}: "))
+            .unwrap_or_else(|| panic!("{message}"))
+            .to_owned();
+        assert!(!message.contains('\n'), "{message}");
+        message
+    };
+    assert_eq!(
+        refused(None),
+        "No such file or directory (os error 2); no instance created"
+    );
+    assert_eq!(
+        refused(Some("{\"process_noise\": 2e-4,")),
+        "EOF while parsing a value at line 1 column 23; no instance created"
+    );
+    assert_eq!(
+        refused(Some("{\"measurement_noise\": 0}")),
+        "measurement_noise = 0 must be > 0; no instance created"
+    );
+    assert_eq!(
+        refused(Some("{\"proces_noise\": 2e-4}")),
+        "unknown parameter 'proces_noise'; did you mean 'process_noise'?; no instance created"
+    );
+    assert_eq!(
+        refused(Some("{\"gear_gain\": 1e-6}")),
+        "gear_gain = 1e-6 must be > friction_load_coefficient = 2.62e-6; no instance created"
+    );
+
+    // A location that names no local directory cannot hold the file.
+    let log = Fmu::instantiate_at("remote", &guid, Some("http://example.org/resources"))
+        .err()
+        .unwrap();
+    assert_eq!(
+        log.last().unwrap().2,
+        "fmi2Instantiate: resource location \"http://example.org/resources\" is not a file: URI; EmbForceEstimator reads its resources from there; no instance created"
+    );
+
+    // No location at all: the documented defaults, said so.
+    let f = Fmu::instantiate_at("none", &guid, None).unwrap();
+    assert!(
+        f.log.iter().any(|(_, _, m)| m
+            == "fmi2Instantiate: no resource location, so the documented default parameters"),
+        "{:?}",
+        f.log
+    );
+    // A file of {} is the documented defaults too, with their GUID.
+    let (_tmp, _, uri) = resources(Some("{}"));
+    assert!(Fmu::instantiate_at("empty", &guid, Some(&uri)).is_ok());
 }

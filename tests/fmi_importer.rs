@@ -32,16 +32,24 @@ fn fmu(name: &str) -> Option<PathBuf> {
     Some(path)
 }
 
-/// The parameters an FMU starts with: its XML start values applied through the variable
-/// table, so the native run uses exactly what the packaged binary was built with.
-fn start_parameters(path: &Path) -> EstimatorParams {
+/// The text of the entry `name` of the archive `path`.
+fn entry(path: &Path, name: &str) -> String {
     let mut zip = zip::ZipArchive::new(std::fs::File::open(path).unwrap()).unwrap();
-    let mut xml = String::new();
-    zip.by_name("modelDescription.xml")
+    let mut text = String::new();
+    zip.by_name(name)
         .unwrap()
-        .read_to_string(&mut xml)
+        .read_to_string(&mut text)
         .unwrap();
-    let md = model_description::parse(&xml).unwrap();
+    text
+}
+
+/// The parameters an FMU starts with: its `resources/parameters.json`, which must agree with
+/// its XML start values (applied through the variable table), so the native run uses exactly
+/// what the packaged binary reads.
+fn start_parameters(path: &Path) -> EstimatorParams {
+    let resources = "resources/parameters.json";
+    let params = estimator_fmu::parameters::from_json(&entry(path, resources), resources).unwrap();
+    let md = model_description::parse(&entry(path, "modelDescription.xml")).unwrap();
     let mut model = EstimatorFmu::default();
     for sv in md
         .model_variables
@@ -57,7 +65,13 @@ fn start_parameters(path: &Path) -> EstimatorParams {
             set(&mut model, r.start.as_deref().unwrap().parse().unwrap());
         }
     }
-    *model.params()
+    assert_eq!(
+        *model.params(),
+        params,
+        "{}: XML and resources disagree",
+        path.display()
+    );
+    params
 }
 
 /// The value reference of `name` in the packaged XML, which must be the one the code declares.

@@ -5,6 +5,7 @@ are what `emb-calibrate all --set-plant ...` gives (the default rows and two var
 
 import json
 import subprocess
+import zipfile
 
 import pytest
 from fmpy import read_model_description
@@ -16,20 +17,6 @@ RELATIVE = 1e-9
 
 # report.json field of each co-simulated estimate.
 FIELDS = {"clamp_force_stiffness": "stiffness", "clamp_force_torque": "torque_balance", "clamp_force_estimate": "tuned"}
-
-# FMU parameter name -> path in the parameter file.
-PARAMETERS = {
-    "stiffness_a3": ("stiffness", "a3"),
-    "stiffness_a2": ("stiffness", "a2"),
-    "stiffness_a1": ("stiffness", "a1"),
-    "stiffness_a0": ("stiffness", "a0"),
-    "contact_angle": ("stiffness", "contact_angle"),
-    "friction_torque": ("torque_balance", "friction_torque"),
-    "friction_load_coefficient": ("torque_balance", "friction_load_coefficient"),
-    "process_noise": ("process_noise",),
-    "measurement_noise": ("measurement_noise",),
-    "initial_covariance": ("initial_covariance",),
-}
 
 
 @pytest.fixture(scope="session")
@@ -47,15 +34,21 @@ def assert_close(measured: float, expected: float, what: str) -> None:
     assert abs(measured - expected) <= RELATIVE * abs(expected), f"{what}: FMU {measured!r}, report {expected!r}"
 
 
-def test_the_fmu_starts_with_the_calibrated_parameters(estimator_fmu, calibration):
-    """The start values in modelDescription.xml are the tuned parameters, bit for bit (the
-    precondition of the comparisons below: otherwise ./build-fmu has not baked this report)."""
-    start = {v.name: float(v.start) for v in read_model_description(str(estimator_fmu)).modelVariables if v.start is not None}
-    for name, path in PARAMETERS.items():
-        value = calibration["tuned"]
-        for key in path:
-            value = value[key]
-        assert start[name] == value, f"{name}: FMU start {start[name]!r}, report {value!r}: run ./build-fmu"
+def test_the_fmu_starts_with_the_calibrated_parameters(estimator_fmu):
+    """The start values in modelDescription.xml are the parameter file of the calibration
+    (target/fmu/report/params.json: the FMU's parameter names to numbers), bit for bit, every
+    parameter (the precondition of the comparisons below: otherwise ./build-fmu has not
+    packaged this report's parameters)."""
+    if not cosim.PARAMS.exists():
+        pytest.fail(f"{cosim.PARAMS} is missing: run ./build-fmu", pytrace=False)
+    params = json.loads(cosim.PARAMS.read_text())
+    variables = read_model_description(str(estimator_fmu)).modelVariables
+    start = {v.name: float(v.start) for v in variables if v.causality == "parameter" and v.type == "Real"}
+    assert list(params) == list(start), "params.json holds every Real parameter, in value-reference order"
+    for name, value in params.items():
+        assert start[name] == value, f"{name}: FMU start {start[name]!r}, params.json {value!r}: run ./build-fmu"
+    with zipfile.ZipFile(estimator_fmu) as z:
+        assert json.loads(z.read("resources/parameters.json")) == params, "resources/parameters.json is params.json"
 
 
 def test_stepwise_cosimulation_reproduces_the_offline_table(stepwise, calibration, report):

@@ -85,7 +85,8 @@ def test_outputs_equal_the_rust_library_bit_for_bit(estimator_fmu, virtual_bench
     with open(csv, "w") as f:
         f.write("time,motor_angle,motor_current_q\n")
         f.writelines(f"{float(a)!r},{float(b)!r},{float(c)!r}\n" for a, b, c in zip(t, angle, current))
-    run = subprocess.run([virtual_bench, "estimate", csv], capture_output=True, text=True)
+    # The FMU's parameters are the calibrated file's; the offline run is told the same file.
+    run = subprocess.run([virtual_bench, "estimate", csv, "--params", cosim.PARAMS], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     header, *rows = run.stdout.splitlines()
     assert header.split(",") == ["time", *OUTPUT_NAMES, "estimator_status"]
@@ -157,8 +158,9 @@ def test_archives_hold_exactly_their_entries_and_export_all_fmi2_functions(estim
     for identifier, fmu in (("EmbForceEstimator", estimator_fmu), ("EmbPlant", plant_fmu)):
         library = f"binaries/linux64/{identifier}.so"
         dll = f"binaries/win64/{identifier}.dll"
+        resources = ["resources/parameters.json"] if identifier == "EmbForceEstimator" else []
         with zipfile.ZipFile(fmu) as z:
-            assert sorted(z.namelist()) == sorted(["modelDescription.xml", library, dll, "documentation/index.html"])
+            assert sorted(z.namelist()) == sorted(["modelDescription.xml", library, dll, *resources, "documentation/index.html"])
             so = z.extract(library, tmp_path / identifier)
         nm = subprocess.run(["nm", "-D", "--defined-only", so], check=True, capture_output=True, text=True).stdout
         exported = {fields[-1] for fields in map(str.split, nm.splitlines()) if fields and fields[-1].startswith("fmi2")}
@@ -169,11 +171,14 @@ def test_archives_hold_exactly_their_entries_and_export_all_fmi2_functions(estim
 def test_packaging_twice_gives_byte_identical_archives(fmu_pack, tmp_path):
     for model, crate in (("estimator", "EmbForceEstimator"), ("plant", "EmbPlant")):
         library = cosim.require(cosim.RELEASE_DIR / f"lib{crate}.so")  # cargo's name of the cdylib
+        params = ["--params", cosim.PARAMS] if model == "estimator" else []
         archives = []
         for run in ("a", "b"):
             out = tmp_path / run / f"{model}.fmu"
             run = subprocess.run(
-                [fmu_pack, "pack", "--model", model, "--library", f"linux64={library}", "--out", out], capture_output=True, text=True
+                [fmu_pack, "pack", "--model", model, *params, "--library", f"linux64={library}", "--out", out],
+                capture_output=True,
+                text=True,
             )
             assert run.returncode == 0, f"{run.stderr} (run ./build-fmu)"
             archives.append(out.read_bytes())

@@ -434,7 +434,8 @@ def test_stepwise_cosimulation_rmse_is_the_calibration_reports(stepwise, report)
 
 
 def native_record(virtual_bench, profile: str, out, set_plant=()):
-    args = [virtual_bench, "record", profile, "--out", out]
+    # The estimator FMU holds the calibrated parameters; the native bench is given the same file.
+    args = [virtual_bench, "record", profile, "--params", cosim.PARAMS, "--out", out]
     for item in set_plant:
         args += ["--set-plant", item]
     run = subprocess.run(args, capture_output=True, text=True)

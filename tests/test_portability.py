@@ -167,15 +167,18 @@ def test_packing_both_platforms_twice_gives_byte_identical_archives(work, estima
         archives = []
         for run, order in (("a", (f"linux64={so}", f"win64={dll}")), ("b", (f"win64={dll}", f"linux64={so}"))):
             out = tmp_path / run / f"{identifier}.fmu"
-            _run([fmu_pack, "pack", "--model", model, "--library", order[0], "--library", order[1], "--out", out])
+            params = ["--params", cosim.PARAMS] if model == "estimator" else []
+            _run([fmu_pack, "pack", "--model", model, *params, "--library", order[0], "--library", order[1], "--out", out])
             archives.append(out.read_bytes())
         assert archives[0] == archives[1], f"{identifier}: the order of --library changed the archive"
         with zipfile.ZipFile(tmp_path / "a" / f"{identifier}.fmu") as z:
             entries = [(i.filename, i.external_attr >> 16) for i in z.infolist()]
+        resources = [("resources/parameters.json", 0o100644)] if model == "estimator" else []
         assert entries == [
             ("modelDescription.xml", 0o100644),
             (f"binaries/linux64/{identifier}.so", 0o100644),
             (f"binaries/win64/{identifier}.dll", 0o100644),
+            *resources,
             ("documentation/index.html", 0o100644),
         ], entries
         _run([fmu_pack, "check", "--model", model, tmp_path / "a" / f"{identifier}.fmu"])

@@ -10,6 +10,7 @@ misuse returns is tabulated in docs/fmi.md.
 
 import ctypes as C
 import math
+import re
 import shutil
 import struct
 import subprocess
@@ -503,9 +504,10 @@ def test_calls_on_a_null_instance_return_error(lib):
 
 
 def test_instantiate_refuses_what_the_standard_forbids_with_null(lib):
-    """Wrong GUID, wrong fmuType, NULL or blank instance name, NULL GUID: NULL and a
-    logStatusError line (through the logger that was passed, with the instance name); NULL
-    callbacks or a NULL logger: NULL, nothing to log to."""
+    """Wrong GUID, wrong fmuType, NULL or blank instance name, NULL GUID: NULL and one
+    logStatusError line, the last (through the logger that was passed, with the instance name;
+    before it at most the logEvents of the resources read); NULL callbacks or a NULL logger:
+    NULL, nothing to log to."""
     cases = [
         (dict(guid=b"{00000000-0000-0000-0000-000000000000}"), "does not match"),
         (dict(guid=b""), 'fmuGUID "" does not match'),
@@ -518,8 +520,8 @@ def test_instantiate_refuses_what_the_standard_forbids_with_null(lib):
     for kwargs, needle in cases:
         i = lib.instantiate(**kwargs)
         assert not i, kwargs
-        assert len(i.log) == 1, (kwargs, i.log)
-        status, category, message, _ = i.log[0]
+        assert [line[1] for line in i.log[:-1]] == ["logEvents"] * (len(i.log) - 1), (kwargs, i.log)
+        status, category, message, _ = i.log[-1]
         assert (status, category) == (ERROR, "logStatusError") and message.startswith("fmi2Instantiate: "), i.log
         assert needle in message, (kwargs, message)
     # A NULL GUID pointer.
@@ -540,11 +542,17 @@ def test_instantiate_refuses_what_the_standard_forbids_with_null(lib):
 
 
 def test_instantiate_accepts_every_form_of_resource_location(lib, tmp_path):
-    """file:/// and file:/ forms, file://localhost, percent-encoded and raw spaces, NULL (the
-    FMUs need no resources) and even a location that is not a file URI (a logStatusWarning
-    note): an instance every time, which then simulates."""
+    """file:/// and file:/ forms, file://localhost, percent-encoded and raw spaces: an instance
+    every time, which then simulates (the estimator reads its parameters.json there). The plant
+    needs no resources: NULL and even a location that is not a file URI (a logStatusWarning
+    note) give an instance too. The estimator refuses a location that is not a file URI (one
+    logStatusError line); NULL means its documented defaults, so it instantiates with the
+    defaults' GUID only."""
     spaced = tmp_path / "with space" / "resources"
     spaced.mkdir(parents=True)
+    estimator = lib.name == "estimator"
+    if estimator:
+        shutil.copy(lib.unzip_dir / "resources" / "parameters.json", spaced)
     plain = str(spaced)
     for location, shown in [
         (spaced.as_uri(), plain),  # file:///.../with%20space/resources
@@ -552,17 +560,34 @@ def test_instantiate_accepts_every_form_of_resource_location(lib, tmp_path):
         ("file:" + plain, plain),  # file:/...
         ("file://localhost" + spaced.as_uri()[len("file://") :], plain),
         (spaced.as_uri() + "/", plain + "/"),
-        (None, None),
-        ("resources", "not a URI"),
-        ("http://example.org/r", "not a file: URI"),
     ]:
-        i = lib.instantiate(resources=None if location is None else location.encode())
+        i = lib.instantiate(resources=location.encode())
         assert i, (location, i.log)
-        if shown is None:
-            assert i.log == []
-        else:
-            assert shown in i.log[0][2], (location, i.log)
-            assert i.log[0][0] == (OK if shown.startswith("/") else WARNING)
+        assert shown in i.log[0][2] and i.log[0][0] == OK, (location, i.log)
+        assert i.init() == OK and i.step() == OK
+        i.free()
+    for location, shown in [(None, None), ("resources", "is not a URI"), ("http://example.org/r", "is not a file: URI")]:
+        i = lib.instantiate(resources=None if location is None else location.encode())
+        if not estimator:
+            assert i, (location, i.log)
+            if shown is None:
+                assert i.log == []
+            else:
+                assert shown in i.log[0][2] and i.log[0][0] == WARNING, (location, i.log)
+            assert i.init() == OK and i.step() == OK
+            i.free()
+            continue
+        assert not i and [line[0] for line in i.log].count(ERROR) == 1 and i.log[-1][0] == ERROR, (location, i.log)
+        message = i.log[-1][2]
+        if location is not None:
+            assert f'resource location "{location}" {shown}' in message and "EmbForceEstimator reads its resources from there" in message, message
+            continue
+        # The binary ran on the documented defaults, whose GUID is not the calibrated FMU's.
+        assert i.log[0][2] == "fmi2Instantiate: no resource location, so the documented default parameters", i.log
+        defaults = re.search(r"does not match this binary's (\{[0-9a-f-]+\})", message)
+        assert defaults and defaults.group(1).encode() != lib.guid, message
+        i = lib.instantiate(guid=defaults.group(1).encode(), resources=None)
+        assert i, i.log
         assert i.init() == OK and i.step() == OK
         i.free()
     # logEvents is off unless loggingOn: then a good location is not mentioned.
@@ -1115,7 +1140,7 @@ def fmi_driver(tmp_path_factory) -> Path:
 
 
 def _drive(driver, lib, mode, n, prefix=()):
-    args = [*prefix, str(driver), mode, str(lib.so), lib.guid.decode(), str(n), *lib.config["driver_inputs"]]
+    args = [*prefix, str(driver), mode, str(lib.so), lib.guid.decode(), str(n), *lib.config["driver_inputs"], lib.resources.decode()]
     run = subprocess.run(args, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, (mode, run.stdout, run.stderr[-4000:])
     facts = dict(line.split(" ", 1) for line in run.stdout.splitlines())
@@ -1136,7 +1161,8 @@ def test_thousand_instantiate_free_cycles_keep_memory_flat(lib, fmi_driver, reco
     record_property("heap_bytes", f"{heap[0]} -> {heap[1]}")
     assert heap[1] == heap[0], heap  # not one byte more allocated
     assert last - first <= RSS_GROWTH_LIMIT_KB, (first, last)
-    assert int(facts["messages"]) == 1000  # one resource-location event per instance
+    # Per instance one resource-location event, and the estimator's parameter file.
+    assert int(facts["messages"]) == 1000 * (2 if lib.name == "estimator" else 1)
 
 
 def test_two_hundred_dlopen_dlclose_cycles_unload_and_keep_memory_flat(lib, fmi_driver, record_property):

@@ -37,6 +37,12 @@
 //! `gamma F` per sample makes the two directions comparable at the same force even if their
 //! forces within the bin differ), and `Tf(F) = friction_torque + friction_load_coefficient * F`
 //! is fitted to the bins by least squares.
+//!
+//! # NaN samples
+//! A sample whose reference force is NaN is left out of every sum; a NaN angle or current holds
+//! the models' state, as the estimator holds its state and output on a sample it skips.
+
+use std::borrow::Cow;
 
 use nalgebra::{DMatrix, DVector, Matrix4, Vector4};
 use serde::{Deserialize, Serialize};
@@ -130,7 +136,19 @@ pub fn identify(
     check_sample_period(stiffness, base)?;
     check_sample_period(ramp, base)?;
     let force = stiffness.require(reference.column())?;
-    let stiffness_fit = identify_stiffness(stiffness.motor_angle(), force, stiffness.origin())?;
+    // The estimator skips a sample with a NaN current too: its angle counts as NaN.
+    let current = stiffness.motor_current_q();
+    let angle: Cow<[f64]> = if current.iter().all(|i| i.is_finite()) {
+        Cow::Borrowed(stiffness.motor_angle())
+    } else {
+        let angle = stiffness.motor_angle().iter().zip(current);
+        Cow::Owned(
+            angle
+                .map(|(&a, i)| if i.is_finite() { a } else { f64::NAN })
+                .collect(),
+        )
+    };
+    let stiffness_fit = identify_stiffness(&angle, force, stiffness.origin())?;
     let friction = identify_friction(
         ramp.motor_angle(),
         ramp.motor_current_q(),
@@ -155,11 +173,20 @@ pub fn identify(
     })
 }
 
-/// Reference force above which a sample counts as in contact (see the module docs).
+/// Reference force above which a sample counts as in contact (see the module docs). NaN
+/// samples (of the angle while at rest, of the force) are left out.
 pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
-    let rest = angle.iter().take_while(|&&a| a == angle[0]).count();
-    let sigma = if rest >= 10 {
-        let rest = &force[..rest];
+    let first = angle.iter().copied().find(|a| !a.is_nan());
+    let rest = angle
+        .iter()
+        .take_while(|&&a| a.is_nan() || Some(a) == first)
+        .count();
+    let rest: Vec<f64> = force[..rest]
+        .iter()
+        .copied()
+        .filter(|f| !f.is_nan())
+        .collect();
+    let sigma = if rest.len() >= 10 {
         let mean = rest.iter().sum::<f64>() / rest.len() as f64;
         (rest.iter().map(|f| (f - mean) * (f - mean)).sum::<f64>() / (rest.len() - 1) as f64).sqrt()
     } else {
@@ -270,10 +297,17 @@ impl<'a> OutputErrorFit<'a> {
     }
 
     /// Runs the filtered regressors `phi(k) = a0 phi(k-1) + [1, v, v^2, v^3]` (0 inside the air
-    /// gap) and hands those of the samples in contact to `each`.
+    /// gap) and hands those of the samples in contact to `each`. A non-finite angle holds `phi`,
+    /// as the estimator holds its state and output on a sample it skips.
     fn regressors(&self, a0: f64, contact: f64, mut each: impl FnMut(usize, &Vector4<f64>)) {
         let mut phi = Vector4::zeros();
         for (k, &a) in self.angle.iter().enumerate() {
+            if !a.is_finite() {
+                if self.in_contact[k] {
+                    each(k, &phi);
+                }
+                continue;
+            }
             phi *= a0;
             if a > contact {
                 let v = (a - self.origin) / self.scale;
@@ -378,15 +412,17 @@ impl<'a> OutputErrorFit<'a> {
     }
 }
 
-/// The one-step regression of `F(k)` on `th^3, th^2, th, F(k-1)` over the samples in contact:
-/// `[a3, a2, a1, a0]`.
+/// The one-step regression of `F(k)` on `th^3, th^2, th, F(k-1)` over the samples in contact
+/// with a finite angle and previous force: `[a3, a2, a1, a0]`.
 fn equation_error_fit(
     angle: &[f64],
     force: &[f64],
     in_contact: &[bool],
     contact: f64,
 ) -> Option<[f64; 4]> {
-    let rows: Vec<usize> = (1..in_contact.len()).filter(|&k| in_contact[k]).collect();
+    let rows: Vec<usize> = (1..in_contact.len())
+        .filter(|&k| in_contact[k] && angle[k].is_finite() && force[k - 1].is_finite())
+        .collect();
     let x = DMatrix::from_fn(rows.len(), 4, |i, j| {
         let k = rows[i];
         let th = (angle[k] - contact).max(0.0);
@@ -424,11 +460,24 @@ pub fn identify_friction(
     let mut differentiator = Differentiator::default();
     // The reference force through the estimator's low-pass, so that it is compared with the
     // torque at the same delay (Eq. 8 holds for the filtered signals).
-    let mut reference = LowPass::at(force.first().copied().unwrap_or_default());
+    let mut reference = LowPass::at(
+        force
+            .iter()
+            .copied()
+            .find(|f| !f.is_nan())
+            .unwrap_or_default(),
+    );
     // (force, residual torque T - gamma F, +1 apply / -1 release) of the moving samples in contact.
     let mut moving: Vec<(f64, f64, f64)> = Vec::new();
     for ((&a, &i), &f) in angle.iter().zip(current_q).zip(force) {
+        // A sample the estimator skips holds both filters; one without reference is left out.
+        if !a.is_finite() || !i.is_finite() {
+            continue;
+        }
         let m = differentiator.update(a, i, bandwidth, ts);
+        if f.is_nan() {
+            continue;
+        }
         reference.update(f, bandwidth, ts);
         let f = reference.value();
         if f > threshold && m.speed.abs() >= MOTION_SPEED {
@@ -571,6 +620,63 @@ mod tests {
                 "{ee:?}"
             );
         }
+    }
+
+    #[test]
+    fn nan_references_are_left_out_and_nan_angles_hold_the_model() {
+        let truth = StiffnessParams {
+            a3: 0.0229,
+            a2: 0.37,
+            a1: 3.02,
+            a0: 0.98,
+            contact_angle: 15.883,
+        };
+        let mut angle = trajectory(40_000);
+        for k in (5_000..40_000).step_by(997) {
+            angle[k] = f64::NAN;
+        }
+        // The reference of a skipped sample is the held output, as the estimator's.
+        let mut force = Vec::with_capacity(angle.len());
+        let mut last = 0.0;
+        for &a in &angle {
+            if a.is_finite() {
+                last = truth.force(a, last);
+            }
+            force.push(last);
+        }
+        for k in (3_000..40_000).step_by(1_009) {
+            force[k] = f64::NAN;
+        }
+        let fit = identify_stiffness(&angle, &force, "synthetic").unwrap();
+        let got = fit.params;
+        for (name, g, t) in [
+            ("a3", got.a3, truth.a3),
+            ("a1", got.a1, truth.a1),
+            ("a0", got.a0, truth.a0),
+            ("contact", got.contact_angle, truth.contact_angle),
+        ] {
+            assert!(
+                (g - t).abs() <= 1e-9 * t.abs().max(1.0),
+                "{name}: {g} vs {t} ({fit:?})"
+            );
+        }
+        assert!(fit.rmse < 1e-6, "{fit:?}");
+        let in_contact = force.iter().filter(|&&f| f > fit.contact_threshold).count();
+        assert_eq!(fit.samples, in_contact);
+
+        // The friction half-band, with NaN inputs and references here and there.
+        let (mut angle, mut current, mut force, p) = synthetic_ramp(true);
+        for k in (1_000..angle.len()).step_by(4_001) {
+            angle[k] = f64::NAN;
+            current[k + 1] = f64::NAN;
+            force[k + 2] = f64::NAN;
+        }
+        let fit = identify_friction(&angle, &current, &force, &p, "ramp").unwrap();
+        assert!((fit.friction_torque - 12.5e-3).abs() < 1e-4, "{fit:?}");
+        assert!(
+            (fit.friction_load_coefficient - 2.3e-6).abs() < 3e-8,
+            "{fit:?}"
+        );
     }
 
     #[test]

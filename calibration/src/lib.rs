@@ -1,5 +1,6 @@
-//! Calibration of the virtual sensor from recordings of a test rig (a real one, or the virtual
-//! bench of [`virtual_bench`]), in three steps:
+//! Calibration of the virtual sensor from recordings of a test rig (a real one's logs, read by
+//! [`recording`] on the uniform grid of their sample period, or the virtual bench of
+//! [`virtual_bench`]), in three steps:
 //!
 //! 1. [`identify`]: the constants of the dynamic stiffness model, Eq. (14), and its contact
 //!    angle from a dynamic recording; the friction half-band of the torque balance model,
@@ -7,7 +8,8 @@
 //! 2. [`tune`]: Q and R of the Kalman filter, Eq. (17)-(18), by the method's real-coded GA,
 //!    minimising the RMSE of the fused estimate against the reference force.
 //! 3. [`report`]: the method's table (RMSE of each model and of the untuned and tuned filter
-//!    against the exact force, and the improvement) as Markdown, JSON and plots.
+//!    against the reference force, and the improvement) and the errors of the tuned filter
+//!    (maximum, bias, 95th percentile, delay) as Markdown, JSON and plots.
 //!
 //! Every step runs the very [`VirtualSensor`](emb_force::estimator::VirtualSensor) code of the FMU
 //! over the recorded encoder angle and q-axis current, one update per sample; the GA's
@@ -77,20 +79,6 @@ pub enum CalibrationError {
         #[source]
         source: std::io::Error,
     },
-    /// A JSON file could not be parsed or written.
-    #[error("{}", path.display())]
-    Json {
-        path: PathBuf,
-        #[source]
-        source: serde_json::Error,
-    },
-    /// A parameter file holds parameters the estimator refuses.
-    #[error("{}", path.display())]
-    Params {
-        path: PathBuf,
-        #[source]
-        source: ParamError,
-    },
     /// A plot could not be drawn.
     #[error("{}: cannot draw the plot", path.display())]
     Plot {
@@ -129,11 +117,18 @@ impl CalibrationError {
     }
 }
 
-/// The root mean square error of `a` against `b` over their common length (NaN for empty
-/// slices): the one RMSE of the calibration, the report and the tools.
+/// The root mean square error of `a` against the reference `b` over their common length,
+/// leaving out the samples whose reference is NaN (a bad field of a log); NaN if none is
+/// left. The one RMSE of the calibration, the report and the tools.
 pub fn rmse(a: &[f64], b: &[f64]) -> f64 {
-    let sse = a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
-    rmse_of_sse(sse, a.len().min(b.len()))
+    let (sse, samples) = a
+        .iter()
+        .zip(b)
+        .filter(|(_, y)| !y.is_nan())
+        .fold((0.0, 0), |(sse, n), (x, y)| {
+            (sse + (x - y) * (x - y), n + 1)
+        });
+    rmse_of_sse(sse, samples)
 }
 
 /// The RMSE from a sum of squared errors over `samples` samples, for errors accumulated on the
@@ -144,52 +139,21 @@ pub fn rmse_of_sse(sse: f64, samples: usize) -> f64 {
 
 /// Checks that a recording is sampled at the estimator's period: Eq. (14) and the
 /// differentiator of Eq. (8) are discrete-time, their constants hold for one sample period.
+/// A calibration takes the period from its log, so this holds by construction there; it guards
+/// a second log (the ramp) and parameters made for another rate.
 ///
 /// # Errors
-/// [`CalibrationError::Data`] naming the first data row whose interval differs by more than
-/// 0.1 %.
+/// [`CalibrationError::Data`] naming the recording and both periods if they differ by more
+/// than 0.1 %.
 pub fn check_sample_period(rec: &Recording, p: &EstimatorParams) -> Result<(), CalibrationError> {
-    let ts = p.sample_period;
-    match rec.time().windows(2).position(|w| ((w[1] - w[0]) - ts).abs() > 1e-3 * ts) {
-        Some(k) => Err(CalibrationError::data(
+    let (recorded, ts) = (rec.sample_period(), p.sample_period);
+    if (recorded - ts).abs() > 1e-3 * ts {
+        return Err(CalibrationError::data(
             rec.origin(),
-            format!(
-                "data row {}, column 'time': interval {:?} s differs from the estimator's sample_period {ts:?} s",
-                k + 2,
-                rec.time()[k + 1] - rec.time()[k]
-            ),
-        )),
-        None => Ok(()),
+            format!("sampled every {recorded:?} s, but the estimator's sample_period is {ts:?} s"),
+        ));
     }
-}
-
-/// Reads a parameter file (the JSON of [`EstimatorParams`]) and validates it.
-///
-/// # Errors
-/// [`CalibrationError::Io`], [`CalibrationError::Json`] or [`CalibrationError::Params`] naming
-/// the file for a read, parse or validation failure.
-pub fn read_params(path: &Path) -> Result<EstimatorParams, CalibrationError> {
-    let text = std::fs::read_to_string(path).map_err(|e| CalibrationError::io(path, e))?;
-    let params: EstimatorParams =
-        serde_json::from_str(&text).map_err(|source| CalibrationError::Json {
-            path: path.to_owned(),
-            source,
-        })?;
-    params
-        .validate()
-        .map_err(|source| CalibrationError::Params {
-            path: path.to_owned(),
-            source,
-        })?;
-    Ok(params)
-}
-
-/// Writes a parameter file atomically, as pretty JSON with round-trip exact numbers.
-///
-/// # Errors
-/// [`CalibrationError::Io`] naming the file.
-pub fn write_params(path: &Path, params: &EstimatorParams) -> Result<(), CalibrationError> {
-    write_json(path, params)
+    Ok(())
 }
 
 /// Writes any serialisable value atomically as pretty JSON.
@@ -214,6 +178,40 @@ pub const STANDSTILL_SPEEDS: [f64; 6] = [5.0, 15.0, 40.0, 100.0, 400.0, 1500.0];
 ///
 /// [`Differentiator::MAX_BANDWIDTH_SAMPLES`]: emb_force::torque_balance::Differentiator::MAX_BANDWIDTH_SAMPLES
 pub const BANDWIDTHS: [f64; 8] = [300.0, 450.0, 600.0, 800.0, 1000.0, 1300.0, 1600.0, 2000.0];
+
+/// The largest differentiator bandwidth [`calibrate`] tries, in units of the sample rate:
+/// `bandwidth * sample_period` (the stability limit is 0.5).
+pub const MAX_BANDWIDTH_SAMPLES: f64 = 0.4;
+
+/// The candidate bandwidths at `sample_period` [rad/s]: those of [`BANDWIDTHS`] with
+/// `bandwidth * sample_period <= MAX_BANDWIDTH_SAMPLES`, or that limit itself if none is (at
+/// 0.2 ms every one, at 1 ms only 300 rad/s).
+pub fn bandwidths(sample_period: f64) -> Vec<f64> {
+    let max = MAX_BANDWIDTH_SAMPLES / sample_period;
+    // 2000 rad/s at 0.2 ms is the limit itself; a rounding of the product must not drop it.
+    let allowed: Vec<f64> = BANDWIDTHS
+        .into_iter()
+        .filter(|&b| b <= max * (1.0 + 1e-12))
+        .collect();
+    if allowed.is_empty() {
+        vec![max]
+    } else {
+        allowed
+    }
+}
+
+/// `base` for a log sampled every `sample_period` [s]: that period, and the differentiator
+/// bandwidth lowered to the largest of [`bandwidths`] if it is above them.
+pub fn base_for_period(base: &EstimatorParams, sample_period: f64) -> EstimatorParams {
+    let max = bandwidths(sample_period)
+        .into_iter()
+        .fold(f64::NEG_INFINITY, f64::max);
+    EstimatorParams {
+        sample_period,
+        differentiator_bandwidth: base.differentiator_bandwidth.min(max),
+        ..*base
+    }
+}
 
 /// One setting of the torque balance model's two free constants, identified and tuned on the
 /// training recording.
@@ -250,7 +248,8 @@ pub struct Calibration {
 ///   bandwidth;
 /// - then the differentiator bandwidth (the delay of speed, acceleration and current of Eq. (8)
 ///   against the encoder's quantisation noise amplified by the differentiation), tried at each
-///   of `bandwidths` with the chosen standstill speed.
+///   of `bandwidths` with the chosen standstill speed (for a log, [`bandwidths`] of its
+///   sample period, with [`base_for_period`] as `base`).
 ///
 /// `on_generation` sees every GA generation with the candidate's index.
 ///
@@ -278,17 +277,22 @@ pub fn calibrate(
             on_generation(index, g)
         })?;
         let seconds = start.elapsed().as_secs_f64();
-        let mut sse = 0.0;
+        let (mut sse, mut samples) = (0.0, 0);
         run_estimator(
             stiffness.motor_angle(),
             stiffness.motor_current_q(),
             &id.params,
-            |k, e| sse += (e.torque - force[k]).powi(2),
+            |k, e| {
+                if !force[k].is_nan() {
+                    sse += (e.torque - force[k]).powi(2);
+                    samples += 1;
+                }
+            },
         );
         candidates.push(Candidate {
             bandwidth: p.differentiator_bandwidth,
             standstill_speed: p.torque_balance.standstill_speed,
-            torque_balance: rmse_of_sse(sse, stiffness.len()),
+            torque_balance: rmse_of_sse(sse, samples),
             tuned: tuning.rmse,
         });
         if best.as_ref().is_none_or(|(_, b, _)| tuning.rmse < b.rmse) {
@@ -325,4 +329,37 @@ pub fn calibrate(
         tuning_seconds,
         candidates,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bandwidth_candidates_stay_within_four_tenths_of_the_sample_rate() {
+        // Every one at the virtual bench's 0.2 ms, the limit itself included.
+        assert_eq!(bandwidths(2e-4), BANDWIDTHS);
+        assert_eq!(bandwidths(1e-3), [300.0]);
+        // None of them at 100 Hz: the limit itself.
+        assert_eq!(bandwidths(1e-2), [40.0]);
+        let base = base_for_period(&EstimatorParams::DOCUMENTED, 1e-3);
+        assert_eq!(
+            (base.sample_period, base.differentiator_bandwidth),
+            (1e-3, 300.0)
+        );
+        assert!(base.validate().is_ok());
+        assert_eq!(
+            base_for_period(&EstimatorParams::DOCUMENTED, 2e-4),
+            EstimatorParams::DOCUMENTED
+        );
+    }
+
+    #[test]
+    fn rmse_leaves_out_nan_references() {
+        assert_eq!(
+            rmse(&[1.0, 5.0, 3.0], &[0.0, f64::NAN, 1.0]),
+            2.5_f64.sqrt()
+        );
+        assert!(rmse(&[1.0], &[f64::NAN]).is_nan());
+    }
 }

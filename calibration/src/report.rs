@@ -1,30 +1,41 @@
-//! The method's table (Section V.B): per recording, the RMSE against the exact clamp force of
-//! the dynamic stiffness model (Eq. 14), the torque balance model (Eq. 8-10), the untuned
-//! filter (Q = R = P0 = 1) and the GA-tuned filter, with the improvement of the tuned filter in
-//! percent, `100 (1 - tuned / reference)`, over the untuned filter and over the better single
-//! model. When the run tuned the filter, a column gives what the GA with the method's exact
-//! settings (linear genes, every default) reaches as well. Written as Markdown and JSON; the
-//! forces are plotted as PNG.
+//! The method's table (Section V.B): per recording, the RMSE against a reference force (the
+//! exact clamp force on the virtual bench, the force sensor on a test rig) of the dynamic
+//! stiffness model (Eq. 14), the torque balance model (Eq. 8-10), the untuned filter
+//! (Q = R = P0 = 1) and the GA-tuned filter, with the improvement of the tuned filter in percent,
+//! `100 (1 - tuned / reference)`, over the untuned filter and over the better single model. When
+//! the run tuned the filter, a column gives what the GA with the method's exact settings (linear
+//! genes, every default) reaches as well. A second table gives the errors of the GA-tuned filter
+//! an engineer looks at ([`ErrorStats`], [`delay`]). Written as Markdown and JSON; plotted as PNG
+//! ([`plot`], [`plot_scatter`]).
 //!
 //! Every figure comes from the estimator run as the FMU runs it
 //! ([`crate::virtual_bench::estimate`]):
 //! the models' RMSE from its `clamp_force_stiffness` and `clamp_force_torque` outputs, the
-//! filters' from `clamp_force_estimate`.
+//! filters' from `clamp_force_estimate`. Samples whose reference is NaN (a bad field of a log)
+//! are left out of every figure.
 
 use std::fmt::Write as _;
 use std::path::Path;
 
 #[cfg(feature = "plots")]
+use plotters::coord::Shift;
+#[cfg(feature = "plots")]
 use plotters::prelude::*;
+#[cfg(feature = "plots")]
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::tune::{GeneScale, Tuning};
 use super::{rmse, CalibrationError, Candidate, Reference};
 #[cfg(feature = "plots")]
 use crate::recording::publish;
-use crate::recording::{write_atomic, Column, Recording};
+use crate::recording::{write_atomic, Column, LogReport, Recording};
 use crate::virtual_bench::estimate;
 use emb_force::estimator::{Estimate, EstimatorParams};
+
+/// How far [`delay`] searches for the estimate's delay, either way [s].
+pub const MAX_DELAY: f64 = 0.05;
 
 /// One row of the table.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -48,6 +59,28 @@ pub struct Row {
     pub improvement_vs_untuned: f64,
     /// `100 (1 - tuned / min(stiffness, torque_balance))` [%].
     pub improvement_vs_best_model: f64,
+    /// The recording column the row's errors are taken against.
+    pub reference: String,
+    /// Largest |error| of the GA-tuned filter [N] ([`ErrorStats`]).
+    pub max_error: f64,
+    /// Mean error of the GA-tuned filter, estimate minus reference [N].
+    pub mean_bias: f64,
+    /// 95th percentile of the GA-tuned filter's |error| [N].
+    pub p95_error: f64,
+    /// Delay of the GA-tuned estimate behind the reference over the whole recording
+    /// ([`delay`]) [ms].
+    pub delay_ms: f64,
+    /// The same on the recording's modulation section, if the run names one (the virtual
+    /// bench's `abs` from 1 s to 9 s) [ms].
+    pub modulation_delay_ms: Option<f64>,
+}
+
+/// A log a calibration read, and what the reader did to it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Log {
+    /// The recording's origin (the file).
+    pub recording: String,
+    pub report: LogReport,
 }
 
 /// The table and the filters it compares.
@@ -69,6 +102,8 @@ pub struct Report {
     /// The settings of standstill speed and differentiator bandwidth tried, if this run chose
     /// them ([`super::calibrate`]).
     pub candidates: Option<Vec<Candidate>>,
+    /// The logs read from files (empty on the virtual bench).
+    pub logs: Vec<Log>,
 }
 
 /// The GA run behind the tuned filter.
@@ -151,10 +186,108 @@ impl TuningSummary {
     }
 }
 
+/// The errors `estimate - reference` of one estimate, over the samples whose reference is a
+/// number.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ErrorStats {
+    /// Root mean square [N] ([`rmse`]).
+    pub rmse: f64,
+    /// Largest |error| [N].
+    pub max_abs: f64,
+    /// Mean error [N]: positive when the estimate is too high on average.
+    pub mean_bias: f64,
+    /// 95th percentile of |error| (nearest rank: at least 95 % of the samples are within) [N].
+    pub p95_abs: f64,
+}
+
+impl ErrorStats {
+    /// The statistics of `estimate` against `reference` over their common length; NaN for
+    /// each figure if no reference sample is a number.
+    pub fn new(estimate: &[f64], reference: &[f64]) -> Self {
+        let mut errors: Vec<f64> = estimate
+            .iter()
+            .zip(reference)
+            .filter(|(_, r)| !r.is_nan())
+            .map(|(e, r)| e - r)
+            .collect();
+        let n = errors.len();
+        let mean_bias = errors.iter().sum::<f64>() / n as f64;
+        let mut abs: Vec<f64> = errors.iter_mut().map(|e| e.abs()).collect();
+        let max_abs = abs.iter().copied().fold(f64::NAN, f64::max);
+        let p95_abs = if n == 0 {
+            f64::NAN
+        } else {
+            let rank = (0.95 * n as f64).ceil() as usize;
+            *abs.select_nth_unstable_by(rank.clamp(1, n) - 1, f64::total_cmp)
+                .1
+        };
+        ErrorStats {
+            rmse: rmse(estimate, reference),
+            max_abs,
+            mean_bias,
+            p95_abs,
+        }
+    }
+}
+
+/// The delay of `estimate` behind `reference` [s]: the lag `L` (in samples of `sample_period`,
+/// `|L| <= max_lag`) that maximises the correlation coefficient of `estimate(k + L)` with
+/// `reference(k)` over the pairs in which both are numbers, refined to a fraction of a sample by
+/// the parabola through the peak and its two neighbours. Positive when the estimate lags the
+/// reference. NaN if either signal is constant over every lag.
+pub fn delay(estimate: &[f64], reference: &[f64], sample_period: f64, max_lag: f64) -> f64 {
+    let n = estimate.len().min(reference.len());
+    let max_lag = ((max_lag / sample_period).round() as usize).min(n / 2) as isize;
+    // Centred signals keep the sums of the correlation well conditioned.
+    let centre = |x: &[f64]| {
+        let finite: Vec<f64> = x[..n].iter().copied().filter(|v| !v.is_nan()).collect();
+        let mean = finite.iter().sum::<f64>() / finite.len() as f64;
+        x[..n].iter().map(|v| v - mean).collect::<Vec<f64>>()
+    };
+    let (e, r) = (centre(estimate), centre(reference));
+    let correlation = |lag: isize| {
+        let (mut m, mut se, mut sr, mut see, mut srr, mut ser) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let start = (-lag).max(0) as usize;
+        let end = (n as isize - lag.max(0)) as usize;
+        for k in start..end {
+            let (x, y) = (e[(k as isize + lag) as usize], r[k]);
+            if x.is_nan() || y.is_nan() {
+                continue;
+            }
+            m += 1.0;
+            se += x;
+            sr += y;
+            see += x * x;
+            srr += y * y;
+            ser += x * y;
+        }
+        (m * ser - se * sr) / ((m * see - se * se) * (m * srr - sr * sr)).sqrt()
+    };
+    let lags: Vec<isize> = (-max_lag..=max_lag).collect();
+    let c: Vec<f64> = lags.par_iter().map(|&lag| correlation(lag)).collect();
+    let Some(best) = (0..c.len())
+        .filter(|&i| c[i].is_finite())
+        .max_by(|&i, &j| c[i].total_cmp(&c[j]))
+    else {
+        return f64::NAN;
+    };
+    let mut lag = lags[best] as f64;
+    if best > 0 && best + 1 < c.len() {
+        let (a, b, d) = (c[best - 1], c[best], c[best + 1]);
+        let curvature = a - 2.0 * b + d;
+        if curvature < 0.0 {
+            lag += 0.5 * (a - d) / curvature;
+        }
+    }
+    lag * sample_period
+}
+
 /// The forces of one evaluated recording, for plotting.
 pub struct Traces<'a> {
     pub recording: &'a Recording,
-    pub exact: &'a [f64],
+    /// The reference the errors are taken against, and its samples.
+    pub reference: Reference,
+    pub reference_force: &'a [f64],
     pub tuned: Vec<Estimate>,
 }
 
@@ -169,21 +302,25 @@ pub fn untuned(p: &EstimatorParams) -> EstimatorParams {
 }
 
 /// Evaluates `tuned`, its untuned filter and, if given, the filter `method` the GA found with
-/// the method's settings, on one recording against its exact clamp force.
+/// the method's settings, on one recording against its `reference` column. The delay is
+/// computed over the whole recording and, if `modulation` (seconds) is given, over that
+/// section too.
 ///
 /// # Errors
-/// The recording has no `clamp_force` column.
+/// The recording has no `reference` column.
 pub fn evaluate<'a>(
     rec: &'a Recording,
     tuned: &EstimatorParams,
     method: Option<&EstimatorParams>,
     held_out: bool,
+    reference: Reference,
+    modulation: Option<(f64, f64)>,
 ) -> Result<(Row, Traces<'a>), CalibrationError> {
-    let exact = rec.require(Column::ClampForce)?;
+    let force = rec.require(reference.column())?;
     let with_tuned = estimate(rec, tuned);
     let with_untuned = estimate(rec, &untuned(tuned));
     let of =
-        |e: &[Estimate], f: fn(&Estimate) -> f64| rmse(&e.iter().map(f).collect::<Vec<_>>(), exact);
+        |e: &[Estimate], f: fn(&Estimate) -> f64| rmse(&e.iter().map(f).collect::<Vec<_>>(), force);
     let method_settings = method.map(|p| of(&estimate(rec, p), |e| e.clamp_force));
     let (stiffness, torque_balance) = (
         of(&with_tuned, |e| e.stiffness),
@@ -193,6 +330,17 @@ pub fn evaluate<'a>(
         of(&with_untuned, |e| e.clamp_force),
         of(&with_tuned, |e| e.clamp_force),
     );
+    let fused: Vec<f64> = with_tuned.iter().map(|e| e.clamp_force).collect();
+    let errors = ErrorStats::new(&fused, force);
+    let ts = tuned.sample_period;
+    let modulation_delay_ms = modulation.map(|(t0, t1)| {
+        let time = rec.time();
+        let (a, b) = (
+            time.partition_point(|&t| t < t0),
+            time.partition_point(|&t| t < t1),
+        );
+        1e3 * delay(&fused[a..b], &force[a..b], ts, MAX_DELAY)
+    });
     let gain = |reference: f64| 100.0 * (1.0 - tuned_rmse / reference);
     let row = Row {
         recording: rec.origin().to_owned(),
@@ -205,21 +353,31 @@ pub fn evaluate<'a>(
         method_settings,
         improvement_vs_untuned: gain(untuned),
         improvement_vs_best_model: gain(stiffness.min(torque_balance)),
+        reference: reference.column().name().to_owned(),
+        max_error: errors.max_abs,
+        mean_bias: errors.mean_bias,
+        p95_error: errors.p95_abs,
+        delay_ms: 1e3 * delay(&fused, force, ts, MAX_DELAY),
+        modulation_delay_ms,
     };
     Ok((
         row,
         Traces {
             recording: rec,
-            exact,
+            reference,
+            reference_force: force,
             tuned: with_tuned,
         },
     ))
 }
 
 impl Report {
-    /// The table as Markdown.
+    /// The tables as Markdown.
     pub fn markdown(&self) -> String {
         let method = self.method_tuning.is_some();
+        let mut references: Vec<&str> = self.rows.iter().map(|r| r.reference.as_str()).collect();
+        references.dedup();
+        let mixed = references.len() > 1;
         let mut out = String::from(
             "| recording | samples | stiffness model [N] | torque balance model [N] | untuned filter [N] | GA-tuned filter [N] |",
         );
@@ -231,11 +389,13 @@ impl Report {
              | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |\n"
         };
         for r in &self.rows {
-            let name = if r.held_out {
-                format!("{} (held out)", r.recording)
-            } else {
-                r.recording.clone()
-            };
+            let mut name = r.recording.clone();
+            if mixed {
+                let _ = write!(name, " against {}", r.reference);
+            }
+            if r.held_out {
+                name += " (held out)";
+            }
             let _ = write!(
                 out,
                 "| {name} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
@@ -253,10 +413,15 @@ impl Report {
                 r.improvement_vs_untuned, r.improvement_vs_best_model
             );
         }
+        let against = match references[..] {
+            ["clamp_force"] => "the exact clamp force".to_owned(),
+            [one] => one.to_owned(),
+            _ => "the reference named in each row".to_owned(),
+        };
         let (t, u) = (&self.tuned, &self.untuned);
         let _ = writeln!(
             out,
-            "\nRMSE against the exact clamp force. Untuned: Q = {}, R = {}, P0 = {}. GA-tuned: Q = {:.6e}, R = {:.6e}, \
+            "\nRMSE against {against}. Untuned: Q = {}, R = {}, P0 = {}. GA-tuned: Q = {:.6e}, R = {:.6e}, \
              Q/R = {:.6e}, P0 = {}.",
             u.process_noise,
             u.measurement_noise,
@@ -308,10 +473,60 @@ impl Report {
             }
             None => {}
         }
+        out += &self.errors_markdown();
+        for log in &self.logs {
+            let _ = write!(out, "\nLog {}: {}", log.recording, log.report);
+        }
         out
     }
 
-    /// Writes the table as Markdown and as JSON, atomically.
+    /// The second table: the errors of the GA-tuned filter per row.
+    fn errors_markdown(&self) -> String {
+        let modulation = self.rows.iter().any(|r| r.modulation_delay_ms.is_some());
+        let mut out = String::from(
+            "\nErrors of the GA-tuned filter (estimate minus reference):\n\n\
+             | recording | reference | RMSE [N] | max abs error [N] | mean bias [N] | p95 abs error [N] | delay [ms] |",
+        );
+        out += if modulation {
+            " delay, modulation [ms] |\n| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n"
+        } else {
+            "\n| --- | --- | ---: | ---: | ---: | ---: | ---: |\n"
+        };
+        for r in &self.rows {
+            let _ = write!(
+                out,
+                "| {} | {} | {:.3} | {:.3} | {:+.3} | {:.3} | {:+.2} |",
+                r.recording,
+                r.reference,
+                r.tuned,
+                r.max_error,
+                r.mean_bias,
+                r.p95_error,
+                r.delay_ms
+            );
+            if modulation {
+                match r.modulation_delay_ms {
+                    Some(d) => _ = write!(out, " {d:+.2} |"),
+                    None => out += " |",
+                }
+            }
+            out += "\n";
+        }
+        let _ = writeln!(
+            out,
+            "\nDelay: the lag of the estimate behind the reference with the largest correlation \
+             coefficient, searched within ±{:.0} ms and refined between samples (positive: the \
+             estimate lags).",
+            1e3 * MAX_DELAY
+        );
+        if modulation {
+            out += "Delay, modulation: the same over the profile's modulation section \
+                    (abs: 1 s to 9 s).\n";
+        }
+        out
+    }
+
+    /// Writes the tables as Markdown and the report as JSON, atomically.
     ///
     /// # Errors
     /// [`CalibrationError::Io`] naming the file.
@@ -329,8 +544,11 @@ impl Report {
 #[cfg(feature = "plots")]
 pub const PLOT_FONT: &str = "sans-serif";
 
-/// Plots the exact clamp force, both models and the tuned filter over `window` (seconds; the
-/// whole recording if `None`) as a PNG, written atomically (feature `plots`).
+/// Plots one recording over `window` (seconds; the whole recording if `None`) as a PNG of
+/// three stacked panels sharing the time axis: the reference, the GA-tuned estimate, the
+/// stiffness model, the demand (if recorded) and the torque balance model (clipped to the
+/// others' range); the errors of the estimate and of the stiffness model; the innovation and
+/// the Kalman gain. Written atomically (feature `plots`).
 ///
 /// # Errors
 /// [`CalibrationError::Font`] if the system has no font for the text; otherwise
@@ -342,6 +560,26 @@ pub fn plot(
     traces: &Traces,
     window: Option<(f64, f64)>,
 ) -> Result<(), CalibrationError> {
+    draw_png(path, |temp| draw_time(temp, traces, window))
+}
+
+/// Plots the GA-tuned estimate against the reference, one dot per sample, with the identity
+/// line, as a PNG written atomically (feature `plots`).
+///
+/// # Errors
+/// As [`plot`].
+#[cfg(feature = "plots")]
+pub fn plot_scatter(path: &Path, traces: &Traces) -> Result<(), CalibrationError> {
+    draw_png(path, |temp| draw_scatter(temp, traces))
+}
+
+/// The result of a drawing function.
+#[cfg(feature = "plots")]
+type Drawn = Result<(), Box<dyn std::error::Error + Send + Sync>>;
+
+/// Draws a PNG with `draw` into a temporary file next to `path`, then renames it onto `path`.
+#[cfg(feature = "plots")]
+fn draw_png(path: &Path, draw: impl FnOnce(&Path) -> Drawn) -> Result<(), CalibrationError> {
     // Without a font, plotters fails deep inside the drawing with a backend error that does
     // not say what is missing: look the font up first.
     FontDesc::new(FontFamily::from(PLOT_FONT), 24.0, FontStyle::Normal)
@@ -361,102 +599,373 @@ pub fn plot(
         .suffix(".png")
         .tempfile_in(dir)
         .map_err(io)?;
-    draw(temp.path(), traces, window).map_err(|source| CalibrationError::Plot {
+    draw(temp.path()).map_err(|source| CalibrationError::Plot {
         path: path.to_owned(),
         source,
     })?;
     publish(temp, path).map_err(io)
 }
 
-/// A labelled, coloured line of `(time, force)` points.
+/// Width of the time plots and of their legend column [px].
 #[cfg(feature = "plots")]
-type Series<'a> = (&'a str, RGBColor, Vec<(f64, f64)>);
+const WIDTH: u32 = 1800;
+#[cfg(feature = "plots")]
+const LEGEND_WIDTH: u32 = 380;
+/// Width of the Kalman gain's axis right of the filter panel [px].
+#[cfg(feature = "plots")]
+const RIGHT_AXIS_WIDTH: u32 = 95;
+#[cfg(feature = "plots")]
+const REFERENCE_COLOR: RGBColor = BLACK;
+#[cfg(feature = "plots")]
+const ESTIMATE_COLOR: RGBColor = RGBColor(0, 114, 178);
+#[cfg(feature = "plots")]
+const STIFFNESS_COLOR: RGBColor = RGBColor(230, 159, 0);
+#[cfg(feature = "plots")]
+const TORQUE_COLOR: RGBColor = RGBColor(170, 170, 170);
+#[cfg(feature = "plots")]
+const DEMAND_COLOR: RGBColor = RGBColor(0, 158, 115);
+#[cfg(feature = "plots")]
+const GAIN_COLOR: RGBColor = RGBColor(213, 94, 0);
 
+/// A labelled, coloured line of `(x, y)` points with its stroke width.
 #[cfg(feature = "plots")]
-fn draw(
-    path: &Path,
-    traces: &Traces,
-    window: Option<(f64, f64)>,
-) -> Result<(), Box<dyn std::error::Error + Send + Sync>> {
-    let time = traces.recording.time();
-    let (t0, t1) = window.unwrap_or((time[0], time[time.len() - 1]));
-    let range: Vec<usize> = (0..time.len())
-        .filter(|&k| time[k] >= t0 && time[k] <= t1)
-        .collect();
-    let series: [Series; 4] = [
-        (
-            "stiffness model, Eq. (14)",
-            RGBColor(230, 159, 0),
-            range
-                .iter()
-                .map(|&k| (time[k], traces.tuned[k].stiffness))
-                .collect(),
-        ),
-        (
-            "torque balance model, Eq. (8)-(10)",
-            RGBColor(160, 160, 160),
-            range
-                .iter()
-                .map(|&k| (time[k], traces.tuned[k].torque))
-                .collect(),
-        ),
-        (
-            "exact clamp force",
-            BLACK,
-            range.iter().map(|&k| (time[k], traces.exact[k])).collect(),
-        ),
-        (
-            "GA-tuned Kalman filter",
-            RGBColor(0, 114, 178),
-            range
-                .iter()
-                .map(|&k| (time[k], traces.tuned[k].clamp_force))
-                .collect(),
-        ),
-    ];
-    // The y range of the exact force and the filter; the torque balance model's spikes are clipped.
-    let (lo, hi) = series[2..]
-        .iter()
-        .flat_map(|s| s.2.iter().map(|p| p.1))
-        .fold((0.0_f64, 1.0_f64), |(lo, hi), y| (lo.min(y), hi.max(y)));
-    let root = BitMapBackend::new(path, (1400, 700)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let caption = match window {
-        Some(_) => format!("{}: {t0} s to {t1} s", traces.recording.origin()),
-        None => traces.recording.origin().to_owned(),
+struct Series {
+    label: String,
+    color: RGBColor,
+    width: u32,
+    points: Vec<(f64, f64)>,
+}
+
+/// The smallest and largest finite value, padded by 5 % (of the value for a constant, a unit
+/// around 0).
+#[cfg(feature = "plots")]
+fn padded_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = values
+        .filter(|v| v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+            (lo.min(v), hi.max(v))
+        });
+    if !lo.is_finite() {
+        return (-1.0, 1.0);
+    }
+    let pad = if hi > lo {
+        0.05 * (hi - lo)
+    } else if lo != 0.0 {
+        0.05 * lo.abs()
+    } else {
+        1.0
     };
-    let mut chart = ChartBuilder::on(&root)
-        .caption(caption, (PLOT_FONT, 24))
-        .margin(12)
-        .x_label_area_size(40)
-        .y_label_area_size(70)
-        .build_cartesian_2d(t0..t1, (lo - 0.05 * (hi - lo))..(hi + 0.05 * (hi - lo)))?;
+    (lo - pad, hi + pad)
+}
+
+/// The `q` and `1 - q` quantiles of the finite values, padded by 5 %: a range that a few
+/// outliers (the filter's first samples, the torque model's spikes) do not stretch.
+#[cfg(feature = "plots")]
+fn robust_range(values: impl Iterator<Item = f64>, q: f64) -> (f64, f64) {
+    let mut v: Vec<f64> = values.filter(|v| v.is_finite()).collect();
+    if v.is_empty() {
+        return (-1.0, 1.0);
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((q * (v.len() - 1) as f64).round() as usize).min(v.len() - 1)];
+    padded_range([at(1.0 - q), at(q)].into_iter())
+}
+
+/// Draws the legend of `series` into `area`, one entry per series (lines split at `\n`).
+#[cfg(feature = "plots")]
+fn legend(area: &DrawingArea<BitMapBackend, Shift>, series: &[(&str, RGBColor)]) -> Drawn {
+    let style =
+        TextStyle::from((PLOT_FONT, 19).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+    let mut y = 30;
+    for (label, color) in series {
+        area.draw(&PathElement::new(
+            vec![(12, y), (48, y)],
+            color.stroke_width(4),
+        ))?;
+        for line in label.lines() {
+            area.draw(&Text::new(line.to_owned(), (58, y), style.clone()))?;
+            y += 24;
+        }
+        y += 10;
+    }
+    Ok(())
+}
+
+/// One time panel: `series` over `(t0, t1)` with the y range and description `y`; the
+/// legend to the right of the data.
+#[cfg(feature = "plots")]
+fn panel(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    (t0, t1): (f64, f64),
+    (y, y_desc): ((f64, f64), &str),
+    series: Vec<Series>,
+) -> Drawn {
+    let (plot, legend_area) = area.split_horizontally(WIDTH - LEGEND_WIDTH);
+    let entries: Vec<(String, RGBColor)> =
+        series.iter().map(|s| (s.label.clone(), s.color)).collect();
+    let mut chart = ChartBuilder::on(&plot)
+        .margin(10)
+        // The filter panel's right axis: the panels' time axes align.
+        .margin_right(10 + RIGHT_AXIS_WIDTH)
+        .x_label_area_size(45)
+        .y_label_area_size(95)
+        .build_cartesian_2d(t0..t1, y.0..y.1)?;
     chart
         .configure_mesh()
         .x_desc("time [s]")
-        .y_desc("clamp force [N]")
+        .y_desc(y_desc)
+        .label_style((PLOT_FONT, 18))
+        .axis_desc_style((PLOT_FONT, 20))
+        .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
-    for (label, color, points) in series {
-        let width = if label.starts_with("torque") { 1 } else { 2 };
-        chart
-            .draw_series(LineSeries::new(points, color.stroke_width(width)))?
-            .label(label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
+    for s in series {
+        chart.draw_series(LineSeries::new(s.points, s.color.stroke_width(s.width)))?;
     }
+    let entries: Vec<(&str, RGBColor)> = entries.iter().map(|(l, c)| (l.as_str(), *c)).collect();
+    legend(&legend_area, &entries)
+}
+
+/// The time panel of the filter: the innovation on the left axis, the Kalman gain on the
+/// right one.
+#[cfg(feature = "plots")]
+fn filter_panel(
+    area: &DrawingArea<BitMapBackend, Shift>,
+    (t0, t1): (f64, f64),
+    (innovation, innovation_range): (Series, (f64, f64)),
+    (gain, gain_range): (Series, (f64, f64)),
+) -> Drawn {
+    let (plot, legend_area) = area.split_horizontally(WIDTH - LEGEND_WIDTH);
+    let mut chart = ChartBuilder::on(&plot)
+        .margin(10)
+        .x_label_area_size(45)
+        .y_label_area_size(95)
+        .right_y_label_area_size(RIGHT_AXIS_WIDTH)
+        .build_cartesian_2d(t0..t1, innovation_range.0..innovation_range.1)?
+        .set_secondary_coord(t0..t1, gain_range.0..gain_range.1);
     chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .position(SeriesLabelPosition::UpperRight)
+        .configure_mesh()
+        .x_desc("time [s]")
+        .y_desc("innovation [N]")
+        .label_style((PLOT_FONT, 18))
+        .axis_desc_style((PLOT_FONT, 20))
+        .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
+    chart
+        .configure_secondary_axes()
+        .y_desc("Kalman gain")
+        .label_style((PLOT_FONT, 18))
+        .axis_desc_style((PLOT_FONT, 20))
+        .draw()?;
+    let entries = [
+        (innovation.label.clone() + "\n(left axis)", innovation.color),
+        (gain.label.clone() + "\n(right axis)", gain.color),
+    ];
+    chart.draw_series(LineSeries::new(
+        innovation.points,
+        innovation.color.stroke_width(innovation.width),
+    ))?;
+    chart.draw_secondary_series(LineSeries::new(
+        gain.points,
+        gain.color.stroke_width(gain.width),
+    ))?;
+    legend(
+        &legend_area,
+        &entries.each_ref().map(|(l, c)| (l.as_str(), *c)),
+    )
+}
+
+#[cfg(feature = "plots")]
+fn draw_time(path: &Path, traces: &Traces, window: Option<(f64, f64)>) -> Drawn {
+    let rec = traces.recording;
+    let time = rec.time();
+    let (t0, t1) = window.unwrap_or((time[0], time[time.len() - 1]));
+    let (a, b) = (
+        time.partition_point(|&t| t < t0),
+        time.partition_point(|&t| t <= t1),
+    );
+    let reference = traces.reference_force;
+    let estimates = &traces.tuned[a..b];
+    let line = |label: &str, color, width, y: &mut dyn FnMut(usize) -> f64| Series {
+        label: label.to_owned(),
+        color,
+        width,
+        points: (a..b).map(|k| (time[k], y(k))).collect(),
+    };
+    let reference_label = match traces.reference {
+        Reference::Sensor => "reference: force sensor\n(clamp_force_sensor)",
+        Reference::Exact => "reference: exact force\n(clamp_force)",
+    };
+    let mut forces = vec![
+        line(
+            "torque balance model,\nEq. (8)-(10), clipped",
+            TORQUE_COLOR,
+            1,
+            &mut |k| traces.tuned[k].torque,
+        ),
+        line("stiffness model, Eq. (14)", STIFFNESS_COLOR, 2, &mut |k| {
+            traces.tuned[k].stiffness
+        }),
+        line(reference_label, REFERENCE_COLOR, 2, &mut |k| reference[k]),
+        line("GA-tuned Kalman filter", ESTIMATE_COLOR, 2, &mut |k| {
+            traces.tuned[k].clamp_force
+        }),
+    ];
+    if let Some(demand) = rec.column(Column::ForceDemand) {
+        forces.insert(1, line("force demand", DEMAND_COLOR, 2, &mut |k| demand[k]));
+    }
+    // Every force but the torque balance model's sets the range; its spikes are clipped.
+    let force_range = padded_range(
+        forces[1..]
+            .iter()
+            .flat_map(|s| s.points.iter().map(|p| p.1)),
+    );
+    let errors = vec![
+        line("stiffness model", STIFFNESS_COLOR, 1, &mut |k| {
+            traces.tuned[k].stiffness - reference[k]
+        }),
+        line("GA-tuned Kalman filter", ESTIMATE_COLOR, 1, &mut |k| {
+            traces.tuned[k].clamp_force - reference[k]
+        }),
+    ];
+    let error_range = padded_range(errors[1].points.iter().map(|p| p.1));
+    let innovation = line("innovation z - x(k|k-1)", ESTIMATE_COLOR, 1, &mut |k| {
+        traces.tuned[k].innovation
+    });
+    let gain = line("Kalman gain K", GAIN_COLOR, 2, &mut |k| {
+        traces.tuned[k].gain
+    });
+    let innovation_range = robust_range(estimates.iter().map(|e| e.innovation), 0.999);
+    // From 0 (the gain is in [0, 1]) to above the gain after the first samples.
+    let (_, hi) = robust_range(estimates.iter().map(|e| e.gain), 0.999);
+    let gain_range = (0.0, hi.clamp(1e-6, 1.0) * 1.25);
+
+    let root = BitMapBackend::new(path, (WIDTH, 1300)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let caption = match window {
+        Some(_) => format!("{}: {t0} s to {t1} s", rec.origin()),
+        None => rec.origin().to_owned(),
+    };
+    let body = root.titled(&caption, (PLOT_FONT, 28))?;
+    let panels = body.split_by_breakpoints([] as [u32; 0], [600, 950]);
+    panel(
+        &panels[0],
+        (t0, t1),
+        (force_range, "clamp force [N]"),
+        forces,
+    )?;
+    panel(
+        &panels[1],
+        (t0, t1),
+        (error_range, "estimate - reference [N]"),
+        errors,
+    )?;
+    filter_panel(
+        &panels[2],
+        (t0, t1),
+        (innovation, innovation_range),
+        (gain, gain_range),
+    )?;
     root.present()?;
     Ok(())
 }
 
-#[cfg(all(test, feature = "plots"))]
+#[cfg(feature = "plots")]
+fn draw_scatter(path: &Path, traces: &Traces) -> Drawn {
+    let points: Vec<(f64, f64)> = traces
+        .reference_force
+        .iter()
+        .zip(&traces.tuned)
+        .filter(|(r, _)| !r.is_nan())
+        .map(|(&r, e)| (r, e.clamp_force))
+        .collect();
+    let (lo, hi) = padded_range(points.iter().flat_map(|&(r, e)| [r, e]));
+    let root = BitMapBackend::new(path, (1300, 950)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let body = root.titled(
+        &format!("{}: estimate versus reference", traces.recording.origin()),
+        (PLOT_FONT, 28),
+    )?;
+    let (plot, legend_area) = body.split_horizontally(1300 - LEGEND_WIDTH);
+    let reference = match traces.reference {
+        Reference::Sensor => "force sensor, clamp_force_sensor",
+        Reference::Exact => "exact force, clamp_force",
+    };
+    let mut chart = ChartBuilder::on(&plot)
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(95)
+        .build_cartesian_2d(lo..hi, lo..hi)?;
+    chart
+        .configure_mesh()
+        .x_desc(format!("reference: {reference} [N]"))
+        .y_desc("GA-tuned estimate [N]")
+        .label_style((PLOT_FONT, 18))
+        .axis_desc_style((PLOT_FONT, 20))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()?;
+    let dot = ESTIMATE_COLOR.mix(0.25).filled();
+    chart.draw_series(points.iter().map(|&p| Circle::new(p, 1, dot)))?;
+    chart.draw_series(LineSeries::new(
+        [(lo, lo), (hi, hi)],
+        REFERENCE_COLOR.stroke_width(2),
+    ))?;
+    legend(
+        &legend_area,
+        &[
+            (
+                "GA-tuned Kalman filter,\none dot per sample",
+                ESTIMATE_COLOR,
+            ),
+            ("identity:\nestimate = reference", REFERENCE_COLOR),
+        ],
+    )?;
+    root.present()?;
+    Ok(())
+}
+
+#[cfg(test)]
 mod tests {
+    use super::*;
+
+    #[test]
+    fn error_stats_of_a_known_error() {
+        // Errors 1, -1, ..., one 10 and one NaN reference (left out).
+        let reference = vec![5.0; 102];
+        let mut estimate: Vec<f64> = (0..102)
+            .map(|k| if k % 2 == 0 { 6.0 } else { 4.0 })
+            .collect();
+        estimate[0] = 15.0;
+        let mut reference = reference;
+        reference[1] = f64::NAN;
+        let s = ErrorStats::new(&estimate, &reference);
+        // 101 errors: 10, then 50 of +1 and 50 of -1.
+        assert_eq!(s.max_abs, 10.0);
+        assert_eq!(s.mean_bias, 10.0 / 101.0);
+        assert_eq!(s.p95_abs, 1.0);
+        assert_eq!(s.rmse, ((100.0 + 100.0) / 101.0_f64).sqrt());
+    }
+
+    #[test]
+    fn delay_finds_a_shift_between_samples() {
+        // A reference chirp and the same signal 3.4 samples later.
+        let ts = 1e-3;
+        let signal = |t: f64| (6.0 * t + 8.0 * t * t).sin() * 1000.0 + 3000.0;
+        let reference: Vec<f64> = (0..4000).map(|k| signal(k as f64 * ts)).collect();
+        let estimate: Vec<f64> = (0..4000).map(|k| signal((k as f64 - 3.4) * ts)).collect();
+        let d = delay(&estimate, &reference, ts, MAX_DELAY);
+        assert!((d - 3.4e-3).abs() < 0.05e-3, "{d}");
+        let d = delay(&reference, &estimate, ts, MAX_DELAY);
+        assert!((d + 3.4e-3).abs() < 0.05e-3, "{d}");
+        // A NaN reference sample is skipped; a constant signal has no delay.
+        let mut gappy = reference.clone();
+        gappy[100] = f64::NAN;
+        assert!((delay(&estimate, &gappy, ts, MAX_DELAY) - 3.4e-3).abs() < 0.05e-3);
+        assert!(delay(&vec![1.0; 4000], &reference, ts, MAX_DELAY).is_nan());
+    }
+}
+
+#[cfg(all(test, feature = "plots"))]
+mod plot_tests {
     use super::*;
     use crate::virtual_bench::record;
     use plant::{PlantParams, Profile};
@@ -474,16 +983,21 @@ mod tests {
 
     /// Needs a system font (see [`PLOT_FONT`]); without one, the error names it.
     #[test]
-    fn plot_writes_a_png_atomically() {
+    fn plots_write_pngs_atomically() {
         let p = EstimatorParams::DOCUMENTED;
         let rec = record(Profile::Panic, &PlantParams::default(), &p);
-        let (_, traces) = evaluate(&rec, &p, None, true).unwrap();
+        let (row, traces) = evaluate(&rec, &p, None, true, Reference::Exact, None).unwrap();
+        assert_eq!(row.reference, "clamp_force");
+        assert!(row.modulation_delay_ms.is_none());
         let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("panic.png");
-        match plot(&path, &traces, Some((0.0, 1.0))) {
+        let (path, scatter) = (dir.path().join("panic.png"), dir.path().join("scatter.png"));
+        match plot(&path, &traces, Some((0.0, 1.0))).and_then(|()| plot_scatter(&scatter, &traces))
+        {
             Ok(()) => {
-                let png = std::fs::read(&path).unwrap();
-                assert_eq!(&png[1..4], b"PNG");
+                for p in [&path, &scatter] {
+                    let png = std::fs::read(p).unwrap();
+                    assert_eq!(&png[1..4], b"PNG");
+                }
             }
             Err(e @ CalibrationError::Font { .. }) => {
                 let message = e.to_string();
@@ -496,7 +1010,7 @@ mod tests {
         // No temporary file is left behind.
         assert_eq!(
             std::fs::read_dir(dir.path()).unwrap().count(),
-            usize::from(path.exists())
+            usize::from(path.exists()) + usize::from(scatter.exists())
         );
     }
 }

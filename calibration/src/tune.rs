@@ -139,7 +139,8 @@ impl ModelOutputs {
 /// RMSE against `reference` of the fused estimate x(k|k) that the estimator with the model
 /// constants of `models` and the Q, R, P0 of `p` produces: the filter alone, started as
 /// [`VirtualSensor::new`](emb_force::estimator::VirtualSensor::new) starts it, stepped by
-/// [`fuse`] on every sample the sensor uses; a rejected sample holds the estimate.
+/// [`fuse`] on every sample the sensor uses; a rejected sample (a NaN input, for one) holds the
+/// estimate. A sample whose reference is NaN is left out of the RMSE.
 pub fn filter_rmse(models: &ModelOutputs, reference: &[f64], p: &EstimatorParams) -> f64 {
     filter_rmse_lanes(models, reference, &[*p])[0]
 }
@@ -178,18 +179,23 @@ fn filter_rmse_lanes<const L: usize>(
         KalmanFilter::new(Vector1::new(0.0), Matrix1::new(p[j].initial_covariance))
     });
     let mut sse = [0.0; L];
+    let mut samples = 0;
     for (sample, &f) in models.samples.iter().zip(reference) {
         if let Some((input_force, torque)) = *sample {
             for (filter, p) in filters.iter_mut().zip(p) {
                 fuse(filter, p, input_force, torque);
             }
         }
+        if f.is_nan() {
+            continue;
+        }
+        samples += 1;
         for (sse, filter) in sse.iter_mut().zip(&filters) {
             let d = filter.x[0] - f;
             *sse += d * d;
         }
     }
-    sse.map(|sse| rmse_of_sse(sse, models.len()))
+    sse.map(|sse| rmse_of_sse(sse, samples))
 }
 
 /// Tunes Q and R of `params` on `rec` against `reference` with the GA of `options`;
@@ -420,6 +426,61 @@ mod tests {
         for (b, p) in batch.iter().zip(&params) {
             assert_eq!(b.to_bits(), filter_rmse(&models, exact, p).to_bits());
         }
+    }
+
+    #[test]
+    fn nan_references_are_left_out_and_nan_inputs_hold_the_estimate() {
+        let p = EstimatorParams {
+            process_noise: 3e-3,
+            measurement_noise: 0.2,
+            ..EstimatorParams::DOCUMENTED
+        };
+        let rec = record(Profile::Panic, &PlantParams::default(), &p);
+        let (mut angle, mut current) = (rec.motor_angle().to_vec(), rec.motor_current_q().to_vec());
+        let mut exact = rec.require(Column::ClampForce).unwrap().to_vec();
+        for k in (500..rec.len()).step_by(1_013) {
+            angle[k] = f64::NAN;
+            current[k + 3] = f64::NAN;
+            exact[k + 7] = f64::NAN;
+        }
+        let rec = rec
+            .with_columns([
+                (Column::MotorAngle, angle),
+                (Column::MotorCurrentQ, current),
+                (Column::ClampForce, exact.clone()),
+            ])
+            .unwrap();
+        let estimates = estimate(&rec, &p);
+        let (mut sse, mut samples) = (0.0, 0);
+        for (e, &f) in estimates.iter().zip(&exact) {
+            if !f.is_nan() {
+                sse += (e.clamp_force - f).powi(2);
+                samples += 1;
+            }
+        }
+        assert_eq!(samples, rec.len() - 30);
+        let models = ModelOutputs::new(&rec, &p);
+        assert_eq!(models.samples.iter().filter(|s| s.is_none()).count(), 60);
+        assert_eq!(
+            filter_rmse(&models, &exact, &p).to_bits(),
+            rmse_of_sse(sse, samples).to_bits()
+        );
+        let tuning = tune(
+            &rec,
+            &p,
+            Reference::Exact,
+            &TuneOptions {
+                ga: GaOptions {
+                    population: 16,
+                    generations: 3,
+                    ..GaOptions::default()
+                },
+                ..TuneOptions::default()
+            },
+            |_| {},
+        )
+        .unwrap();
+        assert!(tuning.rmse.is_finite() && tuning.scan.best_rmse.is_finite());
     }
 
     #[test]

@@ -13,6 +13,10 @@ use plant::{Inputs, Plant, PlantParams, Profile};
 use crate::recording::{Column, Recording};
 use emb_force::estimator::{Estimate, EstimatorParams, Output, VirtualSensor};
 
+/// The modulation section of the `abs` profile [s]: the demand swings at 2, 5, 10 and 15 Hz
+/// from 1 s to 9 s (the report's delay of the estimate there).
+pub const ABS_MODULATION: (f64, f64) = (1.0, 9.0);
+
 /// Records `profile` on the virtual bench: the plant in closed loop on its force sensor, the
 /// estimator listening. Every [`Column`] is recorded; the origin is `bench:<profile>` (the
 /// recording name of the report's rows).

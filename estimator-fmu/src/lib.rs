@@ -1,5 +1,11 @@
-//! The estimator as an FMU model: its variable table and its step. The C side is the shared
-//! glue (`fmi2`); the cdylib in `fmus/estimator` exports it as `EmbForceEstimator`.
+//! The estimator as an FMU model: its variable table, its step, and its parameter file
+//! ([`parameters`]), read from `resources/parameters.json` at instantiation. The C side is the
+//! shared glue (`fmi2`); the cdylib in `fmus/EmbForceEstimator` exports it as
+//! `EmbForceEstimator`.
+
+pub mod parameters;
+
+use std::path::Path;
 
 use fmi2::{bounds, DefaultExperiment, InitError, Logger, Model, ModelInfo, Status, Variable};
 use serde::{Deserialize, Serialize};
@@ -26,13 +32,16 @@ Filter Approach to Estimate the Clamping Force of Electro-Mechanical Brake</i>).
 </ol>
 <p>A sample with a NaN/infinite input, or one beyond <code>angle_limit</code>/<code>current_limit</code>, is skipped:
 the state is untouched, the outputs hold, <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.</p>
+<h2>Parameter file</h2>
+<p>The parameters' start values are read at <code>fmi2Instantiate</code> from <code>resources/parameters.json</code>,
+a flat JSON object of the parameter names below to numbers (a name left out keeps its documented default);
+the start values of this page and of modelDescription.xml are that file's, and the GUID covers them.
+A missing or invalid file makes <code>fmi2Instantiate</code> fail with one log line naming the file and the problem.
+<code>fmu-pack pack --model estimator --params FILE</code> repackages the FMU with another file, no compiler needed.</p>
 "#;
 
-/// The FMU's start values: [`EstimatorParams::DOCUMENTED`] with whatever parameter file
-/// `./build-fmu --params` named in `EMB_FORCE_PARAMS` at compile time (see `build.rs`).
-pub fn baked_params() -> EstimatorParams {
-    include!(concat!(env!("OUT_DIR"), "/baked_params.rs"))
-}
+/// The resource file the FMU reads its parameters from (see [`parameters`]).
+pub const PARAMETERS_FILE: &str = "parameters.json";
 
 /// Inputs, parameters and the estimator state of one instance.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -46,21 +55,26 @@ pub struct EstimatorFmu {
     samples: u64,
 }
 
+/// The documented defaults, [`EstimatorParams::DOCUMENTED`].
 impl Default for EstimatorFmu {
     fn default() -> Self {
-        let params = baked_params();
-        EstimatorFmu {
-            motor_angle: 0.0,
-            motor_current_q: 0.0,
-            params,
-            sensor: VirtualSensor::new(&params),
-            start_time: 0.0,
-            samples: 0,
-        }
+        EstimatorFmu::new(&EstimatorParams::DOCUMENTED)
     }
 }
 
 impl EstimatorFmu {
+    /// The instance right after instantiation with the parameters `params` as start values.
+    pub fn new(params: &EstimatorParams) -> Self {
+        EstimatorFmu {
+            motor_angle: 0.0,
+            motor_current_q: 0.0,
+            params: *params,
+            sensor: VirtualSensor::new(params),
+            start_time: 0.0,
+            samples: 0,
+        }
+    }
+
     fn out(&self) -> &Estimate {
         self.sensor.estimate()
     }
@@ -345,6 +359,29 @@ impl Model for EstimatorFmu {
             field: params.current_limit,
         },
     ];
+
+    const READS_RESOURCES: bool = true;
+
+    /// The parameters of `resources/parameters.json`; without a resource location, the
+    /// documented defaults.
+    fn instantiate(resources: Option<&Path>, log: &Logger) -> Result<Self, InitError> {
+        let Some(dir) = resources else {
+            log.log(
+                Status::Ok,
+                format_args!(
+                    "fmi2Instantiate: no resource location, so the documented default parameters"
+                ),
+            );
+            return Ok(EstimatorFmu::default());
+        };
+        let path = dir.join(PARAMETERS_FILE);
+        let params = parameters::read(&path)?;
+        log.log(
+            Status::Ok,
+            format_args!("fmi2Instantiate: parameters from {}", path.display()),
+        );
+        Ok(EstimatorFmu::new(&params))
+    }
 
     fn initialize(&mut self, start_time: f64) -> Result<(), InitError> {
         self.params.validate()?;

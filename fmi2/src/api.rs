@@ -129,32 +129,49 @@ pub unsafe fn instantiate<M: Model>(
                 M::INFO.model_identifier
             ));
         }
-        let expected = table::guid::<M>();
+        let resources = if resource_location.is_null() {
+            None
+        } else {
+            // SAFETY: as for the instance name: non-NULL, NUL-terminated, only read during the
+            // call.
+            let location = unsafe { CStr::from_ptr(resource_location) }.to_string_lossy();
+            match uri::resource_directory(&location) {
+                Ok(dir) => {
+                    logger.log(
+                        Status::Ok,
+                        format_args!("fmi2Instantiate: resources in {}", dir.display()),
+                    );
+                    Some(dir)
+                }
+                Err(e) if M::READS_RESOURCES => {
+                    return refuse(format_args!(
+                        "{e}; {} reads its resources from there",
+                        M::INFO.model_identifier
+                    ))
+                }
+                Err(e) => {
+                    logger.log(
+                        Status::Warning,
+                        format_args!("fmi2Instantiate: {e}; ignored, this FMU needs no resources"),
+                    );
+                    None
+                }
+            }
+        };
+        let start = match M::instantiate(resources.as_deref(), &logger) {
+            Ok(start) => start,
+            Err(e) => return refuse(format_args!("{e}")),
+        };
+        let expected = table::guid_of(&start);
         // SAFETY: as for the instance name: non-NULL, NUL-terminated, only read during the call.
         let given = (!guid.is_null()).then(|| unsafe { CStr::from_ptr(guid) }.to_string_lossy());
         if given.as_deref() != Some(expected.as_str()) {
             let given = given.map_or_else(|| "NULL".to_owned(), |g| format!("{g:?}"));
             return refuse(format_args!(
-                "fmuGUID {given} does not match this binary's {expected}"
+                "fmuGUID {given} does not match this binary's {expected} (of its variable table and start values)"
             ));
         }
-        if !resource_location.is_null() {
-            // SAFETY: as for the instance name: non-NULL, NUL-terminated, only read during the
-            // call.
-            let location = unsafe { CStr::from_ptr(resource_location) }.to_string_lossy();
-            match uri::resource_directory(&location) {
-                Ok(dir) => logger.log(
-                    Status::Ok,
-                    format_args!("fmi2Instantiate: resources in {}", dir.display()),
-                ),
-                // The models need no resources, so an unusable location is only worth a note.
-                Err(e) => logger.log(
-                    Status::Warning,
-                    format_args!("fmi2Instantiate: {e}; ignored, this FMU needs no resources"),
-                ),
-            }
-        }
-        Box::into_raw(Box::new(Instance::<M>::new(logger, expected))).cast()
+        Box::into_raw(Box::new(Instance::<M>::new(logger, expected, start))).cast()
     })
     .unwrap_or(std::ptr::null_mut())
 }

@@ -19,13 +19,13 @@ pub struct Core<M> {
 }
 
 impl<M: Model> Core<M> {
-    /// The state right after `fmi2Instantiate`: start values, time 0.
-    pub(crate) fn new() -> Self {
+    /// The state right after `fmi2Instantiate`: the start model, time 0.
+    pub(crate) fn new(start: M) -> Self {
         Core {
             state: State::Instantiated,
             time: 0.0,
             stop_time: None,
-            model: M::default(),
+            model: start,
         }
     }
 }
@@ -35,7 +35,10 @@ const TIME_TOLERANCE: f64 = 1e-9;
 
 pub struct Instance<M> {
     pub(crate) logger: Logger,
+    /// The GUID of `start`, which the master's matched.
     pub(crate) guid: String,
+    /// The start model of `fmi2Instantiate`, to which `fmi2Reset` returns.
+    start: M,
     pub(crate) core: Core<M>,
 }
 
@@ -171,11 +174,12 @@ impl ScalarType for bool {
 }
 
 impl<M: Model> Instance<M> {
-    pub(crate) fn new(logger: Logger, guid: String) -> Self {
+    pub(crate) fn new(logger: Logger, guid: String, start: M) -> Self {
         Instance {
             logger,
             guid,
-            core: Core::new(),
+            core: Core::new(start.clone()),
+            start,
         }
     }
 
@@ -235,7 +239,7 @@ impl<M: Model> Instance<M> {
     }
 
     pub(crate) fn reset(&mut self) -> Status {
-        self.core = Core::new();
+        self.core = Core::new(self.start.clone());
         self.logger
             .log(Status::Ok, format_args!("fmi2Reset: back to start values"));
         Status::Ok

@@ -1,11 +1,14 @@
 //! What a model gives the glue: a description, a variable table and its step function.
 //! The model is plain Rust; it never sees a C pointer.
 
+use std::path::Path;
+
 use serde::{de::DeserializeOwned, Serialize};
 
 use crate::{Logger, Status};
 
-/// Why [`Model::initialize`] refused: any error of the model, e.g. its parameter check's.
+/// Why [`Model::instantiate`] or [`Model::initialize`] refused: any error of the model, e.g.
+/// its parameter check's.
 pub type InitError = Box<dyn std::error::Error + Send + Sync>;
 
 /// `causality` of a variable.
@@ -28,7 +31,8 @@ pub enum Variability {
 }
 
 /// Type, bounds and accessors of a variable. A variable with `set: Some(_)` is settable
-/// (parameters and inputs); its start value is what `get` reads from `Model::default()`.
+/// (parameters and inputs); its start value is what `get` reads from the start model
+/// ([`Model::instantiate`]).
 pub enum Kind<M> {
     Real {
         unit: &'static str,
@@ -84,12 +88,27 @@ pub struct ModelInfo {
 
 /// A model the glue turns into an FMI 2.0 Co-Simulation FMU.
 ///
-/// `Default` is the instance right after instantiation and reset: every variable at its start
-/// value, the single source of the start values in the XML. The whole model is its FMU state, so `Clone` and serde give `fmi2GetFMUstate` and
-/// serialization; it must hold no heap data that a step would reallocate.
+/// The start model, [`Model::instantiate`]'s result (`Default` unless the model reads its
+/// resources), is the instance right after instantiation and reset: every variable at its start
+/// value, the single source of the start values in the XML and of the GUID. The whole model is
+/// its FMU state, so `Clone` and serde give `fmi2GetFMUstate` and serialization; it must hold no
+/// heap data that a step would reallocate.
 pub trait Model: Default + Clone + Serialize + DeserializeOwned + Send + 'static {
     const INFO: ModelInfo;
     const VARIABLES: &'static [Variable<Self>];
+
+    /// Whether [`Model::instantiate`] reads files of the FMU's `resources/` directory: then a
+    /// resource location naming no local directory makes `fmi2Instantiate` fail; otherwise it is
+    /// only warned about and the hook gets `None`.
+    const READS_RESOURCES: bool = false;
+
+    /// `fmi2Instantiate`: the start model, from the files in `resources` (the directory of
+    /// `fmuResourceLocation`; `None` when the master gave no location). The glue logs a
+    /// refusal's `Display` in one line and returns NULL.
+    fn instantiate(resources: Option<&Path>, log: &Logger) -> Result<Self, InitError> {
+        let _ = (resources, log);
+        Ok(Self::default())
+    }
 
     /// `fmi2ExitInitializationMode`: check the parameters and prepare the first step. The glue
     /// logs a refusal's `Display` in one line and answers fmi2Error.

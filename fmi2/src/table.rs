@@ -9,10 +9,16 @@ pub fn find<M: Model>(vr: u32) -> Option<&'static Variable<M>> {
     M::VARIABLES.iter().find(|v| v.value_reference == vr)
 }
 
-/// The model's GUID: a hash of its identity and of every variable's declaration, start
-/// values included, so that the XML and the binary built from the same table always agree and
-/// any change of the table gives a new GUID.
+/// The GUID of the model's default start values: [`guid_of`] `M::default()`.
 pub fn guid<M: Model>() -> String {
+    guid_of(&M::default())
+}
+
+/// The GUID of `M` starting as `start`: a hash of its identity and of every variable's
+/// declaration, the start values read from `start` included, so that the XML and the binary
+/// agree whenever they start from the same values, and any change of the table or of a start
+/// value gives a new GUID.
+pub fn guid_of<M: Model>(start: &M) -> String {
     let mut text = format!(
         "{}|{}|{}",
         M::INFO.model_identifier,
@@ -27,7 +33,7 @@ pub fn guid<M: Model>() -> String {
             v.value_reference,
             v.causality,
             v.variability,
-            start(v)
+            start_value(v, start)
         );
         let _ = match &v.kind {
             Kind::Real { unit, min, max, .. } => {
@@ -68,20 +74,19 @@ pub enum Start {
     Boolean(bool),
 }
 
-/// The start value of a settable variable (parameters and inputs): its value in
-/// `Model::default()`. Outputs have none (`initial="calculated"`).
-pub fn start<M: Model>(v: &Variable<M>) -> Option<Start> {
-    let model = M::default();
+/// The start value of a settable variable (parameters and inputs): its value in the start
+/// model `start`. Outputs have none (`initial="calculated"`).
+pub fn start_value<M: Model>(v: &Variable<M>, start: &M) -> Option<Start> {
     match v.kind {
         Kind::Real {
             get, set: Some(_), ..
-        } => Some(Start::Real(get(&model))),
+        } => Some(Start::Real(get(start))),
         Kind::Integer {
             get, set: Some(_), ..
-        } => Some(Start::Integer(get(&model))),
+        } => Some(Start::Integer(get(start))),
         Kind::Boolean {
             get, set: Some(_), ..
-        } => Some(Start::Boolean(get(&model))),
+        } => Some(Start::Boolean(get(start))),
         _ => None,
     }
 }
@@ -111,10 +116,15 @@ pub enum TableError {
     },
 }
 
-/// Checks the rules the glue and the XML rely on: unique names and value references, a setter
-/// exactly for parameters and inputs, parameter start values finite and within their bounds,
-/// variability fitting causality.
+/// [`validate_for`] the default start values `M::default()`.
 pub fn validate<M: Model>() -> Result<(), TableError> {
+    validate_for(&M::default())
+}
+
+/// Checks the rules the glue and the XML rely on: unique names and value references, a setter
+/// exactly for parameters and inputs, parameter start values (read from `start`) finite and
+/// within their bounds, variability fitting causality.
+pub fn validate_for<M: Model>(start: &M) -> Result<(), TableError> {
     let vars = M::VARIABLES;
     for (i, v) in vars.iter().enumerate() {
         if vars[..i]
@@ -135,7 +145,9 @@ pub fn validate<M: Model>() -> Result<(), TableError> {
         if has_set != settable {
             return Err(TableError::Setter(v.name));
         }
-        if let (Some(Start::Real(s)), Kind::Real { min, max, .. }) = (start(v), &v.kind) {
+        if let (Some(Start::Real(s)), Kind::Real { min, max, .. }) =
+            (start_value(v, start), &v.kind)
+        {
             let below = min.is_some_and(|m| s < m);
             let above = max.is_some_and(|m| s > m);
             if (v.causality == Causality::Parameter && !s.is_finite()) || below || above {

@@ -20,7 +20,7 @@ pub enum Error {
     Write(#[from] quick_xml::SeError),
     #[error("modelDescription.xml does not parse: {0}")]
     Parse(#[from] quick_xml::DeError),
-    #[error("guid {xml} in the XML, {code} in the code")]
+    #[error("guid {xml} in the XML, {code} of the code with these start values")]
     Guid { xml: String, code: String },
     #[error("{xml} variables in the XML, {code} in the code")]
     VariableCount { xml: usize, code: usize },
@@ -55,8 +55,8 @@ fn real(x: f64) -> String {
     format!("{x:?}")
 }
 
-fn scalar_variable<M: Model>(v: &Variable<M>) -> ScalarVariable {
-    let start = table::start(v);
+fn scalar_variable<M: Model>(v: &Variable<M>, start: &M) -> ScalarVariable {
+    let start = table::start_value(v, start);
     let mut sv = ScalarVariable {
         name: v.name.into(),
         value_reference: v.value_reference,
@@ -101,9 +101,10 @@ fn scalar_variable<M: Model>(v: &Variable<M>) -> ScalarVariable {
     sv
 }
 
-/// The model description of `M`, as a data structure.
-pub fn describe<M: Model>() -> Result<FmiModelDescription, Error> {
-    table::validate::<M>()?;
+/// The model description of `M` starting as `start` (its start values and GUID), as a data
+/// structure.
+pub fn describe_for<M: Model>(start: &M) -> Result<FmiModelDescription, Error> {
+    table::validate_for(start)?;
     let info = M::INFO;
     let vars = M::VARIABLES;
     let mut unit_names: Vec<&str> = vars
@@ -128,7 +129,7 @@ pub fn describe<M: Model>() -> Result<FmiModelDescription, Error> {
     Ok(FmiModelDescription {
         fmi_version: "2.0".into(),
         model_name: info.model_name.into(),
-        guid: table::guid::<M>(),
+        guid: table::guid_of(start),
         description: Some(info.description.into()),
         version: Some(info.version.into()),
         generation_tool: Some(format!("model-description {}", env!("CARGO_PKG_VERSION"))),
@@ -163,7 +164,7 @@ pub fn describe<M: Model>() -> Result<FmiModelDescription, Error> {
             step_size: Some(real(info.default_experiment.step_size)),
         }),
         model_variables: schema::ModelVariables {
-            variables: vars.iter().map(scalar_variable).collect(),
+            variables: vars.iter().map(|v| scalar_variable(v, start)).collect(),
         },
         model_structure: schema::ModelStructure {
             outputs: Some(schema::Unknowns {
@@ -174,9 +175,9 @@ pub fn describe<M: Model>() -> Result<FmiModelDescription, Error> {
     })
 }
 
-/// `modelDescription.xml` of `M`.
-pub fn generate<M: Model>() -> Result<String, Error> {
-    let md = describe::<M>()?;
+/// `modelDescription.xml` of `M` starting as `start`.
+pub fn generate_for<M: Model>(start: &M) -> Result<String, Error> {
+    let md = describe_for(start)?;
     let mut body = String::new();
     let mut ser = quick_xml::se::Serializer::with_root(&mut body, Some("fmiModelDescription"))?;
     ser.indent(' ', 2);
@@ -192,10 +193,10 @@ pub fn parse(xml: &str) -> Result<FmiModelDescription, Error> {
 }
 
 /// Fails, naming the first difference, unless `xml` describes exactly the variables, GUID and
-/// capabilities that the code of `M` declares.
-pub fn check<M: Model>(xml: &str) -> Result<(), Error> {
+/// capabilities that the code of `M` declares, with the start values of `start`.
+pub fn check_for<M: Model>(xml: &str, start: &M) -> Result<(), Error> {
     let found = parse(xml)?;
-    let expected = describe::<M>()?;
+    let expected = describe_for(start)?;
     if found.guid != expected.guid {
         return Err(Error::Guid {
             xml: found.guid,
@@ -226,11 +227,11 @@ pub fn check<M: Model>(xml: &str) -> Result<(), Error> {
     Ok(())
 }
 
-/// `documentation/index.html`: the model's description, its variable table and `body_html`
-/// (the equations, written by the model).
-pub fn documentation<M: Model>(body_html: &str) -> Result<String, Error> {
+/// `documentation/index.html`: the model's description, its variable table with the start
+/// values of `start`, and `body_html` (the equations, written by the model).
+pub fn documentation_for<M: Model>(start: &M, body_html: &str) -> Result<String, Error> {
     use quick_xml::escape::escape;
-    let md = describe::<M>()?;
+    let md = describe_for(start)?;
     let mut rows = String::new();
     for v in &md.model_variables.variables {
         let (unit, start) = match (&v.real, &v.integer, &v.boolean) {

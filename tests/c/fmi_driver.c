@@ -2,14 +2,17 @@
  * what a foreign process sees of an FMU's shared library, under valgrind or counting
  * resident memory. Built by the test against fmpy's copy of the official headers.
  *
- *   fmi_driver run LIB GUID STEPS IN0 IN1
+ *   fmi_driver run LIB GUID STEPS IN0 IN1 RESOURCES
  *       two instances side by side: initialization, STEPS steps (inputs value references 0
  *       and 1 driven from IN0 and IN1), FMU state get/set/serialize/deserialize, a corrupt
  *       blob, an illegal call, reset and a second run, terminate, free, dlclose.
- *   fmi_driver instances LIB GUID N IN0 IN1
+ *   fmi_driver instances LIB GUID N IN0 IN1 RESOURCES
  *       one dlopen, N instantiate/initialize/step/free cycles.
- *   fmi_driver libraries LIB GUID N IN0 IN1
+ *   fmi_driver libraries LIB GUID N IN0 IN1 RESOURCES
  *       N dlopen/instantiate/step/free/dlclose cycles.
+ *
+ * RESOURCES is the fmuResourceLocation passed to every fmi2Instantiate (the file: URI of the
+ * extracted FMU's resources/, which holds the estimator's parameters.json).
  *
  * Exit status 0 when every call returned what it should; prints "rss_kb FIRST LAST" (resident
  * memory after the first tenth of the cycles, half of them for `libraries`, and at the end),
@@ -110,9 +113,11 @@ static const double H = 2e-4;
 static const fmi2ValueReference INPUTS[2] = {0, 1};
 static const fmi2ValueReference OUTPUTS[4] = {10, 11, 12, 13};
 
+/* The fmuResourceLocation of every instance (argv). */
+static const char *resources;
+
 static fmi2Component start(const Api *api, const char *name, const char *guid) {
-    fmi2Component c = api->instantiate(name, fmi2CoSimulation, guid, "file:///unused%20resources/", &callbacks,
-                                       fmi2False, fmi2True);
+    fmi2Component c = api->instantiate(name, fmi2CoSimulation, guid, resources, &callbacks, fmi2False, fmi2True);
     if (!c) {
         fprintf(stderr, "fmi2Instantiate returned NULL\n");
         exit(3);
@@ -217,10 +222,11 @@ static void cycle(const Api *api, const char *guid, double in0, double in1) {
 }
 
 int main(int argc, char **argv) {
-    if (argc != 7) {
-        fprintf(stderr, "usage: %s run|instances|libraries LIB GUID N IN0 IN1\n", argv[0]);
+    if (argc != 8) {
+        fprintf(stderr, "usage: %s run|instances|libraries LIB GUID N IN0 IN1 RESOURCES\n", argv[0]);
         return 2;
     }
+    resources = argv[7];
     const char *mode = argv[1], *library = argv[2], *guid = argv[3];
     int n = atoi(argv[4]);
     double in0 = atof(argv[5]), in1 = atof(argv[6]);

@@ -67,7 +67,14 @@ pub struct Slave<M: Model> {
 }
 
 impl<M: Model> Slave<M> {
+    /// Instantiated with the GUID of the default start values and no resource location.
     pub fn instantiate(name: &str) -> Option<Self> {
+        Self::instantiate_at(name, &table::guid::<M>(), None).ok()
+    }
+
+    /// Instantiated with `guid` and the resource location URI `resources`; what was logged if
+    /// fmi2Instantiate refused.
+    pub fn instantiate_at(name: &str, guid: &str, resources: Option<&str>) -> Result<Self, Log> {
         let mut log = Box::<Log>::default();
         let callbacks = Box::new(CallbackFunctions {
             logger: logger(),
@@ -77,21 +84,25 @@ impl<M: Model> Slave<M> {
             component_environment: (&mut *log as *mut Log).cast(),
         });
         let name = CString::new(name).unwrap();
-        let guid = CString::new(table::guid::<M>()).unwrap();
-        // SAFETY: NUL-terminated strings, and callbacks that live in the `Slave` with the
-        // instance.
+        let guid = CString::new(guid).unwrap();
+        let resources = resources.map(|r| CString::new(r).unwrap());
+        // SAFETY: NUL-terminated strings or NULL, and callbacks that live in the `Slave` with
+        // the instance.
         let c = unsafe {
             api::instantiate::<M>(
                 name.as_ptr(),
                 CO_SIMULATION,
                 guid.as_ptr(),
-                std::ptr::null(),
+                resources.as_ref().map_or(std::ptr::null(), |r| r.as_ptr()),
                 &*callbacks,
                 0,
                 1,
             )
         };
-        (!c.is_null()).then(|| Slave {
+        if c.is_null() {
+            return Err(*log);
+        }
+        Ok(Slave {
             c,
             log,
             _callbacks: callbacks,

@@ -1,5 +1,5 @@
 //! `emb-calibrate`: identification of the two models, GA tuning of Q and R and the method's RMSE
-//! table, from test-rig recordings or end to end on the built-in virtual bench (`all`); and the
+//! table, from test-rig logs or end to end on the built-in virtual bench (`all`); and the
 //! timing of the GA (`bench`).
 
 use std::io::IsTerminal;
@@ -7,17 +7,19 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
+use anyhow::{bail, Context};
 use calibration::identify::{identify, Identification};
-use calibration::recording::{Column, Recording};
-use calibration::report::{self, Report, Row, Traces, TuningSummary};
+use calibration::recording::{Column, LogOptions, Recording};
+use calibration::report::{self, Log, Report, Row, Traces, TuningSummary};
 use calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
-use calibration::virtual_bench::record;
+use calibration::virtual_bench::{record, ABS_MODULATION};
 use calibration::{
-    calibrate, read_params, write_params, CalibrationError, Reference, BANDWIDTHS,
+    bandwidths, base_for_period, calibrate, Calibration, CalibrationError, Reference,
     STANDSTILL_SPEEDS,
 };
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use emb_force::estimator::EstimatorParams;
+use estimator_fmu::parameters;
 use ga::{GaOptions, Generation};
 use indicatif::{ProgressBar, ProgressStyle};
 use plant::{PlantParams, Profile};
@@ -34,24 +36,30 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Identify Eq. (14) and its contact angle on a dynamic recording and the friction half-band
+    /// Identify Eq. (14) and its contact angle on a dynamic log and the friction half-band
     /// of Eq. (9)-(10) on an apply/release ramp; write the parameter file.
     Identify {
-        /// Dynamic recording (time, motor_angle, motor_current_q and the reference force).
+        /// Dynamic log (time, motor_angle, motor_current_q and the reference force).
         #[arg(long)]
         stiffness: PathBuf,
-        /// Apply/release ramp recording.
+        /// Apply/release ramp log.
         #[arg(long)]
         ramp: PathBuf,
-        /// Parameter file to start from (default: the documented defaults).
+        /// Parameter file to start from, possibly partial (default: the documented defaults).
         #[arg(long)]
         base: Option<PathBuf>,
-        #[arg(long, value_enum, default_value_t = RefArg::Sensor)]
+        #[arg(long, value_enum, default_value_t = RefArg::ClampForceSensor)]
         reference: RefArg,
+        #[command(flatten)]
+        log: LogArgs,
+        /// NAME=FACTOR: a column's value in the log times FACTOR is its value in SI units;
+        /// repeatable.
+        #[arg(long = "scale", value_name = "NAME=FACTOR")]
+        scales: Vec<String>,
         #[arg(long)]
         out: PathBuf,
     },
-    /// GA-tune Q and R of a parameter file on a recording; write the tuned parameter file.
+    /// GA-tune Q and R of a parameter file on a log; write the tuned parameter file.
     Tune {
         #[arg(long)]
         recording: PathBuf,
@@ -59,34 +67,65 @@ enum Command {
         params: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        #[arg(long, value_enum, default_value_t = RefArg::Sensor)]
+        #[arg(long, value_enum, default_value_t = RefArg::ClampForceSensor)]
         reference: RefArg,
         #[command(flatten)]
         ga: GaArgs,
-        /// Genes are Q and R themselves (the method) or their decimal logarithms.
-        #[arg(long, value_enum, default_value_t = ScaleArg::Linear)]
-        scale: ScaleArg,
+        #[command(flatten)]
+        log: LogArgs,
+        /// `linear` or `log`: the GA's genes are Q and R themselves (the method) or their
+        /// decimal logarithms (the default); NAME=FACTOR: a column's value in the log times
+        /// FACTOR is its value in SI units. Repeatable.
+        #[arg(long = "scale", value_name = "linear|log|NAME=FACTOR", value_parser = parse_scale)]
+        scales: Vec<ScaleValue>,
     },
-    /// Print the method's table for a parameter file on recordings holding the exact force.
+    /// Print the method's table and the errors for a parameter file on logs, against
+    /// --reference and, where a log has it, against the exact force clamp_force.
     Evaluate {
         #[arg(long)]
         params: PathBuf,
+        #[arg(long, value_enum, default_value_t = RefArg::ClampForceSensor)]
+        reference: RefArg,
+        #[command(flatten)]
+        log: LogArgs,
+        /// NAME=FACTOR: a column's value in the log times FACTOR is its value in SI units;
+        /// repeatable.
+        #[arg(long = "scale", value_name = "NAME=FACTOR")]
+        scales: Vec<String>,
         #[arg(required = true)]
         recordings: Vec<PathBuf>,
     },
-    /// The whole job on the built-in virtual bench: record ramp and stepwise, identify, tune on
-    /// stepwise against the force sensor, evaluate on every profile; write params.json,
-    /// report.md, report.json and the plots to the output directory. The report also gives what
-    /// the GA with the method's exact settings reaches on the same recording.
+    /// The whole job, on your own brake's log (--recording) or on the built-in virtual bench:
+    /// identify, choose standstill speed and differentiator bandwidth, GA-tune, evaluate; write
+    /// params.json, report.md, report.json and the plots to the output directory, all or
+    /// nothing. The report also gives what the GA with the method's exact settings reaches on
+    /// the same recording.
     All {
+        /// Your brake's log: identify and tune on it (default: record the virtual bench's ramp
+        /// and stepwise, tune on stepwise, evaluate on every profile).
+        #[arg(long)]
+        recording: Option<PathBuf>,
+        /// An apply/release ramp log for the friction half-band (default: the --recording log).
+        #[arg(long, requires = "recording")]
+        ramp: Option<PathBuf>,
+        /// The log's column to fit to and evaluate against (default clamp_force_sensor).
+        #[arg(long, value_enum, requires = "recording")]
+        reference: Option<RefArg>,
+        /// Parameter file to start from, possibly partial (default: the documented defaults).
+        #[arg(long, requires = "recording")]
+        base: Option<PathBuf>,
         #[arg(long)]
         out_dir: PathBuf,
         #[command(flatten)]
         ga: GaArgs,
-        /// Genes are Q and R themselves (the method) or their decimal logarithms (see
-        /// docs/calibration.md for why this is the default here).
-        #[arg(long, value_enum, default_value_t = ScaleArg::Log)]
-        scale: ScaleArg,
+        #[command(flatten)]
+        log: LogArgs,
+        /// `linear` or `log`: the GA's genes are Q and R themselves (the method) or their
+        /// decimal logarithms (the default, see docs/calibration.md); NAME=FACTOR (with
+        /// --recording): a column's value in the log times FACTOR is its value in SI units.
+        /// Repeatable.
+        #[arg(long = "scale", value_name = "linear|log|NAME=FACTOR", value_parser = parse_scale)]
+        scales: Vec<ScaleValue>,
         #[command(flatten)]
         plant: PlantArgs,
     },
@@ -107,17 +146,93 @@ enum Command {
 /// The plant variant of the virtual bench.
 #[derive(Args)]
 struct PlantArgs {
-    /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml); repeatable.
+    /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml); repeatable. The
+    /// virtual bench only.
     #[arg(long = "set-plant", value_name = "NAME=VALUE")]
     set_plant: Vec<String>,
 }
 
+/// How to read a log (with the `--scale NAME=FACTOR` of each command).
+#[derive(Args)]
+struct LogArgs {
+    /// Unit of the log's time column: s, ms or us [default: s].
+    #[arg(long, value_name = "s|ms|us")]
+    time_unit: Option<String>,
+    /// NAME=HEADER: the log's header of the recording column NAME (time, force_demand,
+    /// motor_angle, motor_current_q, motor_speed, clamp_force, clamp_force_sensor); repeatable.
+    #[arg(long = "column", value_name = "NAME=HEADER")]
+    columns: Vec<String>,
+}
+
+impl LogArgs {
+    /// The reader's options, with the `--scale NAME=FACTOR` values `scales`.
+    fn options(&self, scales: &[String]) -> anyhow::Result<LogOptions> {
+        Ok(LogOptions::parse(
+            self.time_unit.as_deref().unwrap_or("s"),
+            &self.columns,
+            scales,
+        )?)
+    }
+
+    fn given(&self) -> bool {
+        self.time_unit.is_some() || !self.columns.is_empty()
+    }
+}
+
+/// A value of `--scale` in `tune` and `all`: the GA's genes, or a log column's unit factor.
+#[derive(Clone)]
+enum ScaleValue {
+    Genes(GeneScale),
+    Column(String),
+}
+
+fn parse_scale(text: &str) -> Result<ScaleValue, String> {
+    match text {
+        "linear" => Ok(ScaleValue::Genes(GeneScale::Linear)),
+        "log" => Ok(ScaleValue::Genes(GeneScale::Log)),
+        _ if text.contains('=') => Ok(ScaleValue::Column(text.to_owned())),
+        _ => Err(format!(
+            "'{text}' is neither linear, log (the GA's genes) nor NAME=FACTOR (a log column's unit)"
+        )),
+    }
+}
+
+/// The genes of `scales` (log if none is given) and its NAME=FACTOR values.
+fn split_scales(scales: &[ScaleValue]) -> anyhow::Result<(GeneScale, Vec<String>)> {
+    let mut genes = None;
+    let mut columns = Vec::new();
+    for value in scales {
+        match value {
+            ScaleValue::Genes(g) => {
+                if genes.is_some_and(|other| other != *g) {
+                    bail!("--scale linear and --scale log: give the GA's genes once");
+                }
+                genes = Some(*g);
+            }
+            ScaleValue::Column(c) => columns.push(c.clone()),
+        }
+    }
+    Ok((genes.unwrap_or(GeneScale::Log), columns))
+}
+
+/// A reference force column of a log.
 #[derive(Clone, Copy, ValueEnum)]
 enum RefArg {
-    /// The rig's force sensor (clamp_force_sensor).
-    Sensor,
-    /// The exact force (clamp_force; a virtual bench only).
-    Exact,
+    /// The rig's force sensor.
+    #[value(name = "clamp_force_sensor")]
+    ClampForceSensor,
+    /// The exact force (a virtual bench, or a reference sensor of its own).
+    #[value(name = "clamp_force")]
+    ClampForce,
+}
+
+impl RefArg {
+    fn reference(self) -> Reference {
+        match self {
+            RefArg::ClampForceSensor => Reference::Sensor,
+            RefArg::ClampForce => Reference::Exact,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -161,7 +276,7 @@ struct GaArgs {
 }
 
 impl GaArgs {
-    fn options(&self, scale: ScaleArg) -> TuneOptions {
+    fn options(&self, scale: GeneScale) -> TuneOptions {
         TuneOptions {
             ga: GaOptions {
                 population: self.population,
@@ -176,18 +291,8 @@ impl GaArgs {
                 convergence_tolerance: self.convergence_tolerance,
                 seed: self.seed,
             },
-            scale: match scale {
-                ScaleArg::Linear => GeneScale::Linear,
-                ScaleArg::Log => GeneScale::Log,
-            },
+            scale,
         }
-    }
-}
-
-fn reference(r: RefArg) -> Reference {
-    match r {
-        RefArg::Sensor => Reference::Sensor,
-        RefArg::Exact => Reference::Exact,
     }
 }
 
@@ -208,17 +313,18 @@ fn run(command: Command) -> anyhow::Result<()> {
             ramp,
             base,
             reference: r,
+            log,
+            scales,
             out,
         } => {
-            let base = base
-                .as_deref()
-                .map_or(Ok(EstimatorParams::DOCUMENTED), read_params)?;
-            let r = reference(r);
-            let dynamic = Recording::read(&stiffness, &[r.column()])?;
-            let ramp = Recording::read(&ramp, &[r.column()])?;
+            let options = log.options(&scales)?;
+            let r = r.reference();
+            let dynamic = read_log(&stiffness, &options, r)?;
+            let ramp = read_log(&ramp, &options, r)?;
+            let base = base_for_log(base.as_deref(), &dynamic)?;
             let id = identify(&dynamic, &ramp, &base, r)?;
             print_identification(&id);
-            Ok(write_params(&out, &id.params)?)
+            Ok(parameters::write(&out, &id.params)?)
         }
         Command::Tune {
             recording,
@@ -226,25 +332,37 @@ fn run(command: Command) -> anyhow::Result<()> {
             out,
             reference: r,
             ga,
-            scale,
+            log,
+            scales,
         } => {
-            let base = read_params(&params)?;
-            let r = reference(r);
-            let rec = Recording::read(&recording, &[r.column()])?;
-            let (tuning, wall) = run_ga(&rec, &base, r, &ga.options(scale))?;
+            let (genes, scales) = split_scales(&scales)?;
+            let r = r.reference();
+            let rec = read_log(&recording, &log.options(&scales)?, r)?;
+            let base = at_period(parameters::read(&params)?, &params, &rec)?;
+            let (tuning, wall) = run_ga(&rec, &base, r, &ga.options(genes))?;
             print_tuning(&tuning, wall);
-            Ok(write_params(&out, &tuning.params)?)
+            Ok(parameters::write(&out, &tuning.params)?)
         }
-        Command::Evaluate { params, recordings } => {
-            let p = read_params(&params)?;
+        Command::Evaluate {
+            params,
+            reference: r,
+            log,
+            scales,
+            recordings,
+        } => {
+            let options = log.options(&scales)?;
+            let (r, p) = (r.reference(), parameters::read(&params)?);
             let recs = recordings
                 .iter()
-                .map(|path| Recording::read(path, &[Column::ClampForce]))
-                .collect::<Result<Vec<_>, _>>()?;
-            let rows = recs
-                .iter()
-                .map(|rec| report::evaluate(rec, &p, None, false).map(|(row, _)| row))
-                .collect::<Result<Vec<Row>, _>>()?;
+                .map(|path| read_log(path, &options, r))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let mut rows = Vec::new();
+            for rec in &recs {
+                let at = at_period(p, &params, rec)?;
+                for r in references(rec, r) {
+                    rows.push(report::evaluate(rec, &at, None, false, r, None)?.0);
+                }
+            }
             print!(
                 "{}",
                 Report {
@@ -255,28 +373,148 @@ fn run(command: Command) -> anyhow::Result<()> {
                     tuning: None,
                     method_tuning: None,
                     candidates: None,
+                    logs: logs(&recs),
                 }
                 .markdown()
             );
             Ok(())
         }
         Command::All {
+            recording,
+            ramp,
+            reference,
+            base,
             out_dir,
             ga,
-            scale,
+            log,
+            scales,
             plant,
-        } => all(&out_dir, &ga.options(scale), &plant.set_plant),
+        } => {
+            let (genes, scales) = split_scales(&scales)?;
+            let options = ga.options(genes);
+            match recording {
+                Some(recording) => {
+                    if !plant.set_plant.is_empty() {
+                        bail!("--set-plant: the plant of the virtual bench; a run on --recording has none");
+                    }
+                    let logs = LogRun {
+                        recording,
+                        ramp,
+                        reference: reference.map_or(Reference::Sensor, RefArg::reference),
+                        base,
+                        log: log.options(&scales)?,
+                    };
+                    all_on_logs(&out_dir, &options, &logs)
+                }
+                None => {
+                    if log.given() || !scales.is_empty() {
+                        bail!("--time-unit, --column and --scale NAME=FACTOR read a log: give it with --recording");
+                    }
+                    all_on_bench(&out_dir, &options, &plant.set_plant)
+                }
+            }
+        }
         Command::Bench {
             runs,
             ga,
             scale,
             plant,
-        } => Ok(bench(
-            runs,
-            &ga.options(scale),
-            &plant_params(&plant.set_plant).map_err(anyhow::Error::msg)?,
-        )?),
+        } => {
+            let scale = match scale {
+                ScaleArg::Linear => GeneScale::Linear,
+                ScaleArg::Log => GeneScale::Log,
+            };
+            Ok(bench(
+                runs,
+                &ga.options(scale),
+                &plant_params(&plant.set_plant).map_err(anyhow::Error::msg)?,
+            )?)
+        }
     }
+}
+
+/// Reads a log that must hold the reference `r`, and prints what the reader did to it.
+fn read_log(path: &Path, options: &LogOptions, r: Reference) -> anyhow::Result<Recording> {
+    let rec = Recording::read_log(path, options, &[r.column()])?;
+    if let Some(report) = rec.log_report() {
+        print!("{}: {report}", rec.origin());
+    }
+    Ok(rec)
+}
+
+/// The references a log is evaluated against: `r`, and the exact force if the log has it.
+fn references(rec: &Recording, r: Reference) -> Vec<Reference> {
+    let mut references = vec![r];
+    if r != Reference::Exact && rec.column(Column::ClampForce).is_some() {
+        references.push(Reference::Exact);
+    }
+    references
+}
+
+/// The log reports of `recs`, for report.json.
+fn logs(recs: &[Recording]) -> Vec<Log> {
+    recs.iter()
+        .filter_map(|rec| {
+            rec.log_report().map(|report| Log {
+                recording: rec.origin().to_owned(),
+                report: report.clone(),
+            })
+        })
+        .collect()
+}
+
+/// `p` (from the parameter file `file`) at the sample period of the log `rec`, validated.
+fn at_period(p: EstimatorParams, file: &Path, rec: &Recording) -> anyhow::Result<EstimatorParams> {
+    let ts = rec.sample_period();
+    if p.sample_period != ts {
+        println!(
+            "{}: sample_period {:?} s replaced by the period of {}, {ts:?} s",
+            file.display(),
+            p.sample_period,
+            rec.origin()
+        );
+    }
+    let at = EstimatorParams {
+        sample_period: ts,
+        ..p
+    };
+    at.validate().with_context(|| {
+        format!(
+            "{}: not a valid estimator at the sample period {ts:?} s of {}",
+            file.display(),
+            rec.origin()
+        )
+    })?;
+    Ok(at)
+}
+
+/// The parameters an identification on the log `rec` starts from: the file `base` (partial:
+/// the rest the documented defaults) or the defaults, at the log's sample period, with the
+/// differentiator bandwidth lowered into the candidates there.
+fn base_for_log(base: Option<&Path>, rec: &Recording) -> anyhow::Result<EstimatorParams> {
+    let p = base.map_or(Ok(EstimatorParams::DOCUMENTED), parameters::read)?;
+    let ts = rec.sample_period();
+    let at = base_for_period(&p, ts);
+    if at.differentiator_bandwidth != p.differentiator_bandwidth {
+        println!(
+            "differentiator_bandwidth {} rad/s lowered to {} rad/s: at most {} of the sample rate of {}",
+            p.differentiator_bandwidth,
+            at.differentiator_bandwidth,
+            calibration::MAX_BANDWIDTH_SAMPLES,
+            rec.origin()
+        );
+    }
+    at.validate().with_context(|| {
+        format!(
+            "{}: not a valid estimator at the sample period {ts:?} s of {}",
+            base.map_or_else(
+                || "the documented defaults".to_owned(),
+                |b| b.display().to_string()
+            ),
+            rec.origin()
+        )
+    })?;
+    Ok(at)
 }
 
 /// Tunes with a progress bar on a terminal and plain lines otherwise; returns the wall time [s].
@@ -371,22 +609,38 @@ const EVALUATED: [(Profile, bool); 5] = [
 /// to 9 kN [s].
 const STEPWISE_ZOOM: (f64, f64) = (27.0, 30.0);
 
-fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> anyhow::Result<()> {
-    let start = Instant::now();
-    let plant = plant_params(set_plant).map_err(anyhow::Error::msg)?;
-    let base = EstimatorParams::DOCUMENTED;
-    let ramp = record(Profile::Ramp, &plant, &base);
-    let stepwise = record(Profile::Stepwise, &plant, &base);
+/// The calibration of `all` and the GA run with the method's exact settings beside it.
+struct Calibrated {
+    calibration: Calibration,
+    method: Tuning,
+    method_wall: f64,
+}
+
+/// [`calibrate`] with the candidates of the sample period of `base`, printing what it tried
+/// and chose; then the GA with the method's exact settings on the same recording (the same
+/// run if `options` are those).
+fn calibrate_and_compare(
+    stiffness: &Recording,
+    ramp: &Recording,
+    base: &EstimatorParams,
+    r: Reference,
+    options: &TuneOptions,
+) -> anyhow::Result<Calibrated> {
+    let bandwidths = bandwidths(base.sample_period);
     // Standstill speeds at the base bandwidth, then the other bandwidths.
-    let total = ((STANDSTILL_SPEEDS.len() + BANDWIDTHS.len() - 1) * options.ga.generations) as u64;
+    let others = bandwidths
+        .iter()
+        .filter(|&&b| b != base.differentiator_bandwidth)
+        .count();
+    let total = ((STANDSTILL_SPEEDS.len() + others) * options.ga.generations) as u64;
     let bar = progress_bar(total, "candidates x GA generations");
     let calibration = calibrate(
-        &stepwise,
-        &ramp,
-        &base,
-        Reference::Sensor,
+        stiffness,
+        ramp,
+        base,
+        r,
         options,
-        (&STANDSTILL_SPEEDS, &BANDWIDTHS),
+        (&STANDSTILL_SPEEDS, &bandwidths),
         |i, g| {
             if let Some(bar) = &bar {
                 bar.set_position((i * options.ga.generations + g.index) as u64);
@@ -416,72 +670,245 @@ fn all(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> anyhow::R
         "chosen: standstill speed {} rad/s, bandwidth {} rad/s (least GA-tuned RMSE on {})",
         id.params.torque_balance.standstill_speed,
         id.params.differentiator_bandwidth,
-        stepwise.origin()
+        stiffness.origin()
     );
     print_identification(id);
     print_tuning(tuning, wall);
-    let tuned = tuning.params;
     let method_options = TuneOptions::default();
     let (method, method_wall) = if *options == method_options {
         (tuning.clone(), wall)
     } else {
         println!("The method's exact GA settings (linear genes, every default), for the report:");
-        let (t, w) = run_ga(&stepwise, &id.params, Reference::Sensor, &method_options)?;
+        let (t, w) = run_ga(stiffness, &id.params, r, &method_options)?;
         print_tuning(&t, w);
         (t, w)
     };
+    Ok(Calibrated {
+        calibration,
+        method,
+        method_wall,
+    })
+}
 
-    // Fresh recordings with the tuned estimator listening, as the co-simulation of the FMUs.
-    let recordings: Vec<(Recording, bool)> = EVALUATED
-        .iter()
-        .map(|&(profile, held_out)| (record(profile, &plant, &tuned), held_out))
-        .collect();
-    let mut rows = Vec::new();
-    let mut traces: Vec<(String, Traces)> = Vec::new();
-    for (rec, held_out) in &recordings {
-        let (row, t) = report::evaluate(rec, &tuned, Some(&method.params), *held_out)?;
-        traces.push((rec.origin().trim_start_matches("bench:").to_owned(), t));
-        rows.push(row);
-    }
-    let report = Report {
-        plant: Some(set_plant.to_vec()),
-        tuned,
-        untuned: report::untuned(&tuned),
-        rows,
-        tuning: Some(TuningSummary::new(
-            tuning,
-            &stepwise,
-            Reference::Sensor,
-            wall,
-        )),
-        method_tuning: Some(TuningSummary::new(
-            &method,
-            &stepwise,
-            Reference::Sensor,
-            method_wall,
-        )),
-        candidates: Some(calibration.candidates.clone()),
-    };
-
-    std::fs::create_dir_all(out_dir).map_err(|e| CalibrationError::io(out_dir, e))?;
-    for (name, t) in &traces {
-        report::plot(&out_dir.join(format!("{name}.png")), t, None)?;
-        if name == Profile::Stepwise.name() {
-            report::plot(
-                &out_dir.join(format!("{name}-zoom.png")),
-                t,
-                Some(STEPWISE_ZOOM),
-            )?;
+impl Calibrated {
+    /// The report of the rows, tuned on `tuning_recording` against `r`.
+    fn report(
+        &self,
+        tuning_recording: &Recording,
+        r: Reference,
+        rows: Vec<Row>,
+        plant: Option<Vec<String>>,
+        logs: Vec<Log>,
+    ) -> Report {
+        let c = &self.calibration;
+        let tuned = c.tuning.params;
+        Report {
+            plant,
+            tuned,
+            untuned: report::untuned(&tuned),
+            rows,
+            tuning: Some(TuningSummary::new(
+                &c.tuning,
+                tuning_recording,
+                r,
+                c.tuning_seconds,
+            )),
+            method_tuning: Some(TuningSummary::new(
+                &self.method,
+                tuning_recording,
+                r,
+                self.method_wall,
+            )),
+            candidates: Some(c.candidates.clone()),
+            logs,
         }
     }
-    report.write(&out_dir.join("report.md"), &out_dir.join("report.json"))?;
-    write_params(&out_dir.join("params.json"), &tuned)?;
+}
+
+/// One plot of the report: `name.png` over `window`, and `name-scatter.png` for the whole
+/// recording.
+struct Figure<'a> {
+    name: String,
+    traces: &'a Traces<'a>,
+    window: Option<(f64, f64)>,
+}
+
+fn all_on_bench(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let plant = plant_params(set_plant).map_err(anyhow::Error::msg)?;
+    let base = EstimatorParams::DOCUMENTED;
+    let ramp = record(Profile::Ramp, &plant, &base);
+    let stepwise = record(Profile::Stepwise, &plant, &base);
+    let calibrated = calibrate_and_compare(&stepwise, &ramp, &base, Reference::Sensor, options)?;
+    let tuned = calibrated.calibration.tuning.params;
+
+    // Fresh recordings with the tuned estimator listening, as the co-simulation of the FMUs.
+    let recordings: Vec<(Profile, Recording, bool)> = EVALUATED
+        .iter()
+        .map(|&(profile, held_out)| (profile, record(profile, &plant, &tuned), held_out))
+        .collect();
+    let mut rows = Vec::new();
+    let mut traces = Vec::new();
+    for (profile, rec, held_out) in &recordings {
+        let modulation = (*profile == Profile::Abs).then_some(ABS_MODULATION);
+        let (row, t) = report::evaluate(
+            rec,
+            &tuned,
+            Some(&calibrated.method.params),
+            *held_out,
+            Reference::Exact,
+            modulation,
+        )?;
+        traces.push((*profile, t));
+        rows.push(row);
+    }
+    let mut figures = Vec::new();
+    for (profile, t) in &traces {
+        figures.push(Figure {
+            name: profile.name().to_owned(),
+            traces: t,
+            window: None,
+        });
+        if *profile == Profile::Stepwise {
+            figures.push(Figure {
+                name: format!("{}-zoom", profile.name()),
+                traces: t,
+                window: Some(STEPWISE_ZOOM),
+            });
+        }
+    }
+    let report = calibrated.report(
+        &stepwise,
+        Reference::Sensor,
+        rows,
+        Some(set_plant.to_vec()),
+        Vec::new(),
+    );
+    write_outputs(out_dir, &report, &figures)?;
     print!("{}", report.markdown());
     println!(
         "wrote {} in {:.1} s",
         out_dir.display(),
         start.elapsed().as_secs_f64()
     );
+    Ok(())
+}
+
+/// What `all --recording` works on.
+struct LogRun {
+    recording: PathBuf,
+    ramp: Option<PathBuf>,
+    reference: Reference,
+    base: Option<PathBuf>,
+    log: LogOptions,
+}
+
+fn all_on_logs(out_dir: &Path, options: &TuneOptions, run: &LogRun) -> anyhow::Result<()> {
+    let start = Instant::now();
+    let r = run.reference;
+    let mut recs = vec![read_log(&run.recording, &run.log, r)?];
+    if let Some(ramp) = &run.ramp {
+        recs.push(read_log(ramp, &run.log, r)?);
+    }
+    let (dynamic, ramp) = (&recs[0], recs.last().expect("the dynamic log"));
+    let base = base_for_log(run.base.as_deref(), dynamic)?;
+    println!(
+        "sample_period {:?} s (the log's); differentiator bandwidths tried: {:?} rad/s",
+        base.sample_period,
+        bandwidths(base.sample_period)
+    );
+    let calibrated = calibrate_and_compare(dynamic, ramp, &base, r, options)?;
+    let tuned = calibrated.calibration.tuning.params;
+
+    let mut rows = Vec::new();
+    let mut traces = Vec::new();
+    for rec in &recs {
+        for reference in references(rec, r) {
+            let (row, t) = report::evaluate(
+                rec,
+                &tuned,
+                Some(&calibrated.method.params),
+                false,
+                reference,
+                None,
+            )?;
+            rows.push(row);
+            if reference == r {
+                traces.push(t);
+            }
+        }
+    }
+    let mut names: Vec<String> = Vec::new();
+    let mut figures = Vec::new();
+    for t in &traces {
+        let stem = Path::new(t.recording.origin())
+            .file_stem()
+            .map_or_else(|| "log".to_owned(), |s| s.to_string_lossy().into_owned());
+        let mut name = stem.clone();
+        let mut n = 1;
+        while names.contains(&name) {
+            n += 1;
+            name = format!("{stem}-{n}");
+        }
+        names.push(name.clone());
+        figures.push(Figure {
+            name,
+            traces: t,
+            window: None,
+        });
+    }
+    let report = calibrated.report(dynamic, r, rows, None, logs(&recs));
+    write_outputs(out_dir, &report, &figures)?;
+    print!("{}", report.markdown());
+    println!(
+        "wrote {} in {:.1} s",
+        out_dir.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Writes params.json (the tuned estimator), report.md, report.json and the figures into
+/// `out_dir`, all or nothing: everything is written into a temporary directory beside it
+/// first, which then becomes `out_dir` (or, if `out_dir` exists, whose files are renamed into
+/// it one by one).
+fn write_outputs(out_dir: &Path, report: &Report, figures: &[Figure]) -> anyhow::Result<()> {
+    let parent = match out_dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(parent).map_err(|e| CalibrationError::io(parent, e))?;
+    let temp = tempfile::Builder::new()
+        .prefix(".tmp-")
+        .tempdir_in(parent)
+        .map_err(|e| CalibrationError::io(parent, e))?;
+    let dir = temp.path();
+    for f in figures {
+        report::plot(&dir.join(format!("{}.png", f.name)), f.traces, f.window)?;
+        if f.window.is_none() {
+            report::plot_scatter(&dir.join(format!("{}-scatter.png", f.name)), f.traces)?;
+        }
+    }
+    report.write(&dir.join("report.md"), &dir.join("report.json"))?;
+    parameters::write(&dir.join("params.json"), &report.tuned)?;
+    if out_dir.exists() {
+        for entry in std::fs::read_dir(dir).map_err(|e| CalibrationError::io(dir, e))? {
+            let from = entry.map_err(|e| CalibrationError::io(dir, e))?.path();
+            let to = out_dir.join(from.file_name().expect("a directory entry has a name"));
+            std::fs::rename(&from, &to).map_err(|e| CalibrationError::io(&to, e))?;
+        }
+    } else {
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            // Temporary directories are private; the output is an ordinary directory.
+            std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o755))
+                .map_err(|e| CalibrationError::io(dir, e))?;
+        }
+        std::fs::rename(dir, out_dir).map_err(|e| CalibrationError::io(out_dir, e))?;
+        // Renamed: nothing is left to remove.
+        let _ = temp.keep();
+    }
     Ok(())
 }
 

@@ -12,7 +12,8 @@ use std::time::Instant;
 use anyhow::{anyhow, Context};
 use calibration::virtual_bench;
 use clap::{Parser, Subcommand};
-use emb_force::estimator::{Output, VirtualSensor};
+use emb_force::estimator::{EstimatorParams, Output, VirtualSensor};
+use estimator_fmu::parameters;
 use plant::profiles::SAMPLE_INTERVAL;
 use plant::Profile;
 use plant_fmu::plant_params;
@@ -37,8 +38,9 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// Co-simulate a profile natively: the plant in closed loop on its force sensor, the
-    /// estimator with the FMU's start values listening, in the order of harness/cosim.py (the
-    /// same numbers, bit for bit). Writes every recording column as CSV.
+    /// estimator with the parameters of --params listening, in the order of harness/cosim.py
+    /// (the same numbers, bit for bit, as an estimator FMU packaged with them). Writes every
+    /// recording column as CSV.
     Record {
         /// stepwise, ramp, abs, panic or random.
         name: Profile,
@@ -48,8 +50,12 @@ enum Command {
         /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml); repeatable.
         #[arg(long = "set-plant", value_name = "NAME=VALUE")]
         set_plant: Vec<String>,
+        /// The estimator's parameter file, as packaged into its FMU (default: the documented
+        /// defaults).
+        #[arg(long, value_name = "FILE")]
+        params: Option<PathBuf>,
     },
-    /// Run the estimator with the FMU's start values once per row of the `motor_angle` and
+    /// Run the estimator with the parameters of --params once per row of the `motor_angle` and
     /// `motor_current_q` columns; write time and the estimator's outputs, named as the FMU's
     /// (the 6 real outputs and estimator_status).
     Estimate {
@@ -57,6 +63,10 @@ enum Command {
         /// Output file (default: standard output).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The estimator's parameter file, as packaged into its FMU (default: the documented
+        /// defaults).
+        #[arg(long, value_name = "FILE")]
+        params: Option<PathBuf>,
     },
 }
 
@@ -69,10 +79,23 @@ fn profile(name: Profile, out: &mut dyn Write) -> io::Result<()> {
     Ok(())
 }
 
-fn record(name: Profile, out: &Path, set_plant: &[String]) -> anyhow::Result<()> {
+/// The parameters of the file `path`, or the documented defaults.
+fn estimator_params(path: Option<&Path>) -> anyhow::Result<EstimatorParams> {
+    Ok(match path {
+        Some(path) => parameters::read(path)?,
+        None => EstimatorParams::DOCUMENTED,
+    })
+}
+
+fn record(
+    name: Profile,
+    out: &Path,
+    set_plant: &[String],
+    p: &EstimatorParams,
+) -> anyhow::Result<()> {
     let plant = plant_params(set_plant).map_err(anyhow::Error::msg)?;
     let start = Instant::now();
-    let recording = virtual_bench::record(name, &plant, &estimator_fmu::baked_params());
+    let recording = virtual_bench::record(name, &plant, p);
     let simulated = start.elapsed();
     recording.write(out)?;
     eprintln!(
@@ -87,7 +110,7 @@ fn record(name: Profile, out: &Path, set_plant: &[String]) -> anyhow::Result<()>
 /// Reads its input with its own parser, not `Recording::read`: the estimator FMU's bit-exact
 /// test feeds NaN and infinite samples (to check how they are rejected), and a recording
 /// refuses non-finite values by design.
-fn estimate(input: &Path, out: &mut dyn Write) -> anyhow::Result<()> {
+fn estimate(input: &Path, p: &EstimatorParams, out: &mut dyn Write) -> anyhow::Result<()> {
     let origin = input.display();
     let mut reader = csv::Reader::from_path(input).with_context(|| origin.to_string())?;
     let headers = reader
@@ -105,8 +128,7 @@ fn estimate(input: &Path, out: &mut dyn Write) -> anyhow::Result<()> {
         column("motor_angle")?,
         column("motor_current_q")?,
     ];
-    let p = estimator_fmu::baked_params();
-    let mut sensor = VirtualSensor::new(&p);
+    let mut sensor = VirtualSensor::new(p);
     let header: Vec<&str> = std::iter::once("time")
         .chain(Output::ALL.map(Output::name))
         .collect();
@@ -117,7 +139,7 @@ fn estimate(input: &Path, out: &mut dyn Write) -> anyhow::Result<()> {
         let (Ok(t), Ok(angle), Ok(current)) = (t, angle, current) else {
             return Err(anyhow!("{origin}: data row {}: not a number", row + 1));
         };
-        let e = sensor.update(&p, angle, current);
+        let e = sensor.update(p, angle, current);
         write!(out, "{t:?}")?;
         for output in Output::REALS {
             write!(out, ",{:?}", output.of(e))?;
@@ -141,15 +163,24 @@ fn run(command: Command) -> anyhow::Result<()> {
             name,
             out,
             set_plant,
-        } => return record(name, &out, &set_plant),
+            params,
+        } => {
+            return record(
+                name,
+                &out,
+                &set_plant,
+                &estimator_params(params.as_deref())?,
+            )
+        }
         Command::Profile { name, out } => {
             let mut w = output(out)?;
             profile(name, &mut w)?;
             w
         }
-        Command::Estimate { input, out } => {
+        Command::Estimate { input, out, params } => {
+            let p = estimator_params(params.as_deref())?;
             let mut w = output(out)?;
-            estimate(&input, &mut w)?;
+            estimate(&input, &p, &mut w)?;
             w
         }
     };

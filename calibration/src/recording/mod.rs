@@ -1,12 +1,27 @@
-//! Test-rig recordings (of a real rig or the virtual bench): one column of `f64` per signal,
-//! sampled at the rig's 0.2 ms interval,
-//! stored as CSV with a header row of the column names below.
+//! Test-rig recordings (of a real rig or the virtual bench): one column of `f64` per signal on a
+//! uniform time grid, read from a bench log or recorded on the virtual bench, and stored as CSV
+//! with a header row of the column names below.
 //!
-//! Reading validates every value it keeps and refuses a file with a clear error naming the file,
-//! the 1-based data row and the column; columns the reader does not know are ignored. Writing
-//! goes to a temporary file next to the target and is renamed into place, so a partial output
-//! file never exists. Numbers are written in Rust's shortest round-trip form, so a CSV round trip
-//! gives back the very same bits.
+//! [`Recording::read_log`] reads a user's log ([`LogOptions`]: text with `,`, `;` or tab
+//! delimiters, ASAM MDF4 or Parquet; renamed and scaled columns; time in s, ms or us), places
+//! its rows on the grid `t0 + k*Ts` (accepting timestamp jitter, filling dropped rows) and
+//! records what it found in a [`LogReport`]. Every refusal is a [`RecordingError`] naming the
+//! file and, where it applies, the data row, the column and the value found; columns the reader
+//! does not know are ignored. `motor_angle` and `motor_current_q` may hold NaN (a sample the
+//! estimator skips, holding its state), and so may the reference forces `clamp_force` and
+//! `clamp_force_sensor` (a sample left out of every RMSE, identification and tuning); every other
+//! value is finite.
+//!
+//! Writing goes to a temporary file next to the target and is renamed into place, so a partial
+//! output file never exists. Numbers are written in Rust's shortest round-trip form, so a CSV
+//! round trip gives back the very same bits.
+
+mod log;
+mod mdf4;
+mod parquet_file;
+mod text;
+
+pub use log::{BadFields, Gap, LogColumn, LogFormat, LogOptions, LogReport, TimeUnit};
 
 use std::fmt;
 use std::fs::File;
@@ -73,6 +88,29 @@ impl Column {
     /// Columns every recording holds: what the estimator needs.
     pub const ALWAYS: [Column; 3] = [Column::Time, Column::MotorAngle, Column::MotorCurrentQ];
 
+    /// The columns of a bench log, which `--column` may rename and `--scale` may scale.
+    pub const LOG: [Column; 7] = [
+        Column::Time,
+        Column::ForceDemand,
+        Column::MotorAngle,
+        Column::MotorCurrentQ,
+        Column::MotorSpeed,
+        Column::ClampForce,
+        Column::ClampForceSensor,
+    ];
+
+    /// Whether the column may hold NaN: the estimator's inputs (a sample it skips) and the
+    /// reference forces (a sample left out of RMSE, identification and tuning).
+    pub const fn may_be_nan(self) -> bool {
+        matches!(
+            self,
+            Column::MotorAngle
+                | Column::MotorCurrentQ
+                | Column::ClampForce
+                | Column::ClampForceSensor
+        )
+    }
+
     /// The header name of the column. The estimator's columns are named after its FMU outputs
     /// ([`Output::name`]), except the fused estimate (see [`Column::output`]).
     pub const fn name(self) -> &'static str {
@@ -120,7 +158,8 @@ impl Column {
             .expect("every estimator output has a column")
     }
 
-    fn from_name(name: &str) -> Option<Column> {
+    /// The column of a header name.
+    pub fn from_name(name: &str) -> Option<Column> {
         Column::ALL.into_iter().find(|c| c.name() == name)
     }
 
@@ -135,10 +174,12 @@ impl fmt::Display for Column {
     }
 }
 
-/// Why a recording was refused. Every variant names where the data came from (`origin`: the
-/// file, or the in-memory source); row numbers count data rows from 1, after the header. The
-/// I/O and CSV errors behind a refusal are its [`source`](std::error::Error::source), not part
-/// of its message: print the chain (`{:#}` of `anyhow`) to see them.
+/// Why a recording or the log options were refused. Every variant about a recording names where
+/// the data came from (`origin`: the file, or the in-memory source); row numbers count data rows
+/// from 1 (after the header, without comments and blank lines), and `line` is the line of a text
+/// file. `header` is the log's name of a column when `--column` renamed it. The I/O, CSV, MDF4
+/// and Parquet errors behind a refusal are its [`source`](std::error::Error::source), not part of
+/// its message: print the chain (`{:#}` of `anyhow`) to see them.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
     /// The file could not be opened, read or written.
@@ -156,11 +197,53 @@ pub enum RecordingError {
         #[source]
         source: csv::Error,
     },
+    /// An MDF4 file the reader cannot decode.
+    #[error("{origin}: cannot read the MDF4 file")]
+    Mdf {
+        origin: String,
+        #[source]
+        source: mf4_rs::error::MdfError,
+    },
+    /// A Parquet file the reader cannot decode.
+    #[error("{origin}: cannot read the Parquet file")]
+    Parquet {
+        origin: String,
+        #[source]
+        source: parquet::errors::ParquetError,
+    },
+    /// A text log without a header line.
+    #[error("{origin}: no header line (the file is empty or holds only comments)")]
+    Empty { origin: String },
+    /// A text log whose header has no delimiter between column names.
+    #[error("{origin}: line {line}: no ',', ';' or tab between the column names of the header '{header}'")]
+    NoDelimiter {
+        origin: String,
+        line: usize,
+        header: String,
+    },
     /// A column the caller needs is not in the header.
-    #[error("{origin}: required column '{column}' is missing from the header")]
+    #[error(
+        "{origin}: required column '{column}' is missing from the header{}{}",
+        header.as_ref().map(|h| format!(" (looked for '{h}', given by --column)")).unwrap_or_default(),
+        did_you_mean(suggestion)
+    )]
     MissingColumn {
         origin: String,
         column: &'static str,
+        /// The header `--column` gave for it.
+        header: Option<String>,
+        suggestion: Option<String>,
+    },
+    /// A header given by `--column` is not in the log.
+    #[error(
+        "{origin}: header '{header}' of --column {column}={header} is not in the log{}",
+        did_you_mean(suggestion)
+    )]
+    MappedHeader {
+        origin: String,
+        column: &'static str,
+        header: String,
+        suggestion: Option<String>,
     },
     /// A known column appears twice in the header.
     #[error("{origin}: column '{column}' appears more than once in the header")]
@@ -168,28 +251,88 @@ pub enum RecordingError {
         origin: String,
         column: &'static str,
     },
-    /// A value is not a number, or is NaN or infinite.
+    /// A column of an MDF4 or Parquet log holds values that are not numbers.
     #[error(
-        "{origin}: data row {row}, column '{column}': '{text}': {}",
-        bad_value_reason(text)
+        "{origin}: column '{column}'{}: {found} values are not numbers",
+        of_header(header)
+    )]
+    BadType {
+        origin: String,
+        column: &'static str,
+        header: Option<String>,
+        found: String,
+    },
+    /// An MDF4 channel is in another channel group than `motor_angle` (another time base).
+    #[error(
+        "{origin}: channel '{channel}' ({column}) is in channel group {group}, not in group \
+         {expected} with '{angle}' (motor_angle); the columns must share one time base"
+    )]
+    MdfGroup {
+        origin: String,
+        column: &'static str,
+        channel: String,
+        group: usize,
+        expected: usize,
+        angle: String,
+    },
+    /// A value is not a number, or is infinite, or is NaN (or empty) where NaN is not allowed.
+    #[error(
+        "{origin}: {}, column '{column}'{}: '{text}': {}",
+        at(*row, *line),
+        of_header(header),
+        bad_value_reason(text, column)
     )]
     BadValue {
         origin: String,
         row: usize,
+        line: Option<usize>,
         column: &'static str,
+        header: Option<String>,
         text: String,
     },
     /// Time does not increase strictly from one row to the next.
     #[error(
-        "{origin}: data row {row}, column 'time': {value:?} {} the previous row's {previous:?}; \
+        "{origin}: {}, column 'time': {value:?} {} the previous row's {previous:?}; \
          time must increase strictly",
+        at(*row, *line),
         if value == previous { "duplicates" } else { "is before" }
     )]
     Time {
         origin: String,
         row: usize,
+        line: Option<usize>,
         previous: f64,
         value: f64,
+    },
+    /// The interval before a row is less than half the sample period (the median interval).
+    #[error(
+        "{origin}: {}, column 'time': the interval {interval:?} s from the previous row is less \
+         than half the sample period {period:?} s (the median interval)",
+        at(*row, *line)
+    )]
+    Interval {
+        origin: String,
+        row: usize,
+        line: Option<usize>,
+        interval: f64,
+        period: f64,
+    },
+    /// A timestamp deviates from its slot of the uniform grid by more than
+    /// [`LogReport::MAX_JITTER`] of the sample period.
+    #[error(
+        "{origin}: {}, column 'time': {value:?} s is {deviation:.3e} s ({:.1} % of the sample \
+         period {period:?} s) off the uniform time grid; at most {:.0} % jitter is accepted",
+        at(*row, *line),
+        100.0 * deviation.abs() / period,
+        100.0 * LogReport::MAX_JITTER
+    )]
+    Jitter {
+        origin: String,
+        row: usize,
+        line: Option<usize>,
+        value: f64,
+        deviation: f64,
+        period: f64,
     },
     /// A column has another length than the time column (in-memory recordings only).
     #[error("{origin}: column '{column}' has {len} samples, the time column {expected}")]
@@ -206,24 +349,108 @@ pub enum RecordingError {
         samples: usize,
         min: usize,
     },
+    /// A `--column` or `--scale` names no log column ([`Column::LOG`]).
+    #[error(
+        "{option} {given}: '{name}' is not a log column ({}){}",
+        log_column_names(),
+        did_you_mean(suggestion)
+    )]
+    UnknownName {
+        option: &'static str,
+        given: String,
+        name: String,
+        suggestion: Option<String>,
+    },
+    /// A log option is malformed.
+    #[error("{option} {given}: {reason}")]
+    BadOption {
+        option: &'static str,
+        given: String,
+        reason: String,
+    },
 }
 
-/// Why the text of a [`RecordingError::BadValue`] was refused.
-fn bad_value_reason(text: &str) -> &'static str {
-    match text.parse::<f64>() {
-        Ok(v) if v.is_nan() => "NaN is not allowed",
-        Ok(_) => "an infinite value is not allowed",
-        Err(_) => "not a number",
+/// `"; did you mean 'X'?"`, or nothing.
+fn did_you_mean(suggestion: &Option<String>) -> String {
+    suggestion
+        .as_ref()
+        .map(|s| format!("; did you mean '{s}'?"))
+        .unwrap_or_default()
+}
+
+/// `" (header 'X')"`, or nothing.
+fn of_header(header: &Option<String>) -> String {
+    header
+        .as_ref()
+        .map(|h| format!(" (header '{h}')"))
+        .unwrap_or_default()
+}
+
+/// `"data row R"`, with the line of a text file.
+fn at(row: usize, line: Option<usize>) -> String {
+    match line {
+        Some(line) => format!("data row {row} (line {line})"),
+        None => format!("data row {row}"),
     }
 }
 
-/// A validated recording: equally long, finite columns with strictly increasing time and at
-/// least [`Recording::MIN_SAMPLES`] rows. `time`, `motor_angle` and `motor_current_q` are always
-/// present; every other column is optional.
+fn log_column_names() -> String {
+    Column::LOG.map(Column::name).join(", ")
+}
+
+/// Why the text of a [`RecordingError::BadValue`] was refused.
+fn bad_value_reason(text: &str, column: &str) -> String {
+    let nan = |what: &str| {
+        format!(
+            "{what} is not allowed in '{column}' (only {} may hold NaN)",
+            Column::ALL
+                .into_iter()
+                .filter(|c| c.may_be_nan())
+                .map(Column::name)
+                .collect::<Vec<_>>()
+                .join(", ")
+        )
+    };
+    match text.parse::<f64>() {
+        _ if text.is_empty() => nan("an empty field"),
+        Ok(v) if v.is_nan() => nan("NaN"),
+        Ok(_) => "an infinite value is not allowed".to_owned(),
+        Err(_) => "not a number".to_owned(),
+    }
+}
+
+/// The candidate most like `given` (case-insensitive normalised Damerau-Levenshtein similarity of
+/// at least 0.6), for a "did you mean" hint.
+pub(crate) fn suggest<'a>(
+    given: &str,
+    candidates: impl IntoIterator<Item = &'a str>,
+) -> Option<String> {
+    let given = given.to_lowercase();
+    candidates
+        .into_iter()
+        .map(|c| {
+            (
+                strsim::normalized_damerau_levenshtein(&given, &c.to_lowercase()),
+                c,
+            )
+        })
+        .filter(|&(similarity, _)| similarity >= 0.6)
+        .fold(None, |best: Option<(f64, &str)>, x| match best {
+            Some(b) if b.0 >= x.0 => Some(b),
+            _ => Some(x),
+        })
+        .map(|(_, c)| c.to_owned())
+}
+
+/// A validated recording: equally long columns with strictly increasing time and at least
+/// [`Recording::MIN_SAMPLES`] rows, every value finite except NaN where [`Column::may_be_nan`].
+/// `time`, `motor_angle` and `motor_current_q` are always present; every other column is
+/// optional. A recording read from a log carries its [`LogReport`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct Recording {
     origin: String,
     columns: [Option<Vec<f64>>; Column::COUNT],
+    log: Option<Box<LogReport>>,
 }
 
 impl Recording {
@@ -233,8 +460,8 @@ impl Recording {
     /// Builds a recording from in-memory columns; `origin` names the source in errors.
     ///
     /// # Errors
-    /// A missing [`Column::ALWAYS`] column, columns of unequal length, a non-finite value,
-    /// time not strictly increasing, or too few samples.
+    /// A missing [`Column::ALWAYS`] column, columns of unequal length, a value that is infinite
+    /// (or NaN where not allowed), time not strictly increasing, or too few samples.
     pub fn new(
         origin: impl Into<String>,
         columns: impl IntoIterator<Item = (Column, Vec<f64>)>,
@@ -252,104 +479,57 @@ impl Recording {
         let recording = Recording {
             origin,
             columns: slots,
+            log: None,
         };
         recording.validate()?;
         Ok(recording)
     }
 
-    /// Reads and validates a CSV recording. [`Column::ALWAYS`] and `required` must be in the
-    /// header; every other known column present is read too, unknown ones are ignored.
+    /// Reads a recording with the default [`LogOptions`] (see [`Recording::read_log`]).
     ///
     /// # Errors
-    /// The [`RecordingError`] naming the file and, where it applies, the data row and column.
+    /// As [`Recording::read_log`].
     pub fn read(path: &Path, required: &[Column]) -> Result<Self, RecordingError> {
-        let origin = path.display().to_string();
-        let file = File::open(path).map_err(|source| RecordingError::Io {
-            origin: origin.clone(),
-            source,
-        })?;
-        let mut reader = csv::ReaderBuilder::new()
-            .trim(csv::Trim::All)
-            .from_reader(io::BufReader::new(file));
-        let csv_error = |row: Option<usize>, e: csv::Error| {
-            if e.is_io_error() {
-                match e.into_kind() {
-                    csv::ErrorKind::Io(source) => RecordingError::Io {
-                        origin: origin.clone(),
-                        source,
-                    },
-                    _ => unreachable!("is_io_error"),
-                }
-            } else {
-                RecordingError::Csv {
-                    origin: origin.clone(),
-                    row,
-                    source: e,
-                }
-            }
-        };
-        let header = reader
-            .byte_headers()
-            .map_err(|e| csv_error(None, e))?
-            .clone();
-        let mut fields: Vec<(Column, usize)> = Vec::new();
-        for (i, name) in header.iter().enumerate() {
-            let Some(column) = std::str::from_utf8(name).ok().and_then(Column::from_name) else {
-                continue;
-            };
-            if fields.iter().any(|&(c, _)| c == column) {
-                return Err(RecordingError::DuplicateColumn {
-                    origin,
-                    column: column.name(),
-                });
-            }
-            fields.push((column, i));
-        }
-        if let Some(missing) = Column::ALWAYS
-            .iter()
-            .chain(required)
-            .find(|c| !fields.iter().any(|(f, _)| f == *c))
-        {
-            return Err(RecordingError::MissingColumn {
-                origin,
-                column: missing.name(),
-            });
-        }
+        Self::read_log(path, &LogOptions::default(), required)
+    }
 
-        let mut columns: [Option<Vec<f64>>; Column::COUNT] = Default::default();
-        for &(column, _) in &fields {
-            columns[column.index()] = Some(Vec::new());
-        }
-        let mut record = csv::ByteRecord::new();
-        let mut row = 0;
-        while reader
-            .read_byte_record(&mut record)
-            .map_err(|e| csv_error(Some(row + 1), e))?
-        {
-            row += 1;
-            for &(column, i) in &fields {
-                let text = record.get(i).unwrap_or_default();
-                let value = std::str::from_utf8(text)
-                    .ok()
-                    .and_then(|s| s.parse::<f64>().ok())
-                    .filter(|v| v.is_finite());
-                let Some(value) = value else {
-                    let text = String::from_utf8_lossy(text).into_owned();
-                    return Err(RecordingError::BadValue {
-                        origin,
-                        row,
-                        column: column.name(),
-                        text,
-                    });
-                };
-                if let Some(values) = columns[column.index()].as_mut() {
-                    values.push(value);
-                }
-            }
-        }
-        let recording = Recording { origin, columns };
-        recording.validate()?;
-        Ok(recording)
+    /// Reads a bench log: a text file (CSV with `,`, `;` or tab, `#` comment lines), an ASAM MDF4
+    /// file or a Parquet file, told apart by their content. [`Column::ALWAYS`] and `required`
+    /// must be in the log; every other known column present is read too, unknown ones are
+    /// ignored. `options` renames and scales columns and gives the unit of time. The rows are
+    /// placed on the uniform grid `t0 + k*Ts` (`t0` the first row's time, `Ts` the log's period,
+    /// [`Recording::sample_period`]), dropped rows filled by linear interpolation; the
+    /// [`LogReport`] tells what was found.
+    ///
+    /// # Errors
+    /// The [`RecordingError`] naming the file and, where it applies, the data row, the column
+    /// and the value.
+    pub fn read_log(
+        path: &Path,
+        options: &LogOptions,
+        required: &[Column],
+    ) -> Result<Self, RecordingError> {
+        log::read(path, options, required)
+    }
+
+    /// What reading the log found, for a recording read by [`Recording::read_log`].
+    pub fn log_report(&self) -> Option<&LogReport> {
+        self.log.as_deref()
+    }
+
+    /// The sample period [s]: the log's ([`LogReport::sample_period`]), else the mean interval
+    /// of the time column, as the decimal number of fewest significant digits within 1e-9 of it.
+    pub fn sample_period(&self) -> f64 {
+        self.log.as_ref().map_or_else(
+            || {
+                let time = self.time();
+                log::nominal_period(
+                    (time[time.len() - 1] - time[0]) / (time.len() - 1) as f64,
+                    0.0,
+                )
+            },
+            |log| log.sample_period,
+        )
     }
 
     /// Writes the recording as CSV, atomically (see [`write_atomic`]): the present columns in
@@ -413,6 +593,8 @@ impl Recording {
             .ok_or_else(|| RecordingError::MissingColumn {
                 origin: self.origin.clone(),
                 column: column.name(),
+                header: None,
+                suggestion: None,
             })
     }
 
@@ -460,6 +642,8 @@ impl Recording {
             return Err(RecordingError::MissingColumn {
                 origin: origin(),
                 column: missing.name(),
+                header: None,
+                suggestion: None,
             });
         }
         let expected = self.len();
@@ -475,11 +659,14 @@ impl Recording {
                     expected,
                 });
             }
-            if let Some(k) = values.iter().position(|v| !v.is_finite()) {
+            let allowed = |v: &f64| v.is_finite() || v.is_nan() && column.may_be_nan();
+            if let Some(k) = values.iter().position(|v| !allowed(v)) {
                 return Err(RecordingError::BadValue {
                     origin: origin(),
                     row: k + 1,
+                    line: None,
                     column: column.name(),
+                    header: None,
                     text: format!("{:?}", values[k]),
                 });
             }
@@ -489,6 +676,7 @@ impl Recording {
             return Err(RecordingError::Time {
                 origin: origin(),
                 row: k + 2,
+                line: None,
                 previous,
                 value,
             });
@@ -583,19 +771,32 @@ mod tests {
         );
         let mut force = vec![1.0; 100];
         force[41] = f64::NAN;
+        // NaN is a sample left out of the reference force, not one of the demand.
+        let with_nan = ramp(100)
+            .with_columns([(Column::ClampForce, force.clone())])
+            .unwrap();
+        assert!(with_nan.require(Column::ClampForce).unwrap()[41].is_nan());
         let err = ramp(100)
-            .with_columns([(Column::ClampForce, force)])
+            .with_columns([(Column::ForceDemand, force.clone())])
             .unwrap_err();
         assert!(
             matches!(
                 err,
                 RecordingError::BadValue {
                     row: 42,
-                    column: "clamp_force",
+                    column: "force_demand",
                     ..
                 }
             ),
             "{err}"
+        );
+        force[41] = f64::INFINITY;
+        let err = ramp(100)
+            .with_columns([(Column::ClampForce, force)])
+            .unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "memory: data row 42, column 'clamp_force': 'inf': an infinite value is not allowed"
         );
         let err = Recording::new("memory", [(Column::Time, vec![0.0; 200])]).unwrap_err();
         assert!(err.to_string().contains("'motor_angle'"), "{err}");
