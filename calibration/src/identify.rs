@@ -533,7 +533,8 @@ pub fn identify_friction(
             origin,
             format!(
                 "apply and release overlap in {} force bin(s) with at least {MIN_BIN_SAMPLES} samples each; \
-                 at least 2 are needed to fit the friction half-band",
+                 at least 2 are needed to fit the friction half-band (record a slow apply/release \
+                 ramp and pass it with --ramp)",
                 bins.len()
             ),
         ));
