@@ -3,6 +3,8 @@ tables of both FMUs, the results table) appears, current, in the file that holds
 (`readme_tables.DOCS`; regenerate with `python -m harness.readme_tables --write`)."""
 
 import re
+import subprocess
+import sys
 
 import pytest
 
@@ -38,3 +40,13 @@ def test_every_relative_link_points_into_the_repository(page):
             continue
         path = (page.parent / target).resolve()
         assert path.is_relative_to(root) and path.exists(), f"{page.name}: link {target}"
+
+
+def test_the_quick_start_runs_and_tracks_the_force():
+    """The README's fmpy example, run as a user would from the repository root."""
+    code = re.search(r"```python\n(.*?)```", (readme_tables.ROOT / "README.md").read_text(), re.S).group(1)
+    run = subprocess.run([sys.executable, "-c", code], cwd=readme_tables.ROOT, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    exact, estimated = map(float, re.search(r"exact (\S+) N, estimated (\S+) N", run.stdout).groups())
+    # A 5 kN hold 0.9 s after the step: the estimate within 2 % (measured 4937.5 N of 5000.1 N).
+    assert abs(exact - 5000) < 50 and abs(estimated - exact) < 0.02 * exact, run.stdout
