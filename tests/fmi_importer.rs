@@ -3,7 +3,6 @@
 //! bit for bit. Without packaged FMUs (a fresh clone) the test says to run `./build-fmu` and
 //! passes without checking anything.
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use calibration::recording::Column;
@@ -14,7 +13,6 @@ use fmi::fmi2::import::Fmi2Import;
 use fmi::fmi2::instance::{CoSimulation, Common};
 use fmi::traits::FmiImport;
 use fmi::traits::FmiInstance;
-use fmi2::{Kind, Model};
 use plant::{PlantParams, Profile};
 
 /// The packaged FMU, or `None` after telling on stderr how to build it.
@@ -32,46 +30,14 @@ fn fmu(name: &str) -> Option<PathBuf> {
     Some(path)
 }
 
-/// The text of the entry `name` of the archive `path`.
-fn entry(path: &Path, name: &str) -> String {
-    let mut zip = zip::ZipArchive::new(std::fs::File::open(path).unwrap()).unwrap();
-    let mut text = String::new();
-    zip.by_name(name)
-        .unwrap()
-        .read_to_string(&mut text)
-        .unwrap();
-    text
-}
-
-/// The parameters an FMU starts with: its `resources/parameters.json`, which must agree with
-/// its XML start values (applied through the variable table), so the native run uses exactly
-/// what the packaged binary reads.
+/// The parameters an FMU starts with: those its binary reads from `resources/parameters.json`,
+/// which `fmu_package::check_fmu` also checks against the XML start values, so the native run
+/// uses exactly what the packaged binary reads.
 fn start_parameters(path: &Path) -> EstimatorParams {
-    let resources = "resources/parameters.json";
-    let params = estimator_fmu::parameters::from_json(&entry(path, resources), resources).unwrap();
-    let md = model_description::parse(&entry(path, "modelDescription.xml")).unwrap();
-    let mut model = EstimatorFmu::default();
-    for sv in md
-        .model_variables
-        .variables
-        .iter()
-        .filter(|v| v.causality == "parameter")
-    {
-        let var = EstimatorFmu::VARIABLES
-            .iter()
-            .find(|v| v.name == sv.name)
-            .expect("known parameter");
-        if let (Kind::Real { set: Some(set), .. }, Some(r)) = (&var.kind, &sv.real) {
-            set(&mut model, r.start.as_deref().unwrap().parse().unwrap());
-        }
-    }
-    assert_eq!(
-        *model.params(),
-        params,
-        "{}: XML and resources disagree",
-        path.display()
-    );
-    params
+    *fmu_package::check_fmu::<EstimatorFmu>(path)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .start
+        .params()
 }
 
 /// The value reference of `name` in the packaged XML, which must be the one the code declares.

@@ -29,8 +29,8 @@ use serde::{Deserialize, Serialize};
 use super::tune::{GeneScale, Tuning};
 use super::{rmse, CalibrationError, Candidate, Reference};
 #[cfg(feature = "plots")]
-use crate::recording::publish;
-use crate::recording::{write_atomic, Column, LogReport, Recording};
+use crate::recording::{publish, Column};
+use crate::recording::{write_atomic, LogReport, Recording};
 use crate::virtual_bench::estimate;
 use emb_force::estimator::{Estimate, EstimatorParams};
 

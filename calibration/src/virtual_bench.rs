@@ -22,17 +22,8 @@ pub const ABS_MODULATION: (f64, f64) = (1.0, 9.0);
 /// recording name of the report's rows).
 pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams) -> Recording {
     let n = (profile.duration() / SAMPLE_INTERVAL).round() as usize;
-    // The plant's columns in the order of `row` below, then one per estimator output.
-    let plant_columns = [
-        Column::Time,
-        Column::ForceDemand,
-        Column::MotorAngle,
-        Column::MotorCurrentQ,
-        Column::MotorSpeed,
-        Column::ClampForce,
-        Column::ClampForceSensor,
-    ];
-    let mut columns: Vec<(Column, Vec<f64>)> = plant_columns
+    // The plant's columns (a log's, in the order of `row` below), then one per estimator output.
+    let mut columns: Vec<(Column, Vec<f64>)> = Column::LOG
         .into_iter()
         .chain(Output::ALL.map(Column::of_output))
         .map(|c| (c, Vec::with_capacity(n)))
