@@ -138,27 +138,9 @@ pub fn names() -> impl Iterator<Item = &'static str> {
 /// The known name closest to `name` by edit distance, if close enough to be a typo.
 fn suggestion(name: &str) -> Option<String> {
     let (distance, best) = names()
-        .map(|known| (edit_distance(name, known), known))
+        .map(|known| (strsim::levenshtein(name, known), known))
         .min()?;
     (distance <= (name.chars().count() / 3).max(2)).then(|| best.to_owned())
-}
-
-/// Levenshtein distance in characters.
-fn edit_distance(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut diagonal = row[0];
-        row[0] = i + 1;
-        for (j, &cb) in b.iter().enumerate() {
-            let next = (diagonal + usize::from(ca != cb))
-                .min(row[j] + 1)
-                .min(row[j + 1] + 1);
-            diagonal = row[j + 1];
-            row[j + 1] = next;
-        }
-    }
-    row[b.len()]
 }
 
 /// The members of a JSON object in file order, duplicates kept (serde_json's map would sort
