@@ -11,8 +11,67 @@ use crate::kalman::KalmanFilter;
 use crate::stiffness::StiffnessParams;
 use crate::torque_balance::{Differentiator, TorqueBalanceParams};
 
+/// The bounds of every parameter, `(min, max)` both included, `None` for unbounded: the one
+/// declaration of each. The FMU's variable table writes them into modelDescription.xml and
+/// checks `fmi2SetReal` against them; [`EstimatorParams::validate`] checks them with the
+/// message of [`ParamError::OutOfBounds`].
+pub mod bounds {
+    /// `(min, max)` of one parameter.
+    pub type Bounds = (Option<f64>, Option<f64>);
+
+    /// `> 0`: at least the smallest normal double.
+    const POSITIVE: Option<f64> = Some(f64::MIN_POSITIVE);
+
+    /// Any finite value.
+    pub const ANY: Bounds = (None, None);
+    pub const NON_NEGATIVE: Bounds = (Some(0.0), None);
+
+    /// alpha_3 [N/rad^3]: a sanity range, far beyond any brake.
+    pub const STIFFNESS_A3: Bounds = (Some(-1e4), Some(1e4));
+    /// alpha_2 [N/rad^2].
+    pub const STIFFNESS_A2: Bounds = (Some(-1e5), Some(1e5));
+    /// alpha_1 [N/rad]: the stiffness at contact cannot be negative.
+    pub const STIFFNESS_A1: Bounds = (Some(0.0), Some(1e6));
+    /// alpha_0 [1]: the pole `exp(-Ts/tau)` of Eq. (11)-(13), inside the unit circle; at most a
+    /// time constant of `1e4 Ts` (2 s at 0.2 ms).
+    pub const STIFFNESS_A0: Bounds = (Some(0.0), Some(0.9999));
+    /// Contact angle [rad].
+    pub const CONTACT_ANGLE: Bounds = (Some(-1e3), Some(1e3));
+    /// km [N m/A].
+    pub const TORQUE_CONSTANT: Bounds = (POSITIVE, Some(10.0));
+    /// J [kg m^2].
+    pub const INERTIA: Bounds = (Some(0.0), Some(1.0));
+    /// gamma [m].
+    pub const GEAR_GAIN: Bounds = (POSITIVE, Some(1.0));
+    /// Tf0 [N m].
+    pub const FRICTION_TORQUE: Bounds = (Some(0.0), Some(100.0));
+    /// Tf1 [N m/N].
+    pub const FRICTION_LOAD_COEFFICIENT: Bounds = (Some(0.0), Some(1.0));
+    /// [rad/s].
+    pub const STANDSTILL_SPEED: Bounds = (POSITIVE, Some(1e6));
+    /// [rad/s]: the step's work grows with it (substeps of at most `0.5 / bandwidth`).
+    pub const DIFFERENTIATOR_BANDWIDTH: Bounds = (Some(1.0), Some(1e5));
+    /// Q, R, P0 [N^2].
+    pub const PROCESS_NOISE: Bounds = (Some(0.0), Some(1e12));
+    pub const MEASUREMENT_NOISE: Bounds = (POSITIVE, Some(1e12));
+    pub const INITIAL_COVARIANCE: Bounds = (Some(0.0), Some(1e12));
+    /// The reference period [s]; it also bounds the differentiator's substep.
+    pub const SAMPLE_PERIOD: Bounds = (Some(1e-5), Some(1.0));
+    /// [rad].
+    pub const ANGLE_LIMIT: Bounds = (POSITIVE, Some(1e6));
+    /// [A].
+    pub const CURRENT_LIMIT: Bounds = (POSITIVE, Some(1e4));
+    /// [N].
+    pub const FORCE_LIMIT: Bounds = (POSITIVE, Some(1e7));
+}
+
 /// Every constant of the estimator. Field names are the FMU's parameter names without their
 /// group prefix; the parameter file of the calibration tool is this struct as JSON.
+///
+/// The constants of Eq. (14) and the noise covariances hold for the reference period
+/// `sample_period` (the period of the recording they were identified and tuned on); an update
+/// over any other step `h` uses their continuous-time content discretised for `h`
+/// ([`EstimatorParams::at_step`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EstimatorParams {
@@ -20,18 +79,41 @@ pub struct EstimatorParams {
     pub torque_balance: TorqueBalanceParams,
     /// Bandwidth of the encoder differentiator of the torque balance model [rad/s].
     pub differentiator_bandwidth: f64,
-    /// Q of Eq. (18) [N^2].
+    /// Q of Eq. (18) at the reference period [N^2].
     pub process_noise: f64,
-    /// R of Eq. (17) [N^2].
+    /// R of Eq. (17) at the reference period [N^2].
     pub measurement_noise: f64,
     /// P(0|0) [N^2].
     pub initial_covariance: f64,
-    /// Period of one estimator update [s].
+    /// Reference period [s]: the sample period Eq. (14)'s constants, Q and R refer to, and the
+    /// longest substep of the differentiator.
     pub sample_period: f64,
     /// Largest plausible |motor angle| [rad]; a sample beyond it is rejected.
     pub angle_limit: f64,
     /// Largest plausible |q-axis current| [A]; a sample beyond it is rejected.
     pub current_limit: f64,
+    /// Largest plausible |clamping force| [N]: a fused estimate beyond it (or not finite) is a
+    /// diverged filter, restarted from the stiffness model ([`SampleStatus::Diverged`]).
+    #[serde(default = "default_force_limit")]
+    pub force_limit: f64,
+}
+
+fn default_force_limit() -> f64 {
+    EstimatorParams::DOCUMENTED.force_limit
+}
+
+/// The discretisation of the estimator for one step `h`: what [`VirtualSensor::step`] needs
+/// beyond the parameters. It depends on `h` and the fixed parameters only.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Discretisation {
+    /// The step [s].
+    pub step: f64,
+    /// Eq. (14) for the step ([`StiffnessParams::at_step`]).
+    pub stiffness: StiffnessParams,
+    /// `(1 - a0(h)^2) / (1 - a0^2)`: Q is multiplied and R divided by it (Eq. 17-18).
+    pub noise_scale: f64,
+    /// Longest substep of the differentiator [s].
+    pub max_substep: f64,
 }
 
 impl EstimatorParams {
@@ -62,108 +144,133 @@ impl EstimatorParams {
         sample_period: 2e-4,
         angle_limit: 1.0e4,
         current_limit: 200.0,
+        force_limit: 1.0e5,
     };
 
-    /// Checks what the equations need to be well defined and stable.
+    /// Every parameter by its FMU variable name, with its value and its bounds.
+    pub fn table(&self) -> [(&'static str, f64, bounds::Bounds); 19] {
+        let (s, tb) = (&self.stiffness, &self.torque_balance);
+        [
+            ("stiffness_a3", s.a3, bounds::STIFFNESS_A3),
+            ("stiffness_a2", s.a2, bounds::STIFFNESS_A2),
+            ("stiffness_a1", s.a1, bounds::STIFFNESS_A1),
+            ("stiffness_a0", s.a0, bounds::STIFFNESS_A0),
+            ("contact_angle", s.contact_angle, bounds::CONTACT_ANGLE),
+            ("torque_constant", tb.torque_constant, bounds::TORQUE_CONSTANT),
+            ("inertia", tb.inertia, bounds::INERTIA),
+            ("gear_gain", tb.gear_gain, bounds::GEAR_GAIN),
+            ("friction_torque", tb.friction_torque, bounds::FRICTION_TORQUE),
+            (
+                "friction_load_coefficient",
+                tb.friction_load_coefficient,
+                bounds::FRICTION_LOAD_COEFFICIENT,
+            ),
+            ("standstill_speed", tb.standstill_speed, bounds::STANDSTILL_SPEED),
+            (
+                "differentiator_bandwidth",
+                self.differentiator_bandwidth,
+                bounds::DIFFERENTIATOR_BANDWIDTH,
+            ),
+            ("process_noise", self.process_noise, bounds::PROCESS_NOISE),
+            (
+                "measurement_noise",
+                self.measurement_noise,
+                bounds::MEASUREMENT_NOISE,
+            ),
+            (
+                "initial_covariance",
+                self.initial_covariance,
+                bounds::INITIAL_COVARIANCE,
+            ),
+            ("sample_period", self.sample_period, bounds::SAMPLE_PERIOD),
+            ("angle_limit", self.angle_limit, bounds::ANGLE_LIMIT),
+            ("current_limit", self.current_limit, bounds::CURRENT_LIMIT),
+            ("force_limit", self.force_limit, bounds::FORCE_LIMIT),
+        ]
+    }
+
+    /// Checks every parameter against its [`bounds`], then what the equations need of the
+    /// parameters together.
     ///
     /// # Errors
     /// The first violated check, as a [`ParamError`] naming the parameter by its FMU variable
     /// name, its value and the bound.
     pub fn validate(&self) -> Result<(), ParamError> {
-        let (s, tb) = (&self.stiffness, &self.torque_balance);
-        let constants = [
-            ("stiffness_a3", s.a3),
-            ("stiffness_a2", s.a2),
-            ("stiffness_a1", s.a1),
-            ("stiffness_a0", s.a0),
-            ("contact_angle", s.contact_angle),
-            ("torque_constant", tb.torque_constant),
-            ("inertia", tb.inertia),
-            ("gear_gain", tb.gear_gain),
-            ("friction_torque", tb.friction_torque),
-            ("friction_load_coefficient", tb.friction_load_coefficient),
-        ];
-        if let Some(&(parameter, value)) = constants.iter().find(|(_, v)| !v.is_finite()) {
-            return Err(ParamError::NotFinite { parameter, value });
-        }
-        let bound = |parameter, value: f64, bound: Bound| {
-            if bound.holds(value) {
-                Ok(())
-            } else {
-                Err(ParamError::OutOfBounds {
+        for (parameter, value, (min, max)) in self.table() {
+            if !value.is_finite() {
+                return Err(ParamError::NotFinite { parameter, value });
+            }
+            if min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m) {
+                return Err(ParamError::OutOfBounds {
                     parameter,
                     value,
-                    bound,
+                    bound: Bound(min, max),
+                });
+            }
+        }
+        let above = |parameter, value: f64, other, other_value: f64| {
+            if value > other_value {
+                Ok(())
+            } else {
+                Err(ParamError::NotAbove {
+                    parameter,
+                    value,
+                    other,
+                    other_value,
                 })
             }
         };
-        bound("sample_period", self.sample_period, Bound::Above(0.0))?;
-        bound(
-            "measurement_noise",
-            self.measurement_noise,
-            Bound::Above(0.0),
+        let tb = &self.torque_balance;
+        above(
+            "gear_gain",
+            tb.gear_gain,
+            "friction_load_coefficient",
+            tb.friction_load_coefficient,
         )?;
-        bound("process_noise", self.process_noise, Bound::AtLeast(0.0))?;
-        bound(
-            "initial_covariance",
-            self.initial_covariance,
-            Bound::AtLeast(0.0),
-        )?;
-        if !Bound::Above(tb.friction_load_coefficient).holds(tb.gear_gain) {
-            return Err(ParamError::NotAbove {
-                parameter: "gear_gain",
-                value: tb.gear_gain,
-                other: "friction_load_coefficient",
-                other_value: tb.friction_load_coefficient,
-            });
+        above(
+            "angle_limit",
+            self.angle_limit,
+            "contact_angle",
+            self.stiffness.contact_angle,
+        )
+    }
+
+    /// The discretisation for a step of `step` seconds (> 0): Eq. (14) with the lag of
+    /// Eq. (11)-(13) exact for the step, Q and R carried from the reference period, and the
+    /// differentiator's substep. At `step = sample_period` everything is the parameters' own.
+    pub fn at_step(&self, step: f64) -> Discretisation {
+        let stiffness = self.stiffness.at_step(step / self.sample_period);
+        let (a0, a0_step) = (self.stiffness.a0, stiffness.a0);
+        Discretisation {
+            step,
+            stiffness,
+            noise_scale: if a0 == 0.0 {
+                1.0
+            } else {
+                (1.0 - a0_step * a0_step) / (1.0 - a0 * a0)
+            },
+            max_substep: self
+                .sample_period
+                .min(Differentiator::MAX_BANDWIDTH_SAMPLES / self.differentiator_bandwidth),
         }
-        bound("standstill_speed", tb.standstill_speed, Bound::Above(0.0))?;
-        bound(
-            "differentiator_bandwidth",
-            self.differentiator_bandwidth,
-            Bound::Above(0.0),
-        )?;
-        let samples = self.differentiator_bandwidth * self.sample_period;
-        if !Bound::AtMost(Differentiator::MAX_BANDWIDTH_SAMPLES).holds(samples) {
-            return Err(ParamError::BandwidthTooHigh {
-                samples,
-                bandwidth: self.differentiator_bandwidth,
-                max: Differentiator::MAX_BANDWIDTH_SAMPLES,
-            });
-        }
-        bound("angle_limit", self.angle_limit, Bound::Above(0.0))?;
-        bound("current_limit", self.current_limit, Bound::Above(0.0))
     }
 }
 
-/// A bound on one parameter.
+/// The bounds `(min, max)` of a parameter as a condition: `> 0`, `>= a`, `<= b`, `in [a, b]`,
+/// `in (0, b]` (a `min` of `f64::MIN_POSITIVE` reads as `> 0`).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Bound {
-    /// `> value`.
-    Above(f64),
-    /// `>= value`.
-    AtLeast(f64),
-    /// `<= value`.
-    AtMost(f64),
-}
-
-impl Bound {
-    /// Whether `value` satisfies the bound (NaN never does).
-    pub fn holds(self, value: f64) -> bool {
-        match self {
-            Bound::Above(b) => value > b,
-            Bound::AtLeast(b) => value >= b,
-            Bound::AtMost(b) => value <= b,
-        }
-    }
-}
+pub struct Bound(pub Option<f64>, pub Option<f64>);
 
 impl fmt::Display for Bound {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match *self {
-            Bound::Above(b) => write!(f, "> {}", Num(b)),
-            Bound::AtLeast(b) => write!(f, ">= {}", Num(b)),
-            Bound::AtMost(b) => write!(f, "<= {}", Num(b)),
+        let positive = |m: f64| m == f64::MIN_POSITIVE;
+        match (self.0, self.1) {
+            (Some(min), None) if positive(min) => f.write_str("> 0"),
+            (Some(min), None) => write!(f, ">= {}", Num(min)),
+            (None, Some(max)) => write!(f, "<= {}", Num(max)),
+            (Some(min), Some(max)) if positive(min) => write!(f, "in (0, {}]", Num(max)),
+            (Some(min), Some(max)) => write!(f, "in [{}, {}]", Num(min), Num(max)),
+            (None, None) => f.write_str("finite"),
         }
     }
 }
@@ -185,13 +292,13 @@ impl fmt::Display for Num {
 
 /// Why [`EstimatorParams::validate`] refused a parameter set. The message is one line naming
 /// the parameter by its FMU variable name (the field name flattened: `stiffness_a0`,
-/// `contact_angle`, `torque_constant`, ..., `current_limit`), its value and the bound.
+/// `contact_angle`, `torque_constant`, ..., `force_limit`), its value and the bound.
 #[derive(Clone, Debug, PartialEq, Error)]
 pub enum ParamError {
-    /// A model constant is NaN or infinite.
+    /// A parameter is NaN or infinite.
     #[error("{parameter} = {} must be finite", Num(*.value))]
     NotFinite { parameter: &'static str, value: f64 },
-    /// A parameter is outside its bound.
+    /// A parameter is outside its bounds.
     #[error("{parameter} = {} must be {bound}", Num(*.value))]
     OutOfBounds {
         parameter: &'static str,
@@ -206,17 +313,6 @@ pub enum ParamError {
         other: &'static str,
         other_value: f64,
     },
-    /// The differentiator is too fast for the sample period
-    /// ([`Differentiator::MAX_BANDWIDTH_SAMPLES`]).
-    #[error(
-        "differentiator_bandwidth * sample_period = {} (differentiator_bandwidth = {}) must be <= {}",
-        Num(*.samples), Num(*.bandwidth), Num(*.max)
-    )]
-    BandwidthTooHigh {
-        samples: f64,
-        bandwidth: f64,
-        max: f64,
-    },
 }
 
 impl ParamError {
@@ -226,9 +322,16 @@ impl ParamError {
             ParamError::NotFinite { parameter, .. }
             | ParamError::OutOfBounds { parameter, .. }
             | ParamError::NotAbove { parameter, .. } => parameter,
-            ParamError::BandwidthTooHigh { .. } => "differentiator_bandwidth",
         }
     }
+}
+
+/// Why [`VirtualSensor::check`] refused a state.
+#[derive(Clone, Debug, PartialEq, Error)]
+#[error("estimator state {quantity} = {} is not finite or beyond force_limit / below 0", Num(*.value))]
+pub struct StateError {
+    pub quantity: &'static str,
+    pub value: f64,
 }
 
 /// `estimator_status`: why the last sample was not used (0 = it was).
@@ -242,6 +345,9 @@ pub enum SampleStatus {
     OutOfRange = 2,
     /// `H P H^T + R` was singular: prediction kept, measurement update skipped.
     SingularUpdate = 3,
+    /// The fused estimate was not finite or beyond `force_limit`: the filter restarted from the
+    /// stiffness model (clamped to `force_limit`) with `P = P0`.
+    Diverged = 4,
 }
 
 /// The outputs of one sample.
@@ -368,13 +474,65 @@ impl VirtualSensor {
         }
     }
 
+    /// Whether this state could have come from [`VirtualSensor::step`] with `p`: every number
+    /// finite, the fused estimate within `force_limit`, the covariance not negative.
+    ///
+    /// # Errors
+    /// The first quantity that is not, named.
+    pub fn check(&self, p: &EstimatorParams) -> Result<(), StateError> {
+        let e = &self.last;
+        let numbers = [
+            ("x", self.filter.x[0]),
+            ("P", self.filter.p[0]),
+            ("clamp_force", e.clamp_force),
+            ("clamp_force_stiffness", e.stiffness),
+            ("clamp_force_torque", e.torque),
+            ("kalman_gain", e.gain),
+            ("error_covariance", e.covariance),
+            ("innovation", e.innovation),
+        ];
+        let differentiator = self.differentiator.numbers();
+        let bad = numbers
+            .into_iter()
+            .chain(differentiator.iter().map(|&v| ("differentiator", v)))
+            .find(|(_, v)| !v.is_finite());
+        if let Some((quantity, value)) = bad {
+            return Err(StateError { quantity, value });
+        }
+        for (quantity, value) in [("x", self.filter.x[0]), ("clamp_force", e.clamp_force)] {
+            if value.abs() > p.force_limit {
+                return Err(StateError { quantity, value });
+            }
+        }
+        if self.filter.p[0] < 0.0 {
+            return Err(StateError {
+                quantity: "P",
+                value: self.filter.p[0],
+            });
+        }
+        Ok(())
+    }
+
     /// The outputs of the last sample (held over rejected samples, with their status).
     pub fn estimate(&self) -> &Estimate {
         &self.last
     }
 
-    /// Processes one sample of encoder angle [rad] and q-axis current [A].
+    /// Processes one sample of encoder angle [rad] and q-axis current [A] taken one reference
+    /// period after the previous one.
     pub fn update(&mut self, p: &EstimatorParams, motor_angle: f64, current_q: f64) -> &Estimate {
+        self.step(p, &p.at_step(p.sample_period), motor_angle, current_q)
+    }
+
+    /// Processes one sample taken `d.step` seconds after the previous one, `d` being
+    /// `p.at_step(d.step)`.
+    pub fn step(
+        &mut self,
+        p: &EstimatorParams,
+        d: &Discretisation,
+        motor_angle: f64,
+        current_q: f64,
+    ) -> &Estimate {
         if !motor_angle.is_finite() || !current_q.is_finite() {
             self.last.status = SampleStatus::NonFinite;
             return &self.last;
@@ -383,23 +541,34 @@ impl VirtualSensor {
             self.last.status = SampleStatus::OutOfRange;
             return &self.last;
         }
-        let stiffness = p.stiffness.force(motor_angle, self.last.stiffness);
+        let stiffness = d.stiffness.force(motor_angle, self.last.stiffness);
         let motion = self.differentiator.update(
             motor_angle,
             current_q,
             p.differentiator_bandwidth,
-            p.sample_period,
+            d.step,
+            d.max_substep,
         );
         let torque = p
             .torque_balance
             .force(motion.current, motion.speed, motion.acceleration);
 
-        let (gain, innovation, status) = fuse(
+        let (gain, innovation, mut status) = fuse_with(
             &mut self.filter,
-            p,
-            p.stiffness.input_force(motor_angle),
+            d.stiffness.a0,
+            p.process_noise * d.noise_scale,
+            p.measurement_noise / d.noise_scale,
+            d.stiffness.input_force(motor_angle),
             torque,
         );
+        if !(self.filter.x[0].abs() <= p.force_limit && self.filter.p[0].is_finite()) {
+            let restart = stiffness.clamp(-p.force_limit, p.force_limit);
+            self.filter = KalmanFilter::new(
+                Vector1::new(restart),
+                Matrix1::new(p.initial_covariance),
+            );
+            status = SampleStatus::Diverged;
+        }
         self.last = Estimate {
             clamp_force: self.filter.x[0],
             stiffness,
@@ -413,10 +582,10 @@ impl VirtualSensor {
     }
 }
 
-/// One step of the Kalman filter that fuses the two models, Eq. (15)-(21): the prediction with
-/// `A = a0` and `B*u = input_force` (Eq. 20), then the update with `H = 1` and `z = torque`
-/// (Eq. 21). Returns `(K, innovation, status)`. [`VirtualSensor::update`] and the GA's objective
-/// (`calibration::tune` of the calibration crate) both run the filter through this function.
+/// One step of the Kalman filter that fuses the two models, Eq. (15)-(21), at the reference
+/// period: [`fuse_with`] with `A = a0`, Q and R of `p`. The GA's objective
+/// (`calibration::tune` of the calibration crate) runs the filter through this function, so
+/// that its estimate is bit for bit [`VirtualSensor::update`]'s.
 #[inline]
 pub fn fuse(
     filter: &mut KalmanFilter<U1>,
@@ -424,16 +593,35 @@ pub fn fuse(
     input_force: f64,
     torque: f64,
 ) -> (f64, f64, SampleStatus) {
+    fuse_with(
+        filter,
+        p.stiffness.a0,
+        p.process_noise,
+        p.measurement_noise,
+        input_force,
+        torque,
+    )
+}
+
+/// One step of the Kalman filter that fuses the two models, Eq. (15)-(21): the prediction with
+/// `A = a0` and `B*u = input_force` (Eq. 20) and process noise `q` (Eq. 18), then the update
+/// with `H = 1`, `z = torque` (Eq. 21) and measurement noise `r` (Eq. 17). Returns
+/// `(K, innovation, status)`.
+#[inline]
+pub fn fuse_with(
+    filter: &mut KalmanFilter<U1>,
+    a0: f64,
+    q: f64,
+    r: f64,
+    input_force: f64,
+    torque: f64,
+) -> (f64, f64, SampleStatus) {
     filter.predict(
-        &Matrix1::new(p.stiffness.a0),
+        &Matrix1::new(a0),
         &Vector1::new(input_force),
-        &Matrix1::new(p.process_noise),
+        &Matrix1::new(q),
     );
-    match filter.update(
-        &Vector1::new(torque),
-        &Matrix1::new(1.0),
-        &Matrix1::new(p.measurement_noise),
-    ) {
+    match filter.update(&Vector1::new(torque), &Matrix1::new(1.0), &Matrix1::new(r)) {
         Some(u) => (u.gain[0], u.innovation[0], SampleStatus::Ok),
         None => (0.0, 0.0, SampleStatus::SingularUpdate),
     }
@@ -519,26 +707,48 @@ mod tests {
             text
         };
         let d = EstimatorParams::DOCUMENTED;
+        let mut a0 = d;
+        for (value, text) in [
+            (1.5, "stiffness_a0 = 1.5 must be in [0, 0.9999]"),
+            (-3.0, "stiffness_a0 = -3 must be in [0, 0.9999]"),
+            (1.0, "stiffness_a0 = 1 must be in [0, 0.9999]"),
+        ] {
+            a0.stiffness.a0 = value;
+            assert_eq!(message(a0), text);
+        }
+        let mut contact = d;
+        contact.stiffness.contact_angle = -1e6;
+        assert_eq!(message(contact), "contact_angle = -1e6 must be in [-1e3, 1e3]");
+        let mut a1 = d;
+        a1.stiffness.a1 = -100.0;
+        assert_eq!(message(a1), "stiffness_a1 = -100 must be in [0, 1e6]");
         assert_eq!(
             message(EstimatorParams {
-                differentiator_bandwidth: 1e4,
+                sample_period: 1e-12,
                 ..d
             }),
-            "differentiator_bandwidth * sample_period = 2 (differentiator_bandwidth = 1e4) must be <= 0.5"
+            "sample_period = 1e-12 must be in [1e-5, 1]"
+        );
+        assert_eq!(
+            message(EstimatorParams {
+                angle_limit: 10.0,
+                ..d
+            }),
+            "angle_limit = 10 must be > contact_angle = 16.375"
         );
         assert_eq!(
             message(EstimatorParams {
                 measurement_noise: 0.0,
                 ..d
             }),
-            "measurement_noise = 0 must be > 0"
+            "measurement_noise = 0 must be in (0, 1e12]"
         );
         assert_eq!(
             message(EstimatorParams {
                 process_noise: -2.5,
                 ..d
             }),
-            "process_noise = -2.5 must be >= 0"
+            "process_noise = -2.5 must be in [0, 1e12]"
         );
         let mut nan = d;
         nan.stiffness.a0 = f64::NAN;
@@ -554,7 +764,7 @@ mod tests {
                 current_limit: 0.0,
                 ..d
             }),
-            "current_limit = 0 must be > 0"
+            "current_limit = 0 must be in (0, 1e4]"
         );
     }
 

@@ -48,7 +48,7 @@ impl TorqueBalanceParams {
 }
 
 /// A critically damped second-order low-pass of bandwidth `w_c` in state-variable form,
-/// `y'' = w_c^2 (u - y) - 2 w_c y'`, integrated with semi-implicit Euler at the sample period.
+/// `y'' = w_c^2 (u - y) - 2 w_c y'`, integrated with semi-implicit Euler over one substep.
 /// Unity gain, delay about `2/w_c` at low frequencies.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LowPass {
@@ -67,11 +67,11 @@ impl LowPass {
         self.value
     }
 
-    /// Feeds one sample `u`; returns `(y', y'')`.
-    pub fn update(&mut self, u: f64, bandwidth: f64, sample_period: f64) -> (f64, f64) {
+    /// Integrates over `dt` towards `u`; returns `(y', y'')`.
+    pub fn update(&mut self, u: f64, bandwidth: f64, dt: f64) -> (f64, f64) {
         let acceleration = bandwidth * (bandwidth * (u - self.value) - 2.0 * self.rate);
-        self.rate += sample_period * acceleration;
-        self.value += sample_period * self.rate;
+        self.rate += dt * acceleration;
+        self.value += dt * self.rate;
         (self.rate, acceleration)
     }
 }
@@ -93,40 +93,76 @@ pub struct Motion {
 /// linear, so Eq. (8) holds for the filtered signals and yields the filtered force. Without it
 /// the current's acceleration torque would meet a late `J th''` and not cancel, which is the
 /// largest error of the model in fast applies.
+///
+/// The low-pass is a continuous-time filter: a step of `h` seconds integrates it over `h` in
+/// `n` equal substeps no longer than `max_substep`, on the inputs interpolated linearly from
+/// the previous sample to this one (the signals are continuous; a held input would be a
+/// staircase of `h`). One substep of exactly `h` when `h <= max_substep`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Differentiator {
     angle: LowPass,
     current: LowPass,
-    started: bool,
+    /// The previous sample's inputs, `None` before the first.
+    previous: Option<(f64, f64)>,
 }
 
 impl Differentiator {
-    /// Feeds one sample of angle [rad] and current [A]. The first sample sets both filters at
-    /// rest on it, so that a non-zero initial angle or current causes no transient.
+    /// Feeds one sample of angle [rad] and current [A] taken `step` seconds after the previous
+    /// one. The first sample sets both filters at rest on it, so that a non-zero initial angle
+    /// or current causes no transient.
     pub fn update(
         &mut self,
         angle: f64,
         current: f64,
         bandwidth: f64,
-        sample_period: f64,
+        step: f64,
+        max_substep: f64,
     ) -> Motion {
-        if !self.started {
-            *self = Differentiator {
-                angle: LowPass::at(angle),
-                current: LowPass::at(current),
-                started: true,
-            };
+        let (angle_0, current_0) = *self.previous.get_or_insert_with(|| {
+            self.angle = LowPass::at(angle);
+            self.current = LowPass::at(current);
+            (angle, current)
+        });
+        let n = Self::substeps(step, max_substep);
+        let dt = step / n as f64;
+        for j in 1..n {
+            let f = f64::from(j) / f64::from(n);
+            self.angle
+                .update(angle_0 + f * (angle - angle_0), bandwidth, dt);
+            self.current
+                .update(current_0 + f * (current - current_0), bandwidth, dt);
         }
-        let (speed, acceleration) = self.angle.update(angle, bandwidth, sample_period);
-        self.current.update(current, bandwidth, sample_period);
+        let motion = self.angle.update(angle, bandwidth, dt);
+        self.current.update(current, bandwidth, dt);
+        self.previous = Some((angle, current));
         Motion {
-            speed,
-            acceleration,
+            speed: motion.0,
+            acceleration: motion.1,
             current: self.current.value(),
         }
     }
 
-    /// Largest `bandwidth * sample_period` for which the discretisation is stable and not
+    /// The filter states and the previous inputs, for a plausibility check of a stored state.
+    pub fn numbers(&self) -> [f64; 6] {
+        let (a, i) = self.previous.unwrap_or_default();
+        [
+            self.angle.value,
+            self.angle.rate,
+            self.current.value,
+            self.current.rate,
+            a,
+            i,
+        ]
+    }
+
+    /// The number of substeps of a step: `ceil(step / max_substep)`, at least 1, with a
+    /// relative tolerance of 1e-9 so that a step a rounding error above a multiple of
+    /// `max_substep` takes no extra substep. It depends on the step alone, never on the time.
+    pub fn substeps(step: f64, max_substep: f64) -> u32 {
+        ((step / max_substep) * (1.0 - 1e-9)).ceil().max(1.0) as u32
+    }
+
+    /// Largest `bandwidth * substep` for which the discretisation is stable and not
     /// oscillatory (the semi-implicit Euler poles stay real and inside the unit circle).
     pub const MAX_BANDWIDTH_SAMPLES: f64 = 0.5;
 }
@@ -167,7 +203,7 @@ mod tests {
         let mut last = (0.0, 0.0, 0.0);
         for k in 0..20_000 {
             let t = k as f64 * ts;
-            let m = d.update(3.0 + 5.0 * t * t, 2.0 + t, wc, ts);
+            let m = d.update(3.0 + 5.0 * t * t, 2.0 + t, wc, ts, ts);
             last = (m.speed, m.acceleration, m.current);
         }
         let t_end = 19_999.0 * ts;
@@ -188,7 +224,31 @@ mod tests {
     #[test]
     fn differentiator_starts_at_rest_on_the_first_sample() {
         let mut d = Differentiator::default();
-        let m = d.update(42.0, 3.5, 300.0, 2e-4);
+        let m = d.update(42.0, 3.5, 300.0, 2e-4, 2e-4);
         assert_eq!((m.speed, m.acceleration, m.current), (0.0, 0.0, 3.5));
+    }
+
+    #[test]
+    fn a_long_step_on_a_continuous_signal_matches_short_steps() {
+        // A ramp sampled every 1 ms: substeps of 0.2 ms on the interpolated input are the
+        // 0.2 ms filter on the ramp's own samples, up to rounding; a step held without
+        // interpolation would lag by half a step.
+        let (wc, ts) = (1000.0, 2e-4);
+        let (mut short, mut long) = (Differentiator::default(), Differentiator::default());
+        let signal = |t: f64| (50.0 * t, 3.0 + 20.0 * t);
+        let (mut s, mut l) = (short.update(0.0, 3.0, wc, ts, ts), long.update(0.0, 3.0, wc, 1e-3, ts));
+        for k in 1..=500 {
+            s = short.update(signal(k as f64 * ts).0, signal(k as f64 * ts).1, wc, ts, ts);
+            if k % 5 == 0 {
+                let (a, i) = signal(k as f64 * ts);
+                l = long.update(a, i, wc, 1e-3, ts);
+            }
+        }
+        assert!((s.speed - l.speed).abs() < 1e-9 * s.speed, "{s:?} {l:?}");
+        assert!((s.current - l.current).abs() < 1e-9 * s.current, "{s:?} {l:?}");
+        assert_eq!(Differentiator::substeps(1e-3, ts), 5);
+        assert_eq!(Differentiator::substeps(ts, ts), 1);
+        assert_eq!(Differentiator::substeps(5e-5, ts), 1);
+        assert_eq!(Differentiator::substeps(2.0000001e-4, ts), 2);
     }
 }

@@ -57,8 +57,11 @@ use emb_force::torque_balance::{Differentiator, LowPass, TorqueBalanceParams};
 const CONTACT_SIGMAS: f64 = 6.0;
 /// Contact threshold as a fraction of the peak force (the floor for a noise-free reference).
 const CONTACT_FRACTION: f64 = 0.005;
-/// Largest `a0` searched: a time constant of about 2 s at 0.2 ms.
-const A0_MAX: f64 = 0.9999;
+/// Largest `a0` searched, the parameter's upper bound: a time constant of about 2 s at 0.2 ms.
+const A0_MAX: f64 = match emb_force::estimator::bounds::STIFFNESS_A0.1 {
+    Some(max) => max,
+    None => 1.0,
+};
 /// Golden-section tolerance on `a0`.
 const A0_TOLERANCE: f64 = 1e-13;
 /// Most refits of the contact angle.
@@ -457,6 +460,9 @@ pub fn identify_friction(
     } = p.torque_balance;
     let threshold = contact_threshold(angle, force);
     let (bandwidth, ts) = (p.differentiator_bandwidth, p.sample_period);
+    // The estimator's substep at the recording's period (one substep for the bandwidths that
+    // the calibration tries, `bandwidth * ts <= 0.4`).
+    let max_substep = p.at_step(ts).max_substep;
     let mut differentiator = Differentiator::default();
     // The reference force through the estimator's low-pass, so that it is compared with the
     // torque at the same delay (Eq. 8 holds for the filtered signals).
@@ -474,7 +480,7 @@ pub fn identify_friction(
         if !a.is_finite() || !i.is_finite() {
             continue;
         }
-        let m = differentiator.update(a, i, bandwidth, ts);
+        let m = differentiator.update(a, i, bandwidth, ts, max_substep);
         if f.is_nan() {
             continue;
         }

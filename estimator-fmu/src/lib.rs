@@ -7,31 +7,40 @@ pub mod parameters;
 
 use std::path::Path;
 
-use fmi2::{bounds, DefaultExperiment, InitError, Logger, Model, ModelInfo, Status, Variable};
+use fmi2::{DefaultExperiment, InitError, Logger, Model, ModelInfo, Status, Variable};
 use serde::{Deserialize, Serialize};
 
-use emb_force::estimator::{Estimate, EstimatorParams, SampleStatus, VirtualSensor};
+use emb_force::estimator::{
+    bounds as limits, Discretisation, Estimate, EstimatorParams, SampleStatus, VirtualSensor,
+};
 
 /// The equations section of `documentation/index.html`.
 pub const EQUATIONS_HTML: &str = r#"<h2>Equations</h2>
 <p>Equation numbers are those of the method (Bae, Eum, Lee: <i>Hybrid Genetic Algorithm and Kalman
 Filter Approach to Estimate the Clamping Force of Electro-Mechanical Brake</i>). Every
-<code>sample_period</code> of simulated time, on the inputs held over the communication step:</p>
+<code>fmi2DoStep(t, h)</code> runs one update on the inputs set for <code>t</code>, discretised for the step <code>h</code> taken
+(any <code>h</code>, variable steps included; the result depends on <code>h</code>, never on <code>t</code>). The constants of Eq. (14), Q and R
+are those of the reference period <code>Ts = sample_period</code>, the period they were identified at:</p>
 <ol>
 <li>Dynamic stiffness model, Eq. (14): <code>F_s(k) = a3*th^3 + a2*th^2 + a1*th + a0*F_s(k-1)</code>,
-  with <code>th = max(motor_angle - contact_angle, 0)</code>.</li>
+  with <code>th = max(motor_angle - contact_angle, 0)</code>; for a step <code>h</code>, the lag of Eq. (11)-(13) exactly,
+  <code>a0(h) = a0^(h/Ts)</code>, and <code>a1..a3</code> times <code>(1 - a0(h))/(1 - a0)</code>.</li>
 <li>Encoder differentiator (bandwidth <code>w_c</code>, critically damped):
   <code>p'' = w_c^2 (motor_angle - p) - 2 w_c p'</code> gives speed <code>w = p'</code> and acceleration <code>w' = p''</code>;
-  <code>motor_current_q</code> through the same low-pass gives <code>i_f</code>, so all terms of Eq. (8) carry the same delay.</li>
+  <code>motor_current_q</code> through the same low-pass gives <code>i_f</code>, so all terms of Eq. (8) carry the same delay.
+  Integrated over <code>h</code> in substeps of at most <code>min(Ts, 0.5/w_c)</code> on the inputs interpolated linearly from the previous step's.</li>
 <li>Torque balance model, Eq. (8)-(10): <code>F_t = (km*i_f - J*w' - s*Tf0) / (gamma + s*Tf1)</code>, friction half-band
   <code>Tf(F) = Tf0 + Tf1*F</code> from the apply/release principle, sign <code>s = clamp(w/standstill_speed, -1, 1)</code>
   (0 at standstill: the apply/release average of Eq. (10)).</li>
 <li>Kalman filter, Eq. (15)-(21) with <code>A = a0</code>, <code>B*u = a3*th^3 + a2*th^2 + a1*th</code>, <code>H = 1</code>, <code>z = F_t</code>:
   <code>x- = a0*x + B*u</code>, <code>P- = a0^2*P + Q</code> (18), <code>K = P-/(P- + R)</code> (17),
-  <code>x = x- + K*(z - x-)</code> (16), <code>P = (1 - K)*P-</code> (19).</li>
+  <code>x = x- + K*(z - x-)</code> (16), <code>P = (1 - K)*P-</code> (19); for a step <code>h</code>, <code>a0(h)</code>,
+  Q times and R divided by <code>s = (1 - a0(h)^2)/(1 - a0^2)</code> (1 without lag).</li>
 </ol>
 <p>A sample with a NaN/infinite input, or one beyond <code>angle_limit</code>/<code>current_limit</code>, is skipped:
-the state is untouched, the outputs hold, <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.</p>
+the state is untouched, the outputs hold, <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.
+A fused estimate that is not finite or beyond <code>force_limit</code> restarts the filter from the stiffness model
+(<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps, not per step.</p>
 <h2>Parameter file</h2>
 <p>The parameters' start values are read at <code>fmi2Instantiate</code> from <code>resources/parameters.json</code>,
 a flat JSON object of the parameter names below to numbers (a name left out keeps its documented default);
@@ -50,9 +59,11 @@ pub struct EstimatorFmu {
     motor_current_q: f64,
     params: EstimatorParams,
     sensor: VirtualSensor,
-    /// Time of sample 0 and the number of samples processed since.
-    start_time: f64,
-    samples: u64,
+    /// The status of the episode of unusual steps under way, and the steps it has lasted.
+    episode: Option<(SampleStatus, u64)>,
+    /// The discretisation of the last step size, reused while the master keeps it.
+    #[serde(skip)]
+    discretisation: Option<Discretisation>,
 }
 
 /// The documented defaults, [`EstimatorParams::DOCUMENTED`].
@@ -70,8 +81,8 @@ impl EstimatorFmu {
             motor_current_q: 0.0,
             params: *params,
             sensor: VirtualSensor::new(params),
-            start_time: 0.0,
-            samples: 0,
+            episode: None,
+            discretisation: None,
         }
     }
 
@@ -114,6 +125,7 @@ pub mod vr {
     pub const SAMPLE_PERIOD: u32 = 123;
     pub const ANGLE_LIMIT: u32 = 124;
     pub const CURRENT_LIMIT: u32 = 125;
+    pub const FORCE_LIMIT: u32 = 126;
 }
 
 /// The outputs in table order: the six Reals of [`Estimate::reals`] in its order, then
@@ -129,7 +141,7 @@ impl Model for EstimatorFmu {
         model_identifier: "EmbForceEstimator",
         description: "Virtual clamping-force sensor of an electro-mechanical brake: dynamic stiffness and torque balance models fused by a Kalman filter",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 1,
+        state_version: 2,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -193,7 +205,7 @@ impl Model for EstimatorFmu {
         fmi2::integer_output! {
             vr: vr::ESTIMATOR_STATUS,
             name: "estimator_status",
-            description: "0 = last sample used; 1 = an input was NaN/Inf, 2 = an input beyond angle_limit/current_limit (sample skipped, estimate held); 3 = singular update",
+            description: "0 = last sample used; 1 = an input was NaN/Inf, 2 = an input beyond angle_limit/current_limit (sample skipped, estimate held); 3 = singular update; 4 = filter diverged, restarted from the stiffness model",
             get: |m| m.out().status as i32,
         },
         fmi2::real_parameter! {
@@ -201,7 +213,7 @@ impl Model for EstimatorFmu {
             name: "stiffness_a3",
             unit: "N/rad3",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: limits::STIFFNESS_A3,
             description: "alpha_3 of Eq. (14)",
             field: params.stiffness.a3,
         },
@@ -210,7 +222,7 @@ impl Model for EstimatorFmu {
             name: "stiffness_a2",
             unit: "N/rad2",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: limits::STIFFNESS_A2,
             description: "alpha_2 of Eq. (14)",
             field: params.stiffness.a2,
         },
@@ -219,7 +231,7 @@ impl Model for EstimatorFmu {
             name: "stiffness_a1",
             unit: "N/rad",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: limits::STIFFNESS_A1,
             description: "alpha_1 of Eq. (14)",
             field: params.stiffness.a1,
         },
@@ -228,8 +240,8 @@ impl Model for EstimatorFmu {
             name: "stiffness_a0",
             unit: "",
             variability: Fixed,
-            bounds: bounds::ANY,
-            description: "alpha_0 of Eq. (14), the transition A of Eq. (20) [1]",
+            bounds: limits::STIFFNESS_A0,
+            description: "alpha_0 of Eq. (14) at sample_period, the transition A of Eq. (20): the lag of Eq. (11)-(13), exp(-sample_period/tau) [1]",
             field: params.stiffness.a0,
         },
         fmi2::real_parameter! {
@@ -237,7 +249,7 @@ impl Model for EstimatorFmu {
             name: "contact_angle",
             unit: "rad",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: limits::CONTACT_ANGLE,
             description: "Motor angle where the pads touch the disc; Eq. (14) uses the angle past it",
             field: params.stiffness.contact_angle,
         },
@@ -246,7 +258,7 @@ impl Model for EstimatorFmu {
             name: "torque_constant",
             unit: "N.m/A",
             variability: Fixed,
-            bounds: bounds::POSITIVE,
+            bounds: limits::TORQUE_CONSTANT,
             description: "Motor torque constant km, Eq. (3)",
             field: params.torque_balance.torque_constant,
         },
@@ -255,7 +267,7 @@ impl Model for EstimatorFmu {
             name: "inertia",
             unit: "kg.m2",
             variability: Fixed,
-            bounds: bounds::NON_NEGATIVE,
+            bounds: limits::INERTIA,
             description: "Lumped inertia J on the motor side, Eq. (5)",
             field: params.torque_balance.inertia,
         },
@@ -264,7 +276,7 @@ impl Model for EstimatorFmu {
             name: "gear_gain",
             unit: "m",
             variability: Fixed,
-            bounds: bounds::POSITIVE,
+            bounds: limits::GEAR_GAIN,
             description: "Gear-train gain gamma, Eq. (6)",
             field: params.torque_balance.gear_gain,
         },
@@ -273,7 +285,7 @@ impl Model for EstimatorFmu {
             name: "friction_torque",
             unit: "N.m",
             variability: Fixed,
-            bounds: bounds::NON_NEGATIVE,
+            bounds: limits::FRICTION_TORQUE,
             description: "Load-independent half-band of apply/release torque, Eq. (9)",
             field: params.torque_balance.friction_torque,
         },
@@ -282,7 +294,7 @@ impl Model for EstimatorFmu {
             name: "friction_load_coefficient",
             unit: "m",
             variability: Fixed,
-            bounds: bounds::NON_NEGATIVE,
+            bounds: limits::FRICTION_LOAD_COEFFICIENT,
             description: "Load-dependent half-band of apply/release torque per newton [N.m/N], Eq. (9)",
             field: params.torque_balance.friction_load_coefficient,
         },
@@ -291,7 +303,7 @@ impl Model for EstimatorFmu {
             name: "standstill_speed",
             unit: "rad/s",
             variability: Fixed,
-            bounds: bounds::POSITIVE,
+            bounds: limits::STANDSTILL_SPEED,
             description: "Speed below which the friction sign of Eq. (9) fades to 0 (standstill)",
             field: params.torque_balance.standstill_speed,
         },
@@ -300,7 +312,7 @@ impl Model for EstimatorFmu {
             name: "differentiator_bandwidth",
             unit: "rad/s",
             variability: Fixed,
-            bounds: bounds::POSITIVE,
+            bounds: limits::DIFFERENTIATOR_BANDWIDTH,
             description: "Bandwidth of the encoder differentiator giving speed and acceleration for Eq. (8)",
             field: params.differentiator_bandwidth,
         },
@@ -309,8 +321,8 @@ impl Model for EstimatorFmu {
             name: "process_noise",
             unit: "N2",
             variability: Tunable,
-            bounds: bounds::NON_NEGATIVE,
-            description: "Q of Eq. (18)",
+            bounds: limits::PROCESS_NOISE,
+            description: "Q of Eq. (18) at sample_period",
             field: params.process_noise,
         },
         fmi2::real_parameter! {
@@ -318,8 +330,8 @@ impl Model for EstimatorFmu {
             name: "measurement_noise",
             unit: "N2",
             variability: Tunable,
-            bounds: bounds::POSITIVE,
-            description: "R of Eq. (17)",
+            bounds: limits::MEASUREMENT_NOISE,
+            description: "R of Eq. (17) at sample_period",
             field: params.measurement_noise,
         },
         fmi2::real_parameter! {
@@ -327,7 +339,7 @@ impl Model for EstimatorFmu {
             name: "initial_covariance",
             unit: "N2",
             variability: Fixed,
-            bounds: bounds::NON_NEGATIVE,
+            bounds: limits::INITIAL_COVARIANCE,
             description: "P(0|0)",
             field: params.initial_covariance,
         },
@@ -336,8 +348,8 @@ impl Model for EstimatorFmu {
             name: "sample_period",
             unit: "s",
             variability: Fixed,
-            bounds: bounds::POSITIVE,
-            description: "Period of one estimator update; each fmi2DoStep runs every update that falls into it",
+            bounds: limits::SAMPLE_PERIOD,
+            description: "Reference period: the sample period that Eq. (14)'s constants, Q and R refer to (that of the calibration recording), and the longest substep of the differentiator; fmi2DoStep updates once per step of any size",
             field: params.sample_period,
         },
         fmi2::real_parameter! {
@@ -345,7 +357,7 @@ impl Model for EstimatorFmu {
             name: "angle_limit",
             unit: "rad",
             variability: Fixed,
-            bounds: bounds::POSITIVE,
+            bounds: limits::ANGLE_LIMIT,
             description: "Largest plausible |motor_angle|; beyond it a sample is rejected",
             field: params.angle_limit,
         },
@@ -354,9 +366,18 @@ impl Model for EstimatorFmu {
             name: "current_limit",
             unit: "A",
             variability: Fixed,
-            bounds: bounds::POSITIVE,
+            bounds: limits::CURRENT_LIMIT,
             description: "Largest plausible |motor_current_q|; beyond it a sample is rejected",
             field: params.current_limit,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_LIMIT,
+            name: "force_limit",
+            unit: "N",
+            variability: Fixed,
+            bounds: limits::FORCE_LIMIT,
+            description: "Largest plausible |clamp_force|; a fused estimate beyond it restarts the filter from the stiffness model (estimator_status 4)",
+            field: params.force_limit,
         },
     ];
 
@@ -383,39 +404,69 @@ impl Model for EstimatorFmu {
         Ok(EstimatorFmu::new(&params))
     }
 
-    fn initialize(&mut self, start_time: f64) -> Result<(), InitError> {
+    fn initialize(&mut self, _start_time: f64) -> Result<(), InitError> {
         self.params.validate()?;
         self.sensor = VirtualSensor::new(&self.params);
-        self.start_time = start_time;
-        self.samples = 0;
+        self.episode = None;
+        self.discretisation = None;
         Ok(())
     }
 
-    /// Runs every sample `k` with `start_time + k*Ts` in `[time, time + step)` on the held
-    /// inputs, so the samples do not depend on how the master chops time; a step shorter than
-    /// `Ts` may run none and a longer one several (work bounded by `step/Ts + 1`).
+    /// A deserialized state: its parameters pass [`EstimatorParams::validate`] and its
+    /// estimator state is finite and within `force_limit`.
+    fn check_state(&self) -> Result<(), InitError> {
+        self.params.validate()?;
+        Ok(self.sensor.check(&self.params)?)
+    }
+
+    /// One update on the held inputs, discretised for `step` (the discretisation of the last
+    /// step size is kept, so a constant step computes it once). An unusual step returns
+    /// fmi2Warning; the first of an episode of them logs one warning, the first usual step
+    /// after it one line saying how long it lasted.
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
-        let ts = self.params.sample_period;
-        let end = time + step - 1e-6 * ts;
-        let mut status = Status::Ok;
-        while self.start_time + self.samples as f64 * ts < end {
-            let e = *self
-                .sensor
-                .update(&self.params, self.motor_angle, self.motor_current_q);
-            if e.status != SampleStatus::Ok {
-                status = Status::Warning;
-                let t = self.start_time + self.samples as f64 * ts;
+        let d = match self.discretisation {
+            Some(d) if d.step == step => d,
+            _ => *self.discretisation.insert(self.params.at_step(step)),
+        };
+        let e = *self
+            .sensor
+            .step(&self.params, &d, self.motor_angle, self.motor_current_q);
+        let status = e.status;
+        match self.episode {
+            None if status == SampleStatus::Ok => Status::Ok,
+            Some((previous, steps)) if status == SampleStatus::Ok => {
+                log.log(
+                    Status::Ok,
+                    format_args!(
+                        "fmi2DoStep: at t = {time} s estimator_status is 0 again, after {steps} steps of {previous:?}"
+                    ),
+                );
+                self.episode = None;
+                Status::Ok
+            }
+            Some((previous, steps)) if previous == status => {
+                self.episode = Some((previous, steps + 1));
+                Status::Warning
+            }
+            _ => {
                 log.log(
                     Status::Warning,
                     format_args!(
-                        "fmi2DoStep: sample {} at t = {t} s rejected ({:?}): motor_angle = {:e}, motor_current_q = {:e}; estimate held",
-                        self.samples, e.status, self.motor_angle, self.motor_current_q
+                        "fmi2DoStep: at t = {time} s estimator_status {} ({status:?}): motor_angle = {:e}, motor_current_q = {:e}, clamp_force = {:e}; {}; logged once until the status changes",
+                        status as u8,
+                        self.motor_angle,
+                        self.motor_current_q,
+                        e.clamp_force,
+                        match status {
+                            SampleStatus::Diverged => "the filter restarted from the stiffness model",
+                            _ => "sample skipped, estimate held",
+                        }
                     ),
                 );
+                self.episode = Some((status, 1));
+                Status::Warning
             }
-            self.samples += 1;
         }
-        status
     }
 }
 

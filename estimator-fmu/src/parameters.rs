@@ -9,7 +9,7 @@ use std::fs;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
-use emb_force::estimator::{EstimatorParams, Num, ParamError};
+use emb_force::estimator::{Bound, EstimatorParams, Num, ParamError};
 use fmi2::{Causality, Kind, Model};
 use serde::de::{Deserializer, MapAccess, Visitor};
 use serde_json::Value;
@@ -60,7 +60,7 @@ pub enum ParametersError {
         value: String,
     },
     /// A value outside the variable's `[min, max]` of modelDescription.xml.
-    #[error("{origin}: {name} = {} must be {}", Num(*value), BoundText(*min, *max))]
+    #[error("{origin}: {name} = {} must be {}", Num(*value), Bound(*min, *max))]
     Bound {
         origin: String,
         name: String,
@@ -75,22 +75,6 @@ pub enum ParametersError {
         #[source]
         source: ParamError,
     },
-}
-
-/// A variable's bounds as a condition: `> 0` for [`fmi2::bounds::POSITIVE`], `>= 0`, `<= x`,
-/// `in [a, b]`.
-struct BoundText(Option<f64>, Option<f64>);
-
-impl fmt::Display for BoundText {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match (self.0, self.1) {
-            (Some(min), None) if min == f64::MIN_POSITIVE => f.write_str("> 0"),
-            (Some(min), None) => write!(f, ">= {}", Num(min)),
-            (None, Some(max)) => write!(f, "<= {}", Num(max)),
-            (Some(min), Some(max)) => write!(f, "in [{}, {}]", Num(min), Num(max)),
-            (None, None) => f.write_str("finite"),
-        }
-    }
 }
 
 /// A Real parameter of the table: value reference, name, bounds, getter and setter.
@@ -307,8 +291,8 @@ mod tests {
             text.starts_with("{\n  \"stiffness_a3\": 1.27,\n  \"stiffness_a2\": 1.36,\n"),
             "{text}"
         );
-        assert!(text.ends_with("  \"current_limit\": 200.0\n}\n"), "{text}");
-        assert_eq!(text.lines().count(), 2 + 18);
+        assert!(text.ends_with("  \"force_limit\": 100000.0\n}\n"), "{text}");
+        assert_eq!(text.lines().count(), 2 + 19);
         let back = from_json(&text, ORIGIN).unwrap();
         assert_eq!(back, p);
         assert_eq!(back.process_noise.to_bits(), p.process_noise.to_bits());
@@ -352,15 +336,19 @@ mod tests {
         ));
         assert_eq!(
             refused(r#"{"measurement_noise": 0}"#),
-            "p.json: measurement_noise = 0 must be > 0"
+            "p.json: measurement_noise = 0 must be in (0, 1e12]"
         );
         assert_eq!(
             refused(r#"{"process_noise": -1e-3}"#),
-            "p.json: process_noise = -1e-3 must be >= 0"
+            "p.json: process_noise = -1e-3 must be in [0, 1e12]"
         );
         assert_eq!(
-            refused(r#"{"differentiator_bandwidth": 3000}"#),
-            "p.json: differentiator_bandwidth * sample_period = 0.6 (differentiator_bandwidth = 3e3) must be <= 0.5"
+            refused(r#"{"stiffness_a0": 1.0}"#),
+            "p.json: stiffness_a0 = 1 must be in [0, 0.9999]"
+        );
+        assert_eq!(
+            refused(r#"{"angle_limit": 16}"#),
+            "p.json: angle_limit = 16 must be > contact_angle = 16.375"
         );
         assert_eq!(
             refused(r#"{"inertia": "4.6e-6"}"#),

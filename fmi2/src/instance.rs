@@ -30,6 +30,9 @@ impl<M: Model> Core<M> {
     }
 }
 
+/// Why a setter refused a value outside the variable's `[min, max]` (then followed by them).
+const OUT_OF_BOUNDS: &str = "must be";
+
 /// Relative tolerance for matching communication points and the stop time.
 const TIME_TOLERANCE: f64 = 1e-9;
 
@@ -85,12 +88,12 @@ impl ScalarType for f64 {
                 max,
                 ..
             } => {
-                if checked
-                    && (!value.is_finite()
-                        || min.is_some_and(|m| value < m)
-                        || max.is_some_and(|m| value > m))
+                if checked && !value.is_finite() {
+                    Err("must be finite")
+                } else if checked
+                    && (min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m))
                 {
-                    Err("is not finite or outside [min, max]")
+                    Err(OUT_OF_BOUNDS)
                 } else {
                     Ok(*set)
                 }
@@ -129,7 +132,7 @@ impl ScalarType for i32 {
                 ..
             } => {
                 if checked && (min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m)) {
-                    Err("is outside [min, max]")
+                    Err(OUT_OF_BOUNDS)
                 } else {
                     Ok(*set)
                 }
@@ -282,10 +285,13 @@ impl<M: Model> Instance<M> {
             }
             let checked = var.causality == Causality::Parameter;
             if let Err(why) = T::setter(&var.kind, value, checked) {
+                let bounds = table::Bounds(&var.kind);
+                let bounds = if why == OUT_OF_BOUNDS { Some(bounds) } else { None };
                 return self.fail(format_args!(
-                    "{}: {} (value reference {vr}) {why}: {value:?} refused",
+                    "{}: {} = {value:?} refused: {why}{} (value reference {vr})",
                     f.name(),
-                    var.name
+                    var.name,
+                    bounds.map_or(String::new(), |b| format!(" {b}")),
                 ));
             }
         }
@@ -348,8 +354,20 @@ impl<M: Model> Instance<M> {
         snapshot::serialize(core, &self.guid, M::INFO.state_version)
     }
 
+    /// The state of a blob, refused unless its time is finite and the model accepts it
+    /// ([`Model::check_state`]).
     pub(crate) fn deserialize(&mut self, blob: &[u8]) -> Result<Core<M>, Status> {
-        snapshot::deserialize(blob, &self.guid, M::INFO.state_version)
-            .map_err(|e| self.fail(format_args!("fmi2DeSerializeFMUstate: {e}")))
+        let core: Core<M> = snapshot::deserialize(blob, &self.guid, M::INFO.state_version)
+            .map_err(|e| self.fail(format_args!("fmi2DeSerializeFMUstate: {e}")))?;
+        if !core.time.is_finite() || core.stop_time.is_some_and(|s| s.is_nan()) {
+            let (time, stop) = (core.time, core.stop_time);
+            return Err(self.fail(format_args!(
+                "fmi2DeSerializeFMUstate: time {time} / stop time {stop:?} of the state is invalid"
+            )));
+        }
+        match core.model.check_state() {
+            Ok(()) => Ok(core),
+            Err(e) => Err(self.fail(format_args!("fmi2DeSerializeFMUstate: {e}; state refused"))),
+        }
     }
 }

@@ -114,6 +114,13 @@ pub trait Model: Default + Clone + Serialize + DeserializeOwned + Send + 'static
     /// logs a refusal's `Display` in one line and answers fmi2Error.
     fn initialize(&mut self, start_time: f64) -> Result<(), InitError>;
 
+    /// `fmi2DeSerializeFMUstate`: whether a decoded state is one the model could be in (its
+    /// parameters valid, its state plausible). A blob with a valid checksum may still be
+    /// crafted; the glue refuses the state with this error's `Display`.
+    fn check_state(&self) -> Result<(), InitError> {
+        Ok(())
+    }
+
     /// `fmi2DoStep` from `time` over `step` (> 0) seconds with the inputs held. Must not
     /// allocate; anything unusual is logged through `log` and reflected in the status returned
     /// (`Ok` or `Warning`).

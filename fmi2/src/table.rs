@@ -66,6 +66,29 @@ fn fnv1a64(bytes: &[u8], offset: u64) -> u64 {
     })
 }
 
+/// The `[min, max]` of a variable as a condition: `in [a, b]`, `>= a`, `<= b`, and `> 0` for a
+/// Real `min` of `f64::MIN_POSITIVE` ([`crate::bounds::POSITIVE`]).
+pub struct Bounds<'a, M>(pub &'a Kind<M>);
+
+impl<M> std::fmt::Display for Bounds<'_, M> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (min, max) = match *self.0 {
+            Kind::Real { min, max, .. } => (min, max),
+            Kind::Integer { min, max, .. } => (min.map(f64::from), max.map(f64::from)),
+            Kind::Boolean { .. } => (None, None),
+        };
+        let positive = min == Some(f64::MIN_POSITIVE);
+        match (min, max) {
+            (_, None) if positive => f.write_str("> 0"),
+            (Some(min), None) => write!(f, ">= {min}"),
+            (None, Some(max)) => write!(f, "<= {max}"),
+            (_, Some(max)) if positive => write!(f, "in (0, {max}]"),
+            (Some(min), Some(max)) => write!(f, "in [{min}, {max}]"),
+            (None, None) => f.write_str("finite"),
+        }
+    }
+}
+
 /// A start value, exactly as the XML writes it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Start {
