@@ -156,16 +156,28 @@ impl EstimatorParams {
             ("stiffness_a1", s.a1, bounds::STIFFNESS_A1),
             ("stiffness_a0", s.a0, bounds::STIFFNESS_A0),
             ("contact_angle", s.contact_angle, bounds::CONTACT_ANGLE),
-            ("torque_constant", tb.torque_constant, bounds::TORQUE_CONSTANT),
+            (
+                "torque_constant",
+                tb.torque_constant,
+                bounds::TORQUE_CONSTANT,
+            ),
             ("inertia", tb.inertia, bounds::INERTIA),
             ("gear_gain", tb.gear_gain, bounds::GEAR_GAIN),
-            ("friction_torque", tb.friction_torque, bounds::FRICTION_TORQUE),
+            (
+                "friction_torque",
+                tb.friction_torque,
+                bounds::FRICTION_TORQUE,
+            ),
             (
                 "friction_load_coefficient",
                 tb.friction_load_coefficient,
                 bounds::FRICTION_LOAD_COEFFICIENT,
             ),
-            ("standstill_speed", tb.standstill_speed, bounds::STANDSTILL_SPEED),
+            (
+                "standstill_speed",
+                tb.standstill_speed,
+                bounds::STANDSTILL_SPEED,
+            ),
             (
                 "differentiator_bandwidth",
                 self.differentiator_bandwidth,
@@ -563,10 +575,8 @@ impl VirtualSensor {
         );
         if !(self.filter.x[0].abs() <= p.force_limit && self.filter.p[0].is_finite()) {
             let restart = stiffness.clamp(-p.force_limit, p.force_limit);
-            self.filter = KalmanFilter::new(
-                Vector1::new(restart),
-                Matrix1::new(p.initial_covariance),
-            );
+            self.filter =
+                KalmanFilter::new(Vector1::new(restart), Matrix1::new(p.initial_covariance));
             status = SampleStatus::Diverged;
         }
         self.last = Estimate {
@@ -718,7 +728,10 @@ mod tests {
         }
         let mut contact = d;
         contact.stiffness.contact_angle = -1e6;
-        assert_eq!(message(contact), "contact_angle = -1e6 must be in [-1e3, 1e3]");
+        assert_eq!(
+            message(contact),
+            "contact_angle = -1e6 must be in [-1e3, 1e3]"
+        );
         let mut a1 = d;
         a1.stiffness.a1 = -100.0;
         assert_eq!(message(a1), "stiffness_a1 = -100 must be in [0, 1e6]");

@@ -95,7 +95,10 @@ mod tests {
                 f = q.force(12.0, f);
             }
             let exact = lambda * (1.0 - (-4e-3 / tau).exp());
-            assert!((f - exact).abs() < 1e-12 * lambda, "h = {h}: {f} vs {exact}");
+            assert!(
+                (f - exact).abs() < 1e-12 * lambda,
+                "h = {h}: {f} vs {exact}"
+            );
         }
         // At the reference period the constants are Eq. (14)'s own, bit for bit.
         assert_eq!(P.at_step(1.0), P);

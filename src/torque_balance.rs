@@ -236,7 +236,10 @@ mod tests {
         let (wc, ts) = (1000.0, 2e-4);
         let (mut short, mut long) = (Differentiator::default(), Differentiator::default());
         let signal = |t: f64| (50.0 * t, 3.0 + 20.0 * t);
-        let (mut s, mut l) = (short.update(0.0, 3.0, wc, ts, ts), long.update(0.0, 3.0, wc, 1e-3, ts));
+        let (mut s, mut l) = (
+            short.update(0.0, 3.0, wc, ts, ts),
+            long.update(0.0, 3.0, wc, 1e-3, ts),
+        );
         for k in 1..=500 {
             s = short.update(signal(k as f64 * ts).0, signal(k as f64 * ts).1, wc, ts, ts);
             if k % 5 == 0 {
@@ -245,7 +248,10 @@ mod tests {
             }
         }
         assert!((s.speed - l.speed).abs() < 1e-9 * s.speed, "{s:?} {l:?}");
-        assert!((s.current - l.current).abs() < 1e-9 * s.current, "{s:?} {l:?}");
+        assert!(
+            (s.current - l.current).abs() < 1e-9 * s.current,
+            "{s:?} {l:?}"
+        );
         assert_eq!(Differentiator::substeps(1e-3, ts), 5);
         assert_eq!(Differentiator::substeps(ts, ts), 1);
         assert_eq!(Differentiator::substeps(5e-5, ts), 1);

@@ -6,8 +6,10 @@ mod support;
 
 use emb_force::estimator::{EstimatorParams, VirtualSensor};
 use estimator_fmu::vr::{
-    CLAMP_FORCE, ESTIMATOR_STATUS as STATUS, MOTOR_ANGLE as ANGLE, MOTOR_CURRENT_Q as CURRENT,
-    PROCESS_NOISE as Q, STIFFNESS_A3 as A3,
+    ANGLE_LIMIT, CLAMP_FORCE, CONTACT_ANGLE as CONTACT, ESTIMATOR_STATUS as STATUS,
+    FRICTION_LOAD_COEFFICIENT as FRICTION_LOAD, GEAR_GAIN, MOTOR_ANGLE as ANGLE,
+    MOTOR_CURRENT_Q as CURRENT, PROCESS_NOISE as Q, SAMPLE_PERIOD as PERIOD, STIFFNESS_A0 as A0,
+    STIFFNESS_A1 as A1, STIFFNESS_A3 as A3,
 };
 use estimator_fmu::{EstimatorFmu, REAL_OUTPUTS as OUTPUTS};
 use support::{Slave, ERROR, OK, WARNING};
@@ -71,55 +73,76 @@ fn expected(sensor: &mut VirtualSensor, (angle, current): (f64, f64)) -> (Vec<u6
 }
 
 #[test]
-fn one_update_per_sample_whatever_the_communication_step() {
-    let p = EstimatorParams::DOCUMENTED;
-    let set = |f: &Fmu, (a, i): (f64, f64)| assert_eq!(f.set_real(&[ANGLE, CURRENT], &[a, i]), OK);
-
-    // Halves of 0.1 ms: the sample at k*Ts runs in the first half on input(k); the value set
-    // before the second half is only used by the next sample if nothing else is set.
-    let halves = Fmu::ready("halves");
+fn one_update_per_step_discretised_for_the_step_taken() {
+    // Variable steps from 0.05 to 2 ms: each fmi2DoStep is one library update on the inputs
+    // of its communication point, discretised for the time since the previous one (the
+    // previous step), bit for bit.
+    let p = EstimatorParams {
+        stiffness: emb_force::stiffness::StiffnessParams {
+            a0: 0.9,
+            ..EstimatorParams::DOCUMENTED.stiffness
+        },
+        ..EstimatorParams::DOCUMENTED
+    };
+    let f = Fmu::instantiate("variable").unwrap();
+    assert_eq!((f.setup(0.0), f.enter_init()), (OK, OK));
+    assert_eq!(f.set_real(&[A0], &[p.stiffness.a0]), OK);
+    assert_eq!(f.exit_init(), OK);
     let mut sensor = VirtualSensor::new(&p);
-    for k in 0..1500 {
-        let t = k as f64 * TS;
-        set(&halves, input(k));
-        assert_eq!(halves.do_step(t, TS / 2.0), OK);
-        let e = expected(&mut sensor, input(k));
-        assert_eq!(outputs(&halves), e, "sample {k}, first half");
-        set(&halves, input(k + 7));
-        assert_eq!(halves.do_step(t + TS / 2.0, TS / 2.0), OK);
-        assert_eq!(outputs(&halves), e, "sample {k}, second half");
-    }
-
-    // Steps of 0.6 ms: three samples each on the input held over the step.
-    let triple = Fmu::ready("triple");
-    let mut sensor = VirtualSensor::new(&p);
-    for j in 0..500 {
-        let held = input(3 * j);
-        set(&triple, held);
-        assert_eq!(triple.do_step(3.0 * j as f64 * TS, 3.0 * TS), OK);
-        let e = (0..3).map(|_| expected(&mut sensor, held)).last().unwrap();
-        assert_eq!(outputs(&triple), e, "step {j}");
-    }
-
-    // Steps of 0.2 ms after uneven ones: a short step may run no sample, a long one several.
-    let uneven = Fmu::ready("uneven");
-    let mut sensor = VirtualSensor::new(&p);
-    let (mut t, mut k) = (0.0, 0);
-    for h in [0.3, 0.4, 0.3, 2.0, 0.5, 0.5, 1.0]
+    let (mut t, mut previous) = (0.0, None);
+    for (k, h) in [0.25, 1.0, 5.0, 10.0, 0.5, 2.5, 1.0]
         .into_iter()
         .cycle()
-        .take(700)
+        .take(1400)
+        .enumerate()
     {
-        // The samples k*Ts with k < t + h (in sample periods), less the FMU's margin.
-        let n = (t + h - 1e-6_f64).ceil() as usize - k;
-        set(&uneven, input(k));
-        let e = (0..n).map(|_| expected(&mut sensor, input(k))).last();
-        assert_eq!(uneven.do_step(t * TS, h * TS), OK);
+        let h = h * TS;
+        let x = input(k);
+        let (s, out) = {
+            assert_eq!(f.set_real(&[ANGLE, CURRENT], &[x.0, x.1]), OK);
+            let s = f.do_step(t, h);
+            (s, f.get_real(&OUTPUTS).1)
+        };
+        assert_eq!(s, OK);
+        let interval = previous.unwrap_or(h);
+        let e = sensor.step(&p, &p.at_step(interval), x.0, x.1).reals();
+        previous = Some(h);
+        assert_eq!(
+            out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            e.map(f64::to_bits),
+            "step {k} of {h} s"
+        );
         t += h;
-        k += n;
-        if let Some(e) = e {
-            assert_eq!(outputs(&uneven), e, "sample {k}");
+    }
+}
+
+#[test]
+fn an_accumulating_clock_gives_the_outputs_of_the_exact_one_bit_for_bit() {
+    // One hour at 1 ms and ten minutes at 0.2 ms: `t += h` drifts from `k*h` by rounding, the
+    // outputs must not (the update depends on the step, never on the time).
+    for (h, steps) in [(1e-3, 3_600_000usize), (2e-4, 3_000_000)] {
+        let exact = Fmu::ready("exact");
+        let accumulated = Fmu::ready("accumulated");
+        let mut t = 0.0;
+        let mut drift = 0.0f64;
+        for k in 0..steps {
+            let x = input(k);
+            for (f, time) in [(&exact, k as f64 * h), (&accumulated, t)] {
+                assert_eq!(f.set_real(&[ANGLE, CURRENT], &[x.0, x.1]), OK);
+                assert_eq!(
+                    f.do_step(time, h),
+                    OK,
+                    "{h} s, step {k}: {}",
+                    f.last_message()
+                );
+            }
+            if k % 1000 == 999 || k + 1 == steps {
+                assert_eq!(outputs(&exact), outputs(&accumulated), "{h} s, step {k}");
+            }
+            drift = drift.max((t - k as f64 * h).abs());
+            t += h;
         }
+        assert!(drift > 1e-10, "the clocks did drift apart: {drift} s");
     }
 }
 
@@ -210,7 +233,7 @@ fn nan_and_inf_inputs_skip_the_sample_and_the_next_good_one_continues() {
                 assert_eq!((OK, out), before, "outputs held over a rejected sample");
                 let status = dirty.get_integer(&[STATUS]).1[0];
                 assert!(status == 1 || status == 2, "{status}");
-                assert!(dirty.last_message().contains("rejected"));
+                assert!(dirty.last_message().contains("sample skipped"));
             }
         }
         let b = step(&dirty, t_dirty, x);
@@ -481,7 +504,7 @@ fn a_missing_or_bad_parameter_file_gives_no_instance_and_one_line_naming_it() {
     );
     assert_eq!(
         refused(Some("{\"measurement_noise\": 0}")),
-        "measurement_noise = 0 must be > 0; no instance created"
+        "measurement_noise = 0 must be in (0, 1e12]; no instance created"
     );
     assert_eq!(
         refused(Some("{\"proces_noise\": 2e-4}")),
@@ -512,4 +535,179 @@ fn a_missing_or_bad_parameter_file_gives_no_instance_and_one_line_naming_it() {
     // A file of {} is the documented defaults too, with their GUID.
     let (_tmp, _, uri) = resources(Some("{}"));
     assert!(Fmu::instantiate_at("empty", &guid, Some(&uri)).is_ok());
+}
+
+/// The layout of the glue's FMU state (`fmi2::instance::Core`): postcard writes a struct as its
+/// fields in order, so this mirror encodes to the same bytes.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Core {
+    state: fmi2::State,
+    time: f64,
+    stop_time: Option<f64>,
+    model: EstimatorFmu,
+}
+
+#[test]
+fn a_crafted_state_blob_with_a_valid_checksum_cannot_install_unsafe_values() {
+    use fmi2::Model;
+    let (guid, version) = (
+        fmi2::table::guid::<EstimatorFmu>(),
+        EstimatorFmu::INFO.state_version,
+    );
+    let f = Fmu::ready("crafted");
+    for k in 0..100 {
+        step(&f, k, input(k));
+    }
+    let mut saved = std::ptr::null_mut();
+    assert_eq!(f.get_state(&mut saved), OK);
+    let (_, blob) = f.serialize(saved);
+    let core: Core = fmi2::snapshot::deserialize(&blob, &guid, version).unwrap();
+    let json = serde_json::to_value(&core.model).unwrap();
+    // The untouched state re-encodes to the very blob: the mirror is faithful.
+    assert_eq!(fmi2::snapshot::serialize(&core, &guid, version), blob);
+
+    let crafted = |path: &[&str], value: f64| {
+        let mut model = json.clone();
+        let slot = path.iter().fold(&mut model, |v, key| &mut v[key]);
+        // The filter's matrices are arrays of one element.
+        *slot = if slot.is_array() {
+            serde_json::json!([value])
+        } else {
+            value.into()
+        };
+        let core = Core {
+            model: serde_json::from_value(model).unwrap(),
+            ..fmi2::snapshot::deserialize(&blob, &guid, version).unwrap()
+        };
+        fmi2::snapshot::serialize(&core, &guid, version)
+    };
+    for (path, value, message) in [
+        (
+            &["params", "stiffness", "a0"][..],
+            1.5,
+            "stiffness_a0 = 1.5 must be in [0, 0.9999]",
+        ),
+        (
+            &["params", "stiffness", "contact_angle"][..],
+            -1e6,
+            "contact_angle = -1e6 must be in [-1e3, 1e3]",
+        ),
+        (
+            &["params", "sample_period"][..],
+            1e-12,
+            "sample_period = 1e-12 must be in [1e-5, 1]",
+        ),
+        (
+            &["sensor", "filter", "x"][..],
+            1e30,
+            "estimator state x = 1e30",
+        ),
+        (
+            &["sensor", "filter", "p"][..],
+            -1.0,
+            "estimator state P = -1",
+        ),
+    ] {
+        let mut target = std::ptr::null_mut();
+        assert_eq!(
+            f.deserialize(&crafted(path, value), &mut target),
+            ERROR,
+            "{path:?}"
+        );
+        assert!(target.is_null());
+        let text = f.last_message();
+        assert!(
+            text.starts_with("fmi2DeSerializeFMUstate: ") && text.contains(message),
+            "{text}"
+        );
+        assert_eq!(f.set_state(saved), OK);
+    }
+    // A crafted blob of safe values is a state like any other.
+    let mut target = std::ptr::null_mut();
+    let safe = crafted(&["params", "stiffness", "a0"], 0.5);
+    assert_eq!(f.deserialize(&safe, &mut target), OK);
+    assert_eq!(f.free_state(&mut target), OK);
+    assert_eq!(f.free_state(&mut saved), OK);
+}
+
+#[test]
+fn unsafe_parameters_are_refused_with_their_bound() {
+    for (vr, value, message) in [
+        (
+            A0,
+            1.5,
+            "stiffness_a0 = 1.5 refused: must be in [0, 0.9999]",
+        ),
+        (
+            A0,
+            -3.0,
+            "stiffness_a0 = -3.0 refused: must be in [0, 0.9999]",
+        ),
+        (
+            A0,
+            1.0,
+            "stiffness_a0 = 1.0 refused: must be in [0, 0.9999]",
+        ),
+        (
+            CONTACT,
+            -1e6,
+            "contact_angle = -1000000.0 refused: must be in [-1000, 1000]",
+        ),
+        (
+            A1,
+            -100.0,
+            "stiffness_a1 = -100.0 refused: must be in [0, 1000000]",
+        ),
+        (
+            PERIOD,
+            1e-12,
+            "sample_period = 1e-12 refused: must be in [0.00001, 1]",
+        ),
+    ] {
+        let f = Fmu::instantiate("unsafe").unwrap();
+        assert_eq!((f.setup(0.0), f.enter_init()), (OK, OK));
+        assert_eq!(f.set_real(&[vr], &[value]), ERROR);
+        assert_eq!(
+            f.last_message(),
+            format!("fmi2SetReal: {message} (value reference {vr})")
+        );
+    }
+    // Each value within its bounds, together inconsistent: refused at fmi2ExitInitializationMode.
+    let f = Fmu::instantiate("inconsistent").unwrap();
+    assert_eq!((f.setup(0.0), f.enter_init()), (OK, OK));
+    assert_eq!(f.set_real(&[ANGLE_LIMIT], &[10.0]), OK);
+    assert_eq!(f.exit_init(), ERROR);
+    assert_eq!(
+        f.last_message(),
+        "fmi2ExitInitializationMode: angle_limit = 10 must be > contact_angle = 16.375"
+    );
+}
+
+#[test]
+fn a_diverging_filter_restarts_from_the_stiffness_model_and_warns_once() {
+    // A torque model gone wild (a gear gain of 1e-12 m) drives the fused estimate beyond
+    // force_limit: every such step restarts the filter, the output stays plausible, and the
+    // episode is logged once.
+    let f = Fmu::instantiate("diverging").unwrap();
+    assert_eq!((f.setup(0.0), f.enter_init()), (OK, OK));
+    assert_eq!(f.set_real(&[GEAR_GAIN, FRICTION_LOAD], &[1e-12, 0.0]), OK);
+    assert_eq!(f.exit_init(), OK);
+    let before = f.log.len();
+    for k in 0..2000 {
+        let (s, out) = step(&f, k, input(k));
+        assert_eq!(s, WARNING, "step {k}");
+        assert!(
+            out[0].is_finite() && out[0].abs() <= 1e5,
+            "step {k}: {}",
+            out[0]
+        );
+        assert_eq!(f.get_integer(&[STATUS]), (OK, vec![4]));
+    }
+    let warnings = f.log.len() - before;
+    assert_eq!(warnings, 1, "{:?}", &f.log[before..]);
+    assert!(
+        f.last_message().contains("estimator_status 4 (Diverged)"),
+        "{}",
+        f.last_message()
+    );
 }

@@ -257,6 +257,7 @@ fn random_call_sequences_never_crash_the_estimator() {
             PROCESS_NOISE,
             MEASUREMENT_NOISE,
             SAMPLE_PERIOD,
+            FORCE_LIMIT,
         ],
     );
     println!("estimator: {n} sequences, {calls} calls, {steps} steps, no crash");
@@ -298,4 +299,65 @@ fn random_bytes_never_deserialize() {
         assert!(state.is_null());
     }
     println!("deserialize: {n} random blobs, all refused");
+}
+
+/// A value inside `bounds`: uniform over the range, or log-uniform over the decades of a
+/// positive range, with its ends drawn now and then.
+fn within(rng: &mut ChaCha8Rng, (min, max): emb_force::estimator::bounds::Bounds) -> f64 {
+    let (lo, hi) = (min.unwrap_or(-1e6), max.unwrap_or(1e6));
+    match rng.random_range(0..10) {
+        0 => lo,
+        1 => hi,
+        2..=5 if lo > 0.0 => (rng.random_range(lo.ln()..=hi.ln())).exp().clamp(lo, hi),
+        _ => rng.random_range(lo..=hi),
+    }
+}
+
+#[test]
+fn random_valid_parameter_sets_never_give_an_implausible_fused_estimate() {
+    use emb_force::estimator::{EstimatorParams, VirtualSensor};
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let (mut sets, mut steps) = (0, 0);
+    while sets < cases(200) {
+        // Each parameter drawn within its bounds or left at its default, set through the FMU's
+        // own setter of that name.
+        let mut fmu = estimator_fmu::EstimatorFmu::default();
+        for (name, default, bounds) in EstimatorParams::DOCUMENTED.table() {
+            let value = if rng.random_bool(0.5) {
+                within(&mut rng, bounds)
+            } else {
+                default
+            };
+            let variable = estimator_fmu::EstimatorFmu::VARIABLES
+                .iter()
+                .find(|v| v.name == name)
+                .expect("every parameter is a variable");
+            let fmi2::Kind::Real { set: Some(set), .. } = variable.kind else {
+                panic!("{name} is a settable Real");
+            };
+            set(&mut fmu, value);
+        }
+        let p = *fmu.params();
+        if p.validate().is_err() {
+            continue;
+        }
+        sets += 1;
+        let mut sensor = VirtualSensor::new(&p);
+        let contact = p.stiffness.contact_angle;
+        for _ in 0..400 {
+            let h = 10f64.powf(rng.random_range(-4.7..-2.3));
+            let angle =
+                (contact + rng.random_range(-5.0..200.0)).clamp(-p.angle_limit, p.angle_limit);
+            let current = rng.random_range(-1.0..1.0) * p.current_limit;
+            let e = sensor.step(&p, &p.at_step(h), angle, current);
+            assert!(
+                e.clamp_force.is_finite() && e.clamp_force.abs() <= p.force_limit,
+                "{p:?}: clamp_force {} at h = {h}",
+                e.clamp_force
+            );
+            assert!(e.covariance.is_finite() && e.covariance >= 0.0, "{p:?}");
+            steps += 1;
+        }
+    }
+    println!("{sets} valid parameter sets, {steps} steps, every fused estimate plausible");
 }

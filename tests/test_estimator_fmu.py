@@ -124,7 +124,7 @@ def test_nan_input_warns_holds_the_estimate_and_good_samples_continue(estimator_
     assert codes[k_bad] == 1  # estimator_status: NaN/Inf input, sample skipped
     assert np.array_equal(bits(reals[k_bad]), bits(reals[k_bad - 1]))  # outputs held
     warnings = [m for s, _, m in log if s == 1]
-    assert len(warnings) == 1 and "rejected" in warnings[0] and "motor_angle = NaN" in warnings[0], log
+    assert len(warnings) == 1 and "estimator_status 1 (NonFinite)" in warnings[0] and "motor_angle = NaN" in warnings[0], log
     # Before and after the bad sample: the run without it, bit for bit; statuses back to OK.
     assert np.array_equal(bits(reals[:k_bad]), bits(clean[:k_bad]))
     assert np.array_equal(bits(reals[k_bad + 1 :]), bits(clean[k_bad:]))

@@ -673,11 +673,11 @@ def test_value_access_misuse_gives_exact_statuses(lib):
         j = lib.instantiate()
         _enter(j, state)
         assert j.set_real([fixed], [2.0]) == OK, j.log
-        assert j.set_real([bounded_vr], [bad]) == ERROR and "outside [min, max]" in j.last()[2]
+        assert j.set_real([bounded_vr], [bad]) == ERROR and f"{bounded} = {bad!r} refused: must be " in j.last()[2]
         assert j.get_real([fixed, bounded_vr]) == (OK, [2.0, start])
         assert same(j.get_real([bounded_vr])[1], [start])
         assert F.fmi2Reset(j.c) == OK
-        assert j.set_real([bounded_vr], [math.nan]) == ERROR and "is not finite" in j.last()[2]
+        assert j.set_real([bounded_vr], [math.nan]) == ERROR and "refused: must be finite" in j.last()[2]
         assert same(j.get_real([bounded_vr])[1], [start])
         j.free()
     # Tunable parameters in stepComplete: accepted and in effect at once (estimator); the

@@ -61,6 +61,10 @@ pub struct EstimatorFmu {
     sensor: VirtualSensor,
     /// The status of the episode of unusual steps under way, and the steps it has lasted.
     episode: Option<(SampleStatus, u64)>,
+    /// The previous step [s]: the time between the previous sample and the next one, taken
+    /// from the step sizes alone, never from the clock. A skipped sample is as if it never
+    /// was (the state is untouched).
+    elapsed: Option<f64>,
     /// The discretisation of the last step size, reused while the master keeps it.
     #[serde(skip)]
     discretisation: Option<Discretisation>,
@@ -82,6 +86,7 @@ impl EstimatorFmu {
             params: *params,
             sensor: VirtualSensor::new(params),
             episode: None,
+            elapsed: None,
             discretisation: None,
         }
     }
@@ -408,6 +413,7 @@ impl Model for EstimatorFmu {
         self.params.validate()?;
         self.sensor = VirtualSensor::new(&self.params);
         self.episode = None;
+        self.elapsed = None;
         self.discretisation = None;
         Ok(())
     }
@@ -419,18 +425,21 @@ impl Model for EstimatorFmu {
         Ok(self.sensor.check(&self.params)?)
     }
 
-    /// One update on the held inputs, discretised for `step` (the discretisation of the last
-    /// step size is kept, so a constant step computes it once). An unusual step returns
+    /// One update on the inputs of the communication point `time`, discretised for the time
+    /// since the previous one (the previous step; for the first sample, `step`). The
+    /// discretisation of the last interval is kept, so a constant step computes it once. An unusual step returns
     /// fmi2Warning; the first of an episode of them logs one warning, the first usual step
     /// after it one line saying how long it lasted.
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
+        let interval = self.elapsed.unwrap_or(step);
         let d = match self.discretisation {
-            Some(d) if d.step == step => d,
-            _ => *self.discretisation.insert(self.params.at_step(step)),
+            Some(d) if d.step == interval => d,
+            _ => *self.discretisation.insert(self.params.at_step(interval)),
         };
         let e = *self
             .sensor
             .step(&self.params, &d, self.motor_angle, self.motor_current_q);
+        self.elapsed = Some(step);
         let status = e.status;
         match self.episode {
             None if status == SampleStatus::Ok => Status::Ok,

@@ -286,7 +286,11 @@ impl<M: Model> Instance<M> {
             let checked = var.causality == Causality::Parameter;
             if let Err(why) = T::setter(&var.kind, value, checked) {
                 let bounds = table::Bounds(&var.kind);
-                let bounds = if why == OUT_OF_BOUNDS { Some(bounds) } else { None };
+                let bounds = if why == OUT_OF_BOUNDS {
+                    Some(bounds)
+                } else {
+                    None
+                };
                 return self.fail(format_args!(
                     "{}: {} = {value:?} refused: {why}{} (value reference {vr})",
                     f.name(),

@@ -426,16 +426,20 @@ fn a_refused_set_changes_nothing() {
     let before = m.get_real(&[vr::U, vr::GAIN]);
     assert_eq!(before, (OK, vec![0.5f64.to_bits(), 2.0f64.to_bits()]));
     // The first value is fine, the second out of bounds: neither is applied.
-    assert_error(&m, "fmi2SetReal: gain = 10.5 refused: must be in [0, 10] (value reference 100)", |m| {
-        m.set_real(&[vr::U, vr::GAIN], &[7.0, 10.5])
-    });
+    assert_error(
+        &m,
+        "fmi2SetReal: gain = 10.5 refused: must be in [0, 10] (value reference 100)",
+        |m| m.set_real(&[vr::U, vr::GAIN], &[7.0, 10.5]),
+    );
     assert_eq!(m.get_real(&[vr::U, vr::GAIN]), before);
     assert_eq!(m.reset(), OK);
 
     let m = Master::ready();
-    assert_error(&m, "fmi2SetReal: gain = NaN refused: must be finite (value reference 100)", |m| {
-        m.set_real(&[vr::U, vr::GAIN], &[7.0, f64::NAN])
-    });
+    assert_error(
+        &m,
+        "fmi2SetReal: gain = NaN refused: must be finite (value reference 100)",
+        |m| m.set_real(&[vr::U, vr::GAIN], &[7.0, f64::NAN]),
+    );
     assert_eq!(m.get_real(&[vr::U, vr::GAIN]), before);
     assert_eq!(m.reset(), OK);
 
@@ -461,9 +465,11 @@ fn a_refused_set_changes_nothing() {
     assert_eq!(m.get_boolean(&[vr::ENABLE, vr::INVERT]), (OK, vec![1, 0]));
     assert_eq!(m.reset(), OK);
     let m = Master::ready();
-    assert_error(&m, "u = true refused: is not a Boolean variable (value reference 0)", |m| {
-        m.set_boolean(&[vr::ENABLE, vr::U], &[0, 1])
-    });
+    assert_error(
+        &m,
+        "u = true refused: is not a Boolean variable (value reference 0)",
+        |m| m.set_boolean(&[vr::ENABLE, vr::U], &[0, 1]),
+    );
     assert_eq!(m.get_boolean(&[vr::ENABLE]), (OK, vec![1]));
 }
 
