@@ -66,12 +66,6 @@ fn outputs(f: &Fmu) -> (Vec<u64>, i32) {
     (reals.into_iter().map(f64::to_bits).collect(), status[0])
 }
 
-/// The library's estimate after one update, in the same form.
-fn expected(sensor: &mut VirtualSensor, (angle, current): (f64, f64)) -> (Vec<u64>, i32) {
-    let e = *sensor.update(&EstimatorParams::DOCUMENTED, angle, current);
-    (e.reals().map(f64::to_bits).to_vec(), e.status as i32)
-}
-
 #[test]
 fn one_update_per_step_discretised_for_the_step_taken() {
     // Variable steps from 0.05 to 2 ms: each fmi2DoStep is one library update on the inputs
@@ -118,9 +112,9 @@ fn one_update_per_step_discretised_for_the_step_taken() {
 
 #[test]
 fn an_accumulating_clock_gives_the_outputs_of_the_exact_one_bit_for_bit() {
-    // One hour at 1 ms and ten minutes at 0.2 ms: `t += h` drifts from `k*h` by rounding, the
+    // One hour at 1 ms and at 0.2 ms: `t += h` drifts from `k*h` by rounding, the
     // outputs must not (the update depends on the step, never on the time).
-    for (h, steps) in [(1e-3, 3_600_000usize), (2e-4, 3_000_000)] {
+    for (h, steps) in [(1e-3, 3_600_000usize), (2e-4, 18_000_000)] {
         let exact = Fmu::ready("exact");
         let accumulated = Fmu::ready("accumulated");
         let mut t = 0.0;
