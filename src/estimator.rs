@@ -106,15 +106,25 @@ fn default_force_limit() -> f64 {
 /// beyond the parameters. It depends on `h` and the fixed parameters only.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Discretisation {
-    /// The step [s].
+    /// The step [s], snapped ([`EstimatorParams::at_step`]).
     pub step: f64,
     /// Eq. (14) for the step ([`StiffnessParams::at_step`]).
     pub stiffness: StiffnessParams,
-    /// `(1 - a0(h)^2) / (1 - a0^2)`: Q is multiplied and R divided by it (Eq. 17-18).
-    pub noise_scale: f64,
-    /// Longest substep of the differentiator [s].
-    pub max_substep: f64,
+    /// `s = (1 - a0(h)^2) / (1 - a0^2)`: Q is multiplied by it (Eq. 18).
+    pub process_scale: f64,
+    /// `1 / s`: R is multiplied by it (Eq. 17).
+    pub measurement_scale: f64,
+    /// The differentiator's substeps: their number and length [s].
+    pub substeps: u32,
+    pub substep: f64,
 }
+
+/// Relative tolerance within which a step counts as a whole multiple or fraction of the
+/// reference period.
+const STEP_TOLERANCE: f64 = 1e-9;
+
+/// Largest `k` of a step `Ts / k` that is snapped.
+const MAX_FRACTION: f64 = 1000.0;
 
 impl EstimatorParams {
     /// Documented defaults: the constants `emb-calibrate all` identifies on the virtual bench
@@ -249,21 +259,38 @@ impl EstimatorParams {
 
     /// The discretisation for a step of `step` seconds (> 0): Eq. (14) with the lag of
     /// Eq. (11)-(13) exact for the step, Q and R carried from the reference period, and the
-    /// differentiator's substep. At `step = sample_period` everything is the parameters' own.
+    /// differentiator's substeps. A step within 1e-9 relative of a whole multiple `k Ts` or
+    /// fraction `Ts / k` (`k <= 1000`) of the reference period is taken as exactly that: a master
+    /// that computes the step as a difference of times gives it a rounding error, and the
+    /// update at `Ts` is then the calibrated one bit for bit.
     pub fn at_step(&self, step: f64) -> Discretisation {
-        let stiffness = self.stiffness.at_step(step / self.sample_period);
+        let ts = self.sample_period;
+        let snapped = |ratio: f64| {
+            let k = ratio.round();
+            ((ratio - k).abs() <= STEP_TOLERANCE * k && k <= MAX_FRACTION.max(ratio)).then_some(k)
+        };
+        let step = if step >= ts {
+            snapped(step / ts).map_or(step, |k| k * ts)
+        } else {
+            snapped(ts / step).map_or(step, |k| ts / k)
+        };
+        let stiffness = self.stiffness.at_step(step / ts);
         let (a0, a0_step) = (self.stiffness.a0, stiffness.a0);
+        let scale = if a0 == 0.0 {
+            1.0
+        } else {
+            (1.0 - a0_step * a0_step) / (1.0 - a0 * a0)
+        };
+        let max_substep =
+            ts.min(Differentiator::MAX_BANDWIDTH_SAMPLES / self.differentiator_bandwidth);
+        let substeps = Differentiator::substeps(step, max_substep);
         Discretisation {
             step,
             stiffness,
-            noise_scale: if a0 == 0.0 {
-                1.0
-            } else {
-                (1.0 - a0_step * a0_step) / (1.0 - a0 * a0)
-            },
-            max_substep: self
-                .sample_period
-                .min(Differentiator::MAX_BANDWIDTH_SAMPLES / self.differentiator_bandwidth),
+            process_scale: scale,
+            measurement_scale: 1.0 / scale,
+            substeps,
+            substep: step / f64::from(substeps),
         }
     }
 }
@@ -537,7 +564,7 @@ impl VirtualSensor {
     }
 
     /// Processes one sample taken `d.step` seconds after the previous one, `d` being
-    /// `p.at_step(d.step)`.
+    /// [`p.at_step`](EstimatorParams::at_step) of that interval.
     pub fn step(
         &mut self,
         p: &EstimatorParams,
@@ -558,8 +585,8 @@ impl VirtualSensor {
             motor_angle,
             current_q,
             p.differentiator_bandwidth,
-            d.step,
-            d.max_substep,
+            d.substeps,
+            d.substep,
         );
         let torque = p
             .torque_balance
@@ -568,8 +595,8 @@ impl VirtualSensor {
         let (gain, innovation, mut status) = fuse_with(
             &mut self.filter,
             d.stiffness.a0,
-            p.process_noise * d.noise_scale,
-            p.measurement_noise / d.noise_scale,
+            p.process_noise * d.process_scale,
+            p.measurement_noise * d.measurement_scale,
             d.stiffness.input_force(motor_angle),
             torque,
         );
@@ -779,6 +806,25 @@ mod tests {
             }),
             "current_limit = 0 must be in (0, 1e4]"
         );
+    }
+
+    #[test]
+    fn a_step_a_rounding_error_off_the_reference_period_is_the_reference_period() {
+        let p = EstimatorParams::DOCUMENTED;
+        let ts = p.sample_period;
+        for (given, taken) in [
+            (ts * (1.0 + 4e-16), ts),
+            (ts * (1.0 - 4e-16), ts),
+            (5.0 * ts * (1.0 + 1e-12), 5.0 * ts),
+            (ts / 4.0 * (1.0 - 1e-12), ts / 4.0),
+            (1.5 * ts, 1.5 * ts),
+            (ts * (1.0 + 1e-6), ts * (1.0 + 1e-6)),
+        ] {
+            assert_eq!(p.at_step(given).step.to_bits(), taken.to_bits(), "{given}");
+        }
+        assert_eq!(p.at_step(ts), p.at_step(ts * (1.0 + 4e-16)));
+        let d = p.at_step(1e-3);
+        assert_eq!((d.substeps, d.substep), (5, ts));
     }
 
     #[test]

@@ -94,10 +94,10 @@ pub struct Motion {
 /// the current's acceleration torque would meet a late `J th''` and not cancel, which is the
 /// largest error of the model in fast applies.
 ///
-/// The low-pass is a continuous-time filter: a step of `h` seconds integrates it over `h` in
-/// `n` equal substeps no longer than `max_substep`, on the inputs interpolated linearly from
-/// the previous sample to this one (the signals are continuous; a held input would be a
-/// staircase of `h`). One substep of exactly `h` when `h <= max_substep`.
+/// The low-pass is a continuous-time filter: an interval of `h` seconds between two samples
+/// is integrated in `n` equal substeps ([`Differentiator::substeps`]), on the inputs
+/// interpolated linearly from the previous sample to this one (the signals are continuous; a
+/// held input would be a staircase of `h`). One substep of exactly `h` when `n = 1`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Differentiator {
     angle: LowPass,
@@ -107,24 +107,15 @@ pub struct Differentiator {
 }
 
 impl Differentiator {
-    /// Feeds one sample of angle [rad] and current [A] taken `step` seconds after the previous
+    /// Feeds one sample of angle [rad] and current [A] taken `n * dt` seconds after the previous
     /// one. The first sample sets both filters at rest on it, so that a non-zero initial angle
     /// or current causes no transient.
-    pub fn update(
-        &mut self,
-        angle: f64,
-        current: f64,
-        bandwidth: f64,
-        step: f64,
-        max_substep: f64,
-    ) -> Motion {
+    pub fn update(&mut self, angle: f64, current: f64, bandwidth: f64, n: u32, dt: f64) -> Motion {
         let (angle_0, current_0) = *self.previous.get_or_insert_with(|| {
             self.angle = LowPass::at(angle);
             self.current = LowPass::at(current);
             (angle, current)
         });
-        let n = Self::substeps(step, max_substep);
-        let dt = step / n as f64;
         for j in 1..n {
             let f = f64::from(j) / f64::from(n);
             self.angle
@@ -155,7 +146,7 @@ impl Differentiator {
         ]
     }
 
-    /// The number of substeps of a step: `ceil(step / max_substep)`, at least 1, with a
+    /// The number of substeps of an interval `step`: `ceil(step / max_substep)`, at least 1, with a
     /// relative tolerance of 1e-9 so that a step a rounding error above a multiple of
     /// `max_substep` takes no extra substep. It depends on the step alone, never on the time.
     pub fn substeps(step: f64, max_substep: f64) -> u32 {
@@ -203,7 +194,7 @@ mod tests {
         let mut last = (0.0, 0.0, 0.0);
         for k in 0..20_000 {
             let t = k as f64 * ts;
-            let m = d.update(3.0 + 5.0 * t * t, 2.0 + t, wc, ts, ts);
+            let m = d.update(3.0 + 5.0 * t * t, 2.0 + t, wc, 1, ts);
             last = (m.speed, m.acceleration, m.current);
         }
         let t_end = 19_999.0 * ts;
@@ -224,7 +215,7 @@ mod tests {
     #[test]
     fn differentiator_starts_at_rest_on_the_first_sample() {
         let mut d = Differentiator::default();
-        let m = d.update(42.0, 3.5, 300.0, 2e-4, 2e-4);
+        let m = d.update(42.0, 3.5, 300.0, 1, 2e-4);
         assert_eq!((m.speed, m.acceleration, m.current), (0.0, 0.0, 3.5));
     }
 
@@ -237,14 +228,14 @@ mod tests {
         let (mut short, mut long) = (Differentiator::default(), Differentiator::default());
         let signal = |t: f64| (50.0 * t, 3.0 + 20.0 * t);
         let (mut s, mut l) = (
-            short.update(0.0, 3.0, wc, ts, ts),
-            long.update(0.0, 3.0, wc, 1e-3, ts),
+            short.update(0.0, 3.0, wc, 1, ts),
+            long.update(0.0, 3.0, wc, 5, ts),
         );
         for k in 1..=500 {
-            s = short.update(signal(k as f64 * ts).0, signal(k as f64 * ts).1, wc, ts, ts);
+            s = short.update(signal(k as f64 * ts).0, signal(k as f64 * ts).1, wc, 1, ts);
             if k % 5 == 0 {
                 let (a, i) = signal(k as f64 * ts);
-                l = long.update(a, i, wc, 1e-3, ts);
+                l = long.update(a, i, wc, 5, ts);
             }
         }
         assert!((s.speed - l.speed).abs() < 1e-9 * s.speed, "{s:?} {l:?}");

@@ -460,9 +460,9 @@ pub fn identify_friction(
     } = p.torque_balance;
     let threshold = contact_threshold(angle, force);
     let (bandwidth, ts) = (p.differentiator_bandwidth, p.sample_period);
-    // The estimator's substep at the recording's period (one substep for the bandwidths that
-    // the calibration tries, `bandwidth * ts <= 0.4`).
-    let max_substep = p.at_step(ts).max_substep;
+    // The estimator's substeps at the recording's period (one for the bandwidths that the
+    // calibration tries, `bandwidth * ts <= 0.4`).
+    let at = p.at_step(ts);
     let mut differentiator = Differentiator::default();
     // The reference force through the estimator's low-pass, so that it is compared with the
     // torque at the same delay (Eq. 8 holds for the filtered signals).
@@ -480,7 +480,7 @@ pub fn identify_friction(
         if !a.is_finite() || !i.is_finite() {
             continue;
         }
-        let m = differentiator.update(a, i, bandwidth, ts, max_substep);
+        let m = differentiator.update(a, i, bandwidth, at.substeps, at.substep);
         if f.is_nan() {
             continue;
         }

@@ -65,9 +65,9 @@ pub struct EstimatorFmu {
     /// from the step sizes alone, never from the clock. A skipped sample is as if it never
     /// was (the state is untouched).
     elapsed: Option<f64>,
-    /// The discretisation of the last step size, reused while the master keeps it.
+    /// The discretisation of the last interval (as given), reused while the master keeps it.
     #[serde(skip)]
-    discretisation: Option<Discretisation>,
+    discretisation: Option<(f64, Discretisation)>,
 }
 
 /// The documented defaults, [`EstimatorParams::DOCUMENTED`].
@@ -433,8 +433,12 @@ impl Model for EstimatorFmu {
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
         let interval = self.elapsed.unwrap_or(step);
         let d = match self.discretisation {
-            Some(d) if d.step == interval => d,
-            _ => *self.discretisation.insert(self.params.at_step(interval)),
+            Some((given, d)) if given == interval => d,
+            _ => {
+                self.discretisation
+                    .insert((interval, self.params.at_step(interval)))
+                    .1
+            }
         };
         let e = *self
             .sensor
