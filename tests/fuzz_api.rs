@@ -5,7 +5,9 @@
 //! boundary), and with default parameters no NaN reaches an output. The budget is fixed: 300 random
 //! sequences on the estimator, 100 on the plant and 20,000 random blobs (well under a second in
 //! release); `EMB_FUZZ_CASES=N` sets all three to N for a long run, and `--nocapture` prints
-//! the counts.
+//! the counts. Beyond the API: 200 random parameter sets that pass validation (each parameter
+//! at its default, an end of its bounds or drawn within them), on random inputs and steps,
+//! never give a fused estimate that is not finite or beyond `force_limit`.
 
 mod support;
 

@@ -108,16 +108,18 @@ fn with_instance<M: Model, R>(f: impl FnOnce(Component) -> R) -> R {
     }
 }
 
-/// Runs `steps` communication steps of 0.2 ms, setting `inputs` (a NaN every 50th step)
+/// Runs `steps` communication steps of `step(k)`, setting `inputs` (a NaN every 50th step)
 /// and reading `outputs` each step; returns the allocations counted and the worst status.
 fn count_steps<M: Model>(
     inputs: [u32; 2],
     outputs: &[u32],
     value: impl Fn(usize) -> [f64; 2],
+    step: impl Fn(usize) -> f64,
     steps: usize,
 ) -> (u64, CStatus) {
     let mut out = vec![0.0; outputs.len()];
     let mut worst = 0;
+    let mut t = 0.0;
     with_instance::<M, _>(|c| {
         let n = allocations_during(|| {
             for k in 0..steps {
@@ -128,7 +130,7 @@ fn count_steps<M: Model>(
                 // SAFETY: a live instance; the arrays hold the lengths given.
                 unsafe {
                     worst = worst.max(api::set_real::<M>(c, inputs.as_ptr(), 2, v.as_ptr()));
-                    worst = worst.max(api::do_step::<M>(c, k as f64 * 2e-4, 2e-4, 1));
+                    worst = worst.max(api::do_step::<M>(c, t, step(k), 1));
                     worst = worst.max(api::get_real::<M>(
                         c,
                         outputs.as_ptr(),
@@ -136,6 +138,7 @@ fn count_steps<M: Model>(
                         out.as_mut_ptr(),
                     ));
                 }
+                t += step(k);
             }
         });
         (n, worst)
@@ -229,16 +232,31 @@ fn do_step_and_per_step_get_set_never_allocate() {
         [MOTOR_ANGLE, MOTOR_CURRENT_Q],
         &estimator_fmu::REAL_OUTPUTS,
         |k| [16.0 + k as f64 * 1e-3, 3.0],
+        |_| 2e-4,
         5_000,
     );
     assert_eq!(worst, 1, "NaN samples give fmi2Warning, nothing worse");
     assert_eq!(n, 0, "estimator allocated {n} times in 5,000 steps");
+    // Variable steps: each new step size is discretised anew, inside fmi2DoStep.
+    let (n, worst) = count_steps::<EstimatorFmu>(
+        [MOTOR_ANGLE, MOTOR_CURRENT_Q],
+        &estimator_fmu::REAL_OUTPUTS,
+        |k| [16.0 + k as f64 * 1e-3, 3.0],
+        |k| [2e-4, 1e-3, 5e-5, 2e-3, 3.3e-4][k % 5],
+        5_000,
+    );
+    assert_eq!(worst, 1);
+    assert_eq!(
+        n, 0,
+        "estimator allocated {n} times in 5,000 variable steps"
+    );
 
     use plant_fmu::vr::{FORCE_DEMAND, FORCE_FEEDBACK};
     let (n, worst) = count_steps::<PlantFmu>(
         [FORCE_DEMAND, FORCE_FEEDBACK],
         &plant_fmu::OUTPUTS.map(|(_, vr)| vr),
         |k| [if k > 100 { 5000.0 } else { 0.0 }, 0.0],
+        |_| 2e-4,
         5_000,
     );
     assert_eq!(worst, 1);
