@@ -5,10 +5,11 @@ alternating steps). The fused RMSE against the exact force at 0.5 and 1 ms is at
 0.2 ms figure, at 2 ms at most 1.25 x, alternating 0.2/1 ms and 0.1 ms at most 1.1 x, and
 below the stiffness model alone; at 0.2 ms the figures are those of the recording harness
 (harness/cosim.py). The profiles with a fast-modulated demand (abs, random) miss the bound at
-1 and 2 ms (strict xfail, figures in the report): the plant answers the demand held over 1-2 ms
-within the step, and the estimator, seeing the current only at the communication points,
-cannot tell; its own discretisation is not the cause, since the estimator alone on the 0.2 ms
-recording decimated to 1 and 2 ms holds the bound (the last test)."""
+1 and 2 ms (strict xfail, figures in the report): the demand held over the step makes the
+current controller's transient repeat at the step rate, and the estimator, sampling in step
+with it, never sees its mean (docs/estimator.md); its own discretisation is not the cause, since
+the estimator alone on the 0.2 ms recording decimated to 1 and 2 ms holds the bound (the last
+test)."""
 
 import numpy as np
 import pytest
