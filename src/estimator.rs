@@ -22,8 +22,6 @@ pub mod bounds {
     /// `> 0`: at least the smallest normal double.
     const POSITIVE: Option<f64> = Some(f64::MIN_POSITIVE);
 
-    /// Any finite value.
-    pub const ANY: Bounds = (None, None);
     pub const NON_NEGATIVE: Bounds = (Some(0.0), None);
 
     /// alpha_3 [N/rad^3]: a sanity range, far beyond any brake.
@@ -44,17 +42,18 @@ pub mod bounds {
     /// gamma [m].
     pub const GEAR_GAIN: Bounds = (POSITIVE, Some(1.0));
     /// Tf0 [N m].
-    pub const FRICTION_TORQUE: Bounds = (Some(0.0), Some(100.0));
+    pub const FRICTION_TORQUE: Bounds = NON_NEGATIVE;
     /// Tf1 [N m/N].
     pub const FRICTION_LOAD_COEFFICIENT: Bounds = (Some(0.0), Some(1.0));
     /// [rad/s].
     pub const STANDSTILL_SPEED: Bounds = (POSITIVE, Some(1e6));
     /// [rad/s]: the step's work grows with it (substeps of at most `0.5 / bandwidth`).
     pub const DIFFERENTIATOR_BANDWIDTH: Bounds = (Some(1.0), Some(1e5));
-    /// Q, R, P0 [N^2].
-    pub const PROCESS_NOISE: Bounds = (Some(0.0), Some(1e12));
-    pub const MEASUREMENT_NOISE: Bounds = (POSITIVE, Some(1e12));
-    pub const INITIAL_COVARIANCE: Bounds = (Some(0.0), Some(1e12));
+    /// Q, R, P0 [N^2]: any size is stable (`0 <= K <= 1`); one that overflows is a diverged
+    /// filter.
+    pub const PROCESS_NOISE: Bounds = NON_NEGATIVE;
+    pub const MEASUREMENT_NOISE: Bounds = (POSITIVE, None);
+    pub const INITIAL_COVARIANCE: Bounds = NON_NEGATIVE;
     /// The reference period [s]; it also bounds the differentiator's substep.
     pub const SAMPLE_PERIOD: Bounds = (Some(1e-5), Some(1.0));
     /// [rad].
@@ -781,14 +780,14 @@ mod tests {
                 measurement_noise: 0.0,
                 ..d
             }),
-            "measurement_noise = 0 must be in (0, 1e12]"
+            "measurement_noise = 0 must be > 0"
         );
         assert_eq!(
             message(EstimatorParams {
                 process_noise: -2.5,
                 ..d
             }),
-            "process_noise = -2.5 must be in [0, 1e12]"
+            "process_noise = -2.5 must be >= 0"
         );
         let mut nan = d;
         nan.stiffness.a0 = f64::NAN;

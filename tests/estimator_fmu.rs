@@ -498,7 +498,7 @@ fn a_missing_or_bad_parameter_file_gives_no_instance_and_one_line_naming_it() {
     );
     assert_eq!(
         refused(Some("{\"measurement_noise\": 0}")),
-        "measurement_noise = 0 must be in (0, 1e12]; no instance created"
+        "measurement_noise = 0 must be > 0; no instance created"
     );
     assert_eq!(
         refused(Some("{\"proces_noise\": 2e-4}")),

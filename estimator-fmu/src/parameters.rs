@@ -336,11 +336,11 @@ mod tests {
         ));
         assert_eq!(
             refused(r#"{"measurement_noise": 0}"#),
-            "p.json: measurement_noise = 0 must be in (0, 1e12]"
+            "p.json: measurement_noise = 0 must be > 0"
         );
         assert_eq!(
             refused(r#"{"process_noise": -1e-3}"#),
-            "p.json: process_noise = -1e-3 must be in [0, 1e12]"
+            "p.json: process_noise = -1e-3 must be >= 0"
         );
         assert_eq!(
             refused(r#"{"stiffness_a0": 1.0}"#),
