@@ -268,28 +268,41 @@ impl EstimatorParams {
             let k = ratio.round();
             ((ratio - k).abs() <= STEP_TOLERANCE * k && k <= MAX_FRACTION.max(ratio)).then_some(k)
         };
-        let step = if step >= ts {
+        let step = if step == ts {
+            step
+        } else if step > ts {
             snapped(step / ts).map_or(step, |k| k * ts)
         } else {
             snapped(ts / step).map_or(step, |k| ts / k)
         };
-        let stiffness = self.stiffness.at_step(step / ts);
-        let (a0, a0_step) = (self.stiffness.a0, stiffness.a0);
-        let scale = if a0 == 0.0 {
-            1.0
+        // Without a lag everything but the differentiator is the same at every step.
+        let a0 = self.stiffness.a0;
+        let (stiffness, scale) = if a0 == 0.0 {
+            (self.stiffness, 1.0)
         } else {
-            (1.0 - a0_step * a0_step) / (1.0 - a0 * a0)
+            let at = self.stiffness.at_step(step / ts);
+            (at, (1.0 - at.a0 * at.a0) / (1.0 - a0 * a0))
         };
-        let max_substep =
-            ts.min(Differentiator::MAX_BANDWIDTH_SAMPLES / self.differentiator_bandwidth);
-        let substeps = Differentiator::substeps(step, max_substep);
+        let bandwidth = self.differentiator_bandwidth;
+        let substeps = if step <= ts && bandwidth * step <= Differentiator::MAX_BANDWIDTH_SAMPLES {
+            1
+        } else {
+            Differentiator::substeps(
+                step,
+                ts.min(Differentiator::MAX_BANDWIDTH_SAMPLES / bandwidth),
+            )
+        };
         Discretisation {
             step,
             stiffness,
             process_scale: scale,
-            measurement_scale: 1.0 / scale,
+            measurement_scale: if a0 == 0.0 { 1.0 } else { 1.0 / scale },
             substeps,
-            substep: step / f64::from(substeps),
+            substep: if substeps == 1 {
+                step
+            } else {
+                step / f64::from(substeps)
+            },
         }
     }
 }
