@@ -151,7 +151,7 @@ fn the_estimator_packs_its_parameter_file_as_resources_and_start_values() {
     assert!(xml.contains("name=\"process_noise\""), "{xml}");
     assert!(xml.contains("<Real unit=\"N2\" start=\"0.00021\""), "{xml}");
     assert!(
-        xml.contains("<Real unit=\"rad\" start=\"16.37\"/>"),
+        xml.contains("<Real unit=\"rad\" start=\"16.37\" min=\"-1000.0\" max=\"1000.0\"/>"),
         "{xml}"
     );
     succeeded(&fmu_pack(&[
