@@ -5,7 +5,7 @@
 //! Per sample `k` (communication step `h` = 0.2 ms, `t = k*h`): the demand of the profile at
 //! `t` is set, the plant outputs at `t` are read, the estimator processes the encoder angle and
 //! the q-axis current once ([`VirtualSensor::update`], as the estimator FMU's `fmi2DoStep` does
-//! for one sample), the row for `t` is recorded, and the plant advances to `t + h`.
+//! for one sample), the row for `t` is recorded, and the plant advances by `h` (as the plant FMU's `fmi2DoStep` does).
 
 use plant::profiles::SAMPLE_INTERVAL;
 use plant::{Inputs, Plant, PlantParams, Profile};
@@ -53,7 +53,7 @@ pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams
         {
             column.push(value);
         }
-        rig.advance(t + SAMPLE_INTERVAL, &inputs);
+        rig.advance_by(SAMPLE_INTERVAL, &inputs);
     }
     Recording::new(format!("bench:{profile}"), columns).expect(
         "the virtual bench records finite values on an increasing time grid of a whole profile",

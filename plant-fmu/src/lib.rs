@@ -7,20 +7,21 @@ use fmi2::{
 };
 use serde::{Deserialize, Serialize};
 
-use plant::{Inputs, Plant, PlantParams};
+use plant::{Inputs, Plant, PlantParams, Tunables};
 
 /// The equations section of `documentation/index.html`.
 pub const EQUATIONS_HTML: &str = r#"<h2>Physics</h2>
 <p>Equation numbers are those of the method's paper (Bae, Eum, Lee, EMB clamping-force estimation).
-Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt</code>, independent of the
-communication step; every noise source is seeded by <code>noise_seed</code>.</p>
+Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt</code>; each <code>fmi2DoStep</code> integrates the whole internal steps its step size makes up (a remainder carries over), never rounding the absolute time; every noise source is seeded by <code>noise_seed</code>.</p>
 <ul>
 <li>q-axis electrics, Eq. (1) with i_d = 0: <code>L di/dt = v - R i - ke w</code>, <code>|v| &lt;= supply_voltage</code>; torque Eq. (3) <code>Tm = km i</code> plus cogging <code>A sin(n theta)</code>.</li>
 <li>Motion, Eq. (5): <code>J dw/dt = Tm + Tcog - gamma F - Tf</code>, load torque Eq. (6) <code>Tl = gamma F</code>, pad travel <code>x = gamma theta</code>.</li>
-<li>Friction, Eq. (7): Stribeck + Coulomb + viscous, plus load-dependent gear/screw friction <code>c F</code> with <code>c</code> larger while applying than while releasing; Karnopp stick/slip.</li>
-<li>Caliper: air gap, then <code>F_e = k1 d + k3 d^3</code>; two Maxwell branches <code>dF_i/dt = g_i dF_e/dt - F_i/tau_i</code>; elasto-plastic hysteresis; <code>F = max(F_e + F_1 + F_2 + F_h, 0)</code>.</li>
-<li>Control: cascaded PI force, speed and current loops with limits and anti-windup; clearance mode below <code>clearance_threshold</code>.</li>
-<li>Sensors: encoder of <code>encoder_counts</code> per turn; current sensor with noise, offset and ADC quantisation; force sensor with noise.</li>
+<li>Friction, Eq. (7): Stribeck + Coulomb + viscous (grease, varying with the winding temperature), plus load-dependent gear/screw friction <code>c F</code> from the screw's efficiencies: <code>c = gamma (1/eta - 1)</code> applying, <code>gamma (1 - eta')</code> releasing, <code>eta = tan(a)/tan(a + phi)</code>, <code>eta' = tan(a - phi)/tan(a)</code>; Karnopp stick/slip. <code>gamma</code> is pure kinematics.</li>
+<li>Caliper: air gap, then <code>F_e = s (k1 d + k3 d^3)</code>; two Maxwell branches <code>dF_i/dt = g_i dF_e/dt - F_i/tau_i</code>; elasto-plastic hysteresis bounded by <code>h0 + h F_e</code>; <code>F = max(F_e + F_1 + F_2 + F_h, 0)</code>.</li>
+<li>Drifts: disc/pad temperature from the braking power <code>2 mu F r_f v / r_w</code> (<code>vehicle_speed</code>) cooling to ambient; winding temperature from <code>R i^2</code>; pad wear by friction work. They move the contact point (wear, expansion), the stiffness <code>s</code> (pad compressibility, thinner pad), <code>km</code>, <code>ke</code>, <code>R</code>, the grease friction and the current offset. Per release: contact scatter and, while driving, knock-back. Disc thickness variation at wheel frequency.</li>
+<li>Control: cascaded PI force, speed and current loops with limits and anti-windup; the speed loop on an angle-tracking observer on the encoder; clearance mode below <code>clearance_threshold</code>; hold modes (PI, dead band, ramp-down).</li>
+<li>Sensors: encoder of <code>encoder_counts</code> per turn with a zero error <code>encoder_offset</code>; current sensor with noise, drifting offset, electrical-frequency ripple and ADC quantisation; force sensor with a first-order lag, placement hysteresis and noise.</li>
+<li><code>stiffness_scale</code>, <code>pad_wear</code>, <code>encoder_offset</code>, <code>ambient_temperature</code> are tunable: a master may set them between steps.</li>
 </ul>
 <p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning.</p>
 "#;
@@ -33,9 +34,9 @@ pub struct PlantFmu {
     feedback_source: i32,
     force_demand: f64,
     force_feedback: f64,
+    vehicle_speed: f64,
     /// The last finite inputs, held over refused ones.
     held: Inputs,
-    start_time: f64,
     plant: Plant,
 }
 
@@ -48,21 +49,27 @@ impl Default for PlantFmu {
             feedback_source: 0,
             force_demand: 0.0,
             force_feedback: 0.0,
+            vehicle_speed: 0.0,
             held: Inputs::default(),
-            start_time: 0.0,
         }
     }
 }
 
-/// The value references of the variables: inputs 0-1, outputs 10-14, parameters from 100.
+/// The value references of the variables: inputs 0-2, outputs 10-19, parameters from 100.
 pub mod vr {
     pub const FORCE_DEMAND: u32 = 0;
     pub const FORCE_FEEDBACK: u32 = 1;
+    pub const VEHICLE_SPEED: u32 = 2;
     pub const MOTOR_ANGLE: u32 = 10;
     pub const MOTOR_CURRENT_Q: u32 = 11;
     pub const MOTOR_SPEED: u32 = 12;
     pub const CLAMP_FORCE: u32 = 13;
     pub const CLAMP_FORCE_SENSOR: u32 = 14;
+    pub const BRAKE_TEMPERATURE: u32 = 15;
+    pub const MOTOR_TEMPERATURE: u32 = 16;
+    pub const TOTAL_PAD_WEAR: u32 = 17;
+    pub const CONTACT_ANGLE: u32 = 18;
+    pub const EFFECTIVE_STIFFNESS_SCALE: u32 = 19;
     pub const FEEDBACK_SOURCE: u32 = 100;
     pub const NOISE_SEED: u32 = 101;
     pub const ENCODER_COUNTS: u32 = 102;
@@ -81,10 +88,10 @@ pub mod vr {
     pub const STICTION_TORQUE: u32 = 121;
     pub const STRIBECK_SPEED: u32 = 122;
     pub const VISCOUS_COEFF: u32 = 123;
-    pub const LOAD_FRICTION_APPLY: u32 = 124;
-    pub const LOAD_FRICTION_RELEASE: u32 = 125;
     pub const STICK_SPEED_BAND: u32 = 126;
     pub const FRICTION_SCALE: u32 = 127;
+    pub const LEAD_ANGLE: u32 = 128;
+    pub const FRICTION_ANGLE: u32 = 129;
     pub const AIR_GAP: u32 = 130;
     pub const K1: u32 = 131;
     pub const K3: u32 = 132;
@@ -99,6 +106,12 @@ pub mod vr {
     pub const CURRENT_OFFSET: u32 = 141;
     pub const CURRENT_ADC_RANGE: u32 = 142;
     pub const FORCE_NOISE_STD: u32 = 143;
+    pub const ENCODER_OFFSET: u32 = 144;
+    pub const CURRENT_OFFSET_DRIFT: u32 = 145;
+    pub const CURRENT_RIPPLE: u32 = 146;
+    pub const POLE_PAIRS: u32 = 147;
+    pub const FORCE_SENSOR_TAU: u32 = 148;
+    pub const FORCE_SENSOR_HYSTERESIS: u32 = 149;
     pub const FORCE_KP: u32 = 150;
     pub const FORCE_KI: u32 = 151;
     pub const FORCE_GAIN_REFERENCE: u32 = 152;
@@ -113,10 +126,37 @@ pub mod vr {
     pub const RELEASE_SPEED_LIMIT: u32 = 161;
     pub const APPROACH_SPEED: u32 = 162;
     pub const APPROACH_FORCE: u32 = 163;
+    pub const SPEED_OBSERVER_BANDWIDTH: u32 = 164;
+    pub const HOLD_MODE: u32 = 165;
+    pub const HOLD_BAND: u32 = 166;
+    pub const HOLD_RAMP_RATE: u32 = 167;
+    pub const PAD_WEAR: u32 = 170;
+    pub const WEAR_RATE: u32 = 171;
+    pub const PAD_THICKNESS: u32 = 172;
+    pub const PAD_COMPLIANCE_SHARE: u32 = 173;
+    pub const PAD_COMPRESSIBILITY_TEMPERATURE: u32 = 174;
+    pub const THERMAL_EXPANSION: u32 = 175;
+    pub const CONTACT_SCATTER: u32 = 176;
+    pub const KNOCK_BACK_PROBABILITY: u32 = 177;
+    pub const KNOCK_BACK_GAP: u32 = 178;
+    pub const DISC_THICKNESS_VARIATION: u32 = 179;
+    pub const WHEEL_RADIUS: u32 = 180;
+    pub const FRICTION_RADIUS: u32 = 181;
+    pub const PAD_FRICTION: u32 = 182;
+    pub const AMBIENT_TEMPERATURE: u32 = 183;
+    pub const INITIAL_BRAKE_TEMPERATURE: u32 = 184;
+    pub const BRAKE_HEAT_CAPACITY: u32 = 185;
+    pub const BRAKE_COOLING_TAU: u32 = 186;
+    pub const MOTOR_THERMAL_RESISTANCE: u32 = 187;
+    pub const MOTOR_THERMAL_TAU: u32 = 188;
+    pub const KM_TEMPERATURE: u32 = 189;
+    pub const RESISTANCE_TEMPERATURE: u32 = 190;
+    pub const GREASE_TEMPERATURE: u32 = 191;
+    pub const HYSTERESIS_CONSTANT: u32 = 192;
 }
 
 /// The outputs in table order.
-pub const OUTPUTS: [(&str, u32); 5] = fmi2::table::outputs::<PlantFmu, 5>();
+pub const OUTPUTS: [(&str, u32); 10] = fmi2::table::outputs::<PlantFmu, 10>();
 
 impl Model for PlantFmu {
     const INFO: ModelInfo = ModelInfo {
@@ -124,7 +164,7 @@ impl Model for PlantFmu {
         model_identifier: "EmbPlant",
         description: "EMB virtual test bench: PMSM, planetary gear and ball screw, caliper with air gap, viscoelasticity and hysteresis, cascaded PI control, encoder, current and force sensors",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 1,
+        state_version: 2,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -142,6 +182,13 @@ impl Model for PlantFmu {
             unit: "N",
             description: "External force feedback (e.g. an estimator), used when feedback_source = 1",
             field: force_feedback,
+        },
+        fmi2::real_input! {
+            vr: vr::VEHICLE_SPEED,
+            name: "vehicle_speed",
+            unit: "m/s",
+            description: "Vehicle speed (0 on a bench): braking power, disc thickness variation, knock-back",
+            field: vehicle_speed,
         },
         fmi2::real_output! {
             vr: vr::MOTOR_ANGLE,
@@ -177,6 +224,41 @@ impl Model for PlantFmu {
             unit: "N",
             description: "Force-sensor reading",
             get: |m| m.plant.outputs().clamp_force_sensor,
+        },
+        fmi2::real_output! {
+            vr: vr::BRAKE_TEMPERATURE,
+            name: "brake_temperature",
+            unit: "degC",
+            description: "True lumped disc and pad temperature",
+            get: |m| m.plant.drift().brake_temperature,
+        },
+        fmi2::real_output! {
+            vr: vr::MOTOR_TEMPERATURE,
+            name: "motor_temperature",
+            unit: "degC",
+            description: "True motor winding temperature",
+            get: |m| m.plant.drift().motor_temperature,
+        },
+        fmi2::real_output! {
+            vr: vr::TOTAL_PAD_WEAR,
+            name: "total_pad_wear",
+            unit: "m",
+            description: "True pad wear (pad_wear plus braking)",
+            get: |m| m.plant.drift().pad_wear,
+        },
+        fmi2::real_output! {
+            vr: vr::CONTACT_ANGLE,
+            name: "contact_angle",
+            unit: "rad",
+            description: "True encoder angle of first pad contact of the current apply",
+            get: |m| m.plant.drift().contact_angle,
+        },
+        fmi2::real_output! {
+            vr: vr::EFFECTIVE_STIFFNESS_SCALE,
+            name: "effective_stiffness_scale",
+            unit: "",
+            description: "True caliper stiffness relative to the nominal curve (stiffness_scale, pad temperature, wear) [1]",
+            get: |m| m.plant.drift().stiffness_scale,
         },
         fmi2::integer_parameter! {
             vr: vr::FEEDBACK_SOURCE,
@@ -341,24 +423,6 @@ impl Model for PlantFmu {
             field: params.viscous_coeff,
         },
         fmi2::real_parameter! {
-            vr: vr::LOAD_FRICTION_APPLY,
-            name: "load_friction_apply",
-            unit: "m",
-            variability: Fixed,
-            bounds: bounds::NON_NEGATIVE,
-            description: "Load-dependent friction while applying [N.m/N] (published EMB models)",
-            field: params.load_friction_apply,
-        },
-        fmi2::real_parameter! {
-            vr: vr::LOAD_FRICTION_RELEASE,
-            name: "load_friction_release",
-            unit: "m",
-            variability: Fixed,
-            bounds: bounds::NON_NEGATIVE,
-            description: "Load-dependent friction while releasing [N.m/N]",
-            field: params.load_friction_release,
-        },
-        fmi2::real_parameter! {
             vr: vr::STICK_SPEED_BAND,
             name: "stick_speed_band",
             unit: "rad/s",
@@ -407,9 +471,9 @@ impl Model for PlantFmu {
             vr: vr::STIFFNESS_SCALE,
             name: "stiffness_scale",
             unit: "",
-            variability: Fixed,
+            variability: Tunable,
             bounds: bounds::POSITIVE,
-            description: "Multiplies the caliper stiffness (robustness knob) [1]",
+            description: "Multiplies the caliper stiffness (tunable) [1]",
             field: params.stiffness_scale,
         },
         fmi2::real_parameter! {
@@ -454,7 +518,7 @@ impl Model for PlantFmu {
             unit: "",
             variability: Fixed,
             bounds: bounds::NON_NEGATIVE,
-            description: "Hysteresis force bound as a fraction of F_e [1]",
+            description: "Force-proportional part of the hysteresis bound, fraction of F_e [1]",
             field: params.hysteresis_fraction,
         },
         fmi2::real_parameter! {
@@ -481,7 +545,7 @@ impl Model for PlantFmu {
             unit: "A",
             variability: Fixed,
             bounds: bounds::ANY,
-            description: "Current-sensor offset (robustness knob)",
+            description: "Constant q-axis current-sensor offset (robustness knob)",
             field: params.current_offset,
         },
         fmi2::real_parameter! {
@@ -628,11 +692,325 @@ impl Model for PlantFmu {
             description: "Fed-back force below which the pads count as not in contact",
             field: params.approach_force,
         },
+        fmi2::real_parameter! {
+            vr: vr::LEAD_ANGLE,
+            name: "lead_angle",
+            unit: "rad",
+            variability: Fixed,
+            bounds: bounds::between(1e-3, 1.0),
+            description: "Ball-screw lead angle alpha (efficiencies from alpha and the friction angle)",
+            field: params.lead_angle,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FRICTION_ANGLE,
+            name: "friction_angle",
+            unit: "rad",
+            variability: Fixed,
+            bounds: bounds::between(0.0, 1.0),
+            description: "Friction angle phi of gear and screw: eta = tan(a)/tan(a+phi), eta' = tan(a-phi)/tan(a)",
+            field: params.friction_angle,
+        },
+        fmi2::real_parameter! {
+            vr: vr::HYSTERESIS_CONSTANT,
+            name: "hysteresis_constant",
+            unit: "N",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Constant part of the hysteresis bound (guide-pin friction, est.)",
+            field: params.hysteresis_constant,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ENCODER_OFFSET,
+            name: "encoder_offset",
+            unit: "rad",
+            variability: Tunable,
+            bounds: bounds::ANY,
+            description: "Encoder zero error: the encoder reads theta + encoder_offset (tunable)",
+            field: params.encoder_offset,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_OFFSET_DRIFT,
+            name: "current_offset_drift",
+            unit: "A/K",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "q-current offset drift per kelvin of winding temperature above ambient (est.)",
+            field: params.current_offset_drift,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CURRENT_RIPPLE,
+            name: "current_ripple",
+            unit: "A",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "q-current ripple at the electrical frequency from phase-sensor offsets (est.)",
+            field: params.current_ripple,
+        },
+        fmi2::real_parameter! {
+            vr: vr::POLE_PAIRS,
+            name: "pole_pairs",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Motor pole pairs (bench: four-pole) [1]",
+            field: params.pole_pairs,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_SENSOR_TAU,
+            name: "force_sensor_tau",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::between(0.0, 0.05),
+            description: "First-order lag of the force sensor's amplifier (est. 1-5 ms)",
+            field: params.force_sensor_tau,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FORCE_SENSOR_HYSTERESIS,
+            name: "force_sensor_hysteresis",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::between(0.0, 0.2),
+            description: "Placement hysteresis of the force sensor: play as a fraction of the force [1]",
+            field: params.force_sensor_hysteresis,
+        },
+        fmi2::real_parameter! {
+            vr: vr::PAD_WEAR,
+            name: "pad_wear",
+            unit: "m",
+            variability: Tunable,
+            bounds: bounds::between(0.0, 0.01),
+            description: "Pad wear before braking adds to it (tunable)",
+            field: params.pad_wear,
+        },
+        fmi2::real_parameter! {
+            vr: vr::WEAR_RATE,
+            name: "wear_rate",
+            unit: "m/J",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Pad wear per joule of friction work (est.)",
+            field: params.wear_rate,
+        },
+        fmi2::real_parameter! {
+            vr: vr::PAD_THICKNESS,
+            name: "pad_thickness",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Friction material thickness of the new pad (est.)",
+            field: params.pad_thickness,
+        },
+        fmi2::real_parameter! {
+            vr: vr::PAD_COMPLIANCE_SHARE,
+            name: "pad_compliance_share",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::between(0.0, 1.0),
+            description: "Share of the pads in the caliper compliance, new, 20 C (est.) [1]",
+            field: params.pad_compliance_share,
+        },
+        fmi2::real_parameter! {
+            vr: vr::PAD_COMPRESSIBILITY_TEMPERATURE,
+            name: "pad_compressibility_temperature",
+            unit: "1/K",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Increase of the pad compressibility per kelvin above 20 C",
+            field: params.pad_compressibility_temperature,
+        },
+        fmi2::real_parameter! {
+            vr: vr::THERMAL_EXPANSION,
+            name: "thermal_expansion",
+            unit: "m/K",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Expansion of disc and pads closing the contact point, per kelvin above 20 C (est.)",
+            field: params.thermal_expansion,
+        },
+        fmi2::real_parameter! {
+            vr: vr::CONTACT_SCATTER,
+            name: "contact_scatter",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Contact-point scatter per apply, uniform half-width (est.)",
+            field: params.contact_scatter,
+        },
+        fmi2::real_parameter! {
+            vr: vr::KNOCK_BACK_PROBABILITY,
+            name: "knock_back_probability",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::between(0.0, 1.0),
+            description: "Probability of a knock-back per release while the vehicle moves (est.) [1]",
+            field: params.knock_back_probability,
+        },
+        fmi2::real_parameter! {
+            vr: vr::KNOCK_BACK_GAP,
+            name: "knock_back_gap",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Mean extra air gap of a knock-back (est.)",
+            field: params.knock_back_gap,
+        },
+        fmi2::real_parameter! {
+            vr: vr::DISC_THICKNESS_VARIATION,
+            name: "disc_thickness_variation",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Disc thickness variation, peak to peak, at wheel frequency (est.)",
+            field: params.disc_thickness_variation,
+        },
+        fmi2::real_parameter! {
+            vr: vr::WHEEL_RADIUS,
+            name: "wheel_radius",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Dynamic wheel radius",
+            field: params.wheel_radius,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FRICTION_RADIUS,
+            name: "friction_radius",
+            unit: "m",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Effective friction radius of the pads",
+            field: params.friction_radius,
+        },
+        fmi2::real_parameter! {
+            vr: vr::PAD_FRICTION,
+            name: "pad_friction",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Pad-disc friction coefficient [1]",
+            field: params.pad_friction,
+        },
+        fmi2::real_parameter! {
+            vr: vr::AMBIENT_TEMPERATURE,
+            name: "ambient_temperature",
+            unit: "degC",
+            variability: Tunable,
+            bounds: bounds::between(-40.0, 80.0),
+            description: "Ambient temperature (tunable)",
+            field: params.ambient_temperature,
+        },
+        fmi2::real_parameter! {
+            vr: vr::INITIAL_BRAKE_TEMPERATURE,
+            name: "initial_brake_temperature",
+            unit: "degC",
+            variability: Fixed,
+            bounds: bounds::between(-40.0, 800.0),
+            description: "Disc and pad temperature at the start",
+            field: params.initial_brake_temperature,
+        },
+        fmi2::real_parameter! {
+            vr: vr::BRAKE_HEAT_CAPACITY,
+            name: "brake_heat_capacity",
+            unit: "J/K",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Heat capacity of the lumped disc and pads (est.)",
+            field: params.brake_heat_capacity,
+        },
+        fmi2::real_parameter! {
+            vr: vr::BRAKE_COOLING_TAU,
+            name: "brake_cooling_tau",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Cooling time constant of disc and pads (est.)",
+            field: params.brake_cooling_tau,
+        },
+        fmi2::real_parameter! {
+            vr: vr::MOTOR_THERMAL_RESISTANCE,
+            name: "motor_thermal_resistance",
+            unit: "K/W",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Winding-to-ambient thermal resistance (est.)",
+            field: params.motor_thermal_resistance,
+        },
+        fmi2::real_parameter! {
+            vr: vr::MOTOR_THERMAL_TAU,
+            name: "motor_thermal_tau",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Winding thermal time constant (est.)",
+            field: params.motor_thermal_tau,
+        },
+        fmi2::real_parameter! {
+            vr: vr::KM_TEMPERATURE,
+            name: "km_temperature",
+            unit: "1/K",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "Relative change of km and ke per kelvin (NdFeB, est. -0.1 %/K)",
+            field: params.km_temperature,
+        },
+        fmi2::real_parameter! {
+            vr: vr::RESISTANCE_TEMPERATURE,
+            name: "resistance_temperature",
+            unit: "1/K",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "Relative change of R per kelvin (copper 0.393 %/K)",
+            field: params.resistance_temperature,
+        },
+        fmi2::real_parameter! {
+            vr: vr::GREASE_TEMPERATURE,
+            name: "grease_temperature",
+            unit: "1/K",
+            variability: Fixed,
+            bounds: bounds::ANY,
+            description: "Relative change of the grease friction per kelvin (est.)",
+            field: params.grease_temperature,
+        },
+        fmi2::real_parameter! {
+            vr: vr::SPEED_OBSERVER_BANDWIDTH,
+            name: "speed_observer_bandwidth",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::between(1.0, 20000.0),
+            description: "Bandwidth of the encoder angle-tracking observer of the speed loop",
+            field: params.speed_observer_bandwidth,
+        },
+        fmi2::real_parameter! {
+            vr: vr::HOLD_BAND,
+            name: "hold_band",
+            unit: "N",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Force error inside which hold modes 1 and 2 act",
+            field: params.hold_band,
+        },
+        fmi2::real_parameter! {
+            vr: vr::HOLD_RAMP_RATE,
+            name: "hold_ramp_rate",
+            unit: "A/s",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Ramp-down rate of the q-current command in hold mode 2",
+            field: params.hold_ramp_rate,
+        },
+        fmi2::integer_parameter! {
+            vr: vr::HOLD_MODE,
+            name: "hold_mode",
+            variability: Fixed,
+            min: 0,
+            max: 2,
+            description: "Holding strategy: 0 PI, 1 dead band, 2 ramp-down to a holding current",
+            field: params.hold_mode,
+        },
     ];
 
-    fn initialize(&mut self, start_time: f64) -> Result<(), InitError> {
+    fn initialize(&mut self, _start_time: f64) -> Result<(), InitError> {
         self.plant = Plant::new(self.params.clone());
-        self.start_time = start_time;
         Ok(())
     }
 
@@ -651,6 +1029,11 @@ impl Model for PlantFmu {
                 self.force_feedback,
                 &mut self.held.force_feedback,
             ),
+            (
+                "vehicle_speed",
+                self.vehicle_speed,
+                &mut self.held.vehicle_speed,
+            ),
         ] {
             if value.is_finite() {
                 *held = value;
@@ -665,8 +1048,8 @@ impl Model for PlantFmu {
             }
         }
         self.held.use_external_feedback = self.feedback_source == 1;
-        self.plant
-            .advance(time + step - self.start_time, &self.held);
+        self.plant.set_tunables(Tunables::of(&self.params));
+        self.plant.advance_by(step, &self.held);
         status
     }
 }
@@ -772,7 +1155,10 @@ mod tests {
     #[test]
     fn variable_table_is_consistent() {
         fmi2::table::validate::<PlantFmu>().unwrap();
-        assert_eq!(OUTPUTS.map(|(_, vr)| vr), [10, 11, 12, 13, 14]);
+        assert_eq!(
+            OUTPUTS.map(|(_, vr)| vr),
+            [10, 11, 12, 13, 14, 15, 16, 17, 18, 19]
+        );
     }
 
     #[test]

@@ -1,10 +1,14 @@
 //! Caliper: air gap, nonlinear stiffness, viscoelastic relaxation and hysteresis.
 //!
 //! Pad travel x = gamma*theta (the kinematics of Eq. (6)), compression
-//! delta = max(x - air_gap, 0) and elastic force F_e = s*(k1*delta + k3*delta^3).
+//! delta = max(x - gap + dtv, 0) and elastic force F_e = s*(k1*delta + k3*delta^3), where the
+//! gap, the stiffness factor s and the disc thickness variation dtv are the drifted ones of
+//! [`crate::drift`].
 //! Two quasi-linear viscoelastic Maxwell branches dF_i/dt = g_i dF_e/dt - F_i/tau_i add a force
 //! that is elevated while applying and reduced while releasing (the dynamics of Section III.A),
-//! and an elasto-plastic element of stiffness k_h, bounded by |F_h| <= h*F_e, adds hysteresis.
+//! and an elasto-plastic element of stiffness k_h, bounded by |F_h| <= h0 + h*F_e in contact
+//! (guide-pin and abutment friction: a constant part and one growing with the force), adds
+//! hysteresis.
 //! Clamp force F = max(F_e + F_1 + F_2 + F_h, 0) in contact, zero inside the air gap.
 
 use crate::params::PlantParams;
@@ -42,8 +46,8 @@ impl Caliper {
             // A non-positive time constant relaxes instantly: the branch carries no force.
             if tau > 0.0 {
                 let x = dt / tau;
-                *d = (-x).exp();
-                *w = g * -(-x).exp_m1() / x;
+                *d = libm::exp(-x);
+                *w = g * -libm::expm1(-x) / x;
             }
         }
         Self {
@@ -57,10 +61,10 @@ impl Caliper {
         }
     }
 
-    /// Move the caliper to the motor angle `theta` reached at the end of a step.
-    pub(crate) fn update(&mut self, p: &PlantParams, theta: f64) {
-        let delta = (p.gamma * theta - p.air_gap).max(0.0);
-        let s = p.stiffness_scale;
+    /// Move the caliper to the motor angle `theta` reached at the end of a step, with the air
+    /// gap `gap` \[m\], stiffness factor `s` and thickness-variation offset `dtv` \[m\].
+    pub(crate) fn update(&mut self, p: &PlantParams, theta: f64, gap: f64, s: f64, dtv: f64) {
+        let delta = (p.gamma * theta - gap + dtv).max(0.0);
         let elastic = s * (p.k1 + p.k3 * delta * delta) * delta;
         let d_elastic = elastic - self.elastic;
         for ((f, d), w) in self
@@ -71,7 +75,11 @@ impl Caliper {
         {
             *f = d * *f + w * d_elastic;
         }
-        let bound = (p.hysteresis_fraction * elastic).abs();
+        let bound = if delta > 0.0 {
+            p.hysteresis_constant.abs() + (p.hysteresis_fraction * elastic).abs()
+        } else {
+            0.0
+        };
         let h = self.hysteresis + s * p.hysteresis_stiffness * (delta - self.delta);
         self.hysteresis = h.max(-bound).min(bound);
         self.delta = delta;
@@ -100,12 +108,12 @@ mod tests {
         let n_ramp = 100; // 1 ms ramp, far shorter than either time constant
         for k in 0..=n_ramp {
             let theta = theta_c + (theta_hold - theta_c) * k as f64 / n_ramp as f64;
-            c.update(&p, theta);
+            c.update(&p, theta, p.air_gap, 1.0, 0.0);
         }
         let fe = c.elastic;
         assert!((4_000.0..5_000.0).contains(&fe), "F_e = {fe}");
-        // Overshoot right after the ramp: close to (1 + g1 + g2 + h) * F_e.
-        let over = c.force / fe - 1.0;
+        // Overshoot right after the ramp: close to (1 + g1 + g2 + h) * F_e + h0.
+        let over = (c.force - p.hysteresis_constant) / fe - 1.0;
         assert!((0.14..0.156).contains(&over), "overshoot {over}");
         let mut t = 0.0;
         let check = |c: &Caliper, t: f64| {
@@ -123,14 +131,15 @@ mod tests {
         };
         for &t_check in &[0.05, 0.2, 0.8, 2.0, 5.0] {
             while t < t_check - 0.5 * dt {
-                c.update(&p, theta_hold);
+                c.update(&p, theta_hold, p.air_gap, 1.0, 0.0);
                 t += dt;
             }
             check(&c, t);
         }
         // After many slow time constants only elastic force and hysteresis remain.
         assert!((c.force - fe - c.hysteresis).abs() < 1.0);
-        assert!((c.hysteresis - p.hysteresis_fraction * fe).abs() < 1e-6 * fe);
+        let bound = p.hysteresis_constant + p.hysteresis_fraction * fe;
+        assert!((c.hysteresis - bound).abs() < 1e-6 * fe);
     }
 
     #[test]
@@ -138,13 +147,13 @@ mod tests {
         let p = PlantParams::default();
         let mut c = Caliper::new(&p, p.dt);
         let theta_c = p.contact_angle();
-        c.update(&p, theta_c + 5.0);
+        c.update(&p, theta_c + 5.0, p.air_gap, 1.0, 0.0);
         assert!(c.force > 0.0);
-        c.update(&p, 0.5 * theta_c);
+        c.update(&p, 0.5 * theta_c, p.air_gap, 1.0, 0.0);
         assert_eq!(c.force, 0.0);
         assert_eq!(c.hysteresis, 0.0);
         for _ in 0..200_000 {
-            c.update(&p, 0.5 * theta_c);
+            c.update(&p, 0.5 * theta_c, p.air_gap, 1.0, 0.0);
             assert_eq!(c.force, 0.0);
         }
         assert!(c.maxwell.iter().all(|f| f.abs() < 1e-3));

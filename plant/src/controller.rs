@@ -16,7 +16,14 @@
 //! - Clearance mode (force demand below `clearance_threshold`): the outer loop becomes a
 //!   P position loop on the encoder angle toward theta = 0 (fully released), limited to
 //!   +-`release_speed_limit`; the force integrator is reset.
-//! - Speed loop on the true rotor speed: PI, q-current command limited to +-`current_limit`.
+//! - Speed loop on the speed of an angle-tracking observer on the encoder (critically damped,
+//!   `speed_observer_bandwidth`; no real controller has the true speed): PI, q-current command
+//!   limited to +-`current_limit`. Every speed command is limited to
+//!   [`PlantParams::reachable_speed`].
+//! - Holds (`hold_mode`): inside +-`hold_band` of the demand, 0 keeps the PI loops (they hunt
+//!   inside the stiction band), 1 is a dead band (speed command 0; force integrator and
+//!   q-current command frozen), 2 ramps the q-current command down at `hold_ramp_rate` until
+//!   the force leaves the band, then the PI loops take over from the reached current.
 //! - Current loop on the measured q-current: PI with Kp = L*omega_bw, Ki = R*omega_bw and
 //!   back-EMF feed-forward ke*omega (Eq. (1)), voltage limited to +-`supply_voltage`.
 
@@ -83,6 +90,9 @@ pub(crate) struct Controller {
     force_integral: f64,
     speed_integral: f64,
     current_integral: f64,
+    /// Angle-tracking observer on the encoder: angle and speed estimates.
+    observer_angle: f64,
+    pub(crate) observer_speed: f64,
     pub(crate) mode: Mode,
     pub(crate) speed_command: f64,
     pub(crate) current_command: f64,
@@ -93,7 +103,6 @@ pub(crate) struct Measurements {
     pub(crate) force_demand: f64,
     pub(crate) force_feedback: f64,
     pub(crate) encoder_angle: f64,
-    pub(crate) speed: f64,
     pub(crate) current: f64,
 }
 
@@ -107,6 +116,8 @@ impl Controller {
             force_integral: 0.0,
             speed_integral: 0.0,
             current_integral: 0.0,
+            observer_angle: 0.0,
+            observer_speed: 0.0,
             mode: Mode::Clearance,
             speed_command: 0.0,
             current_command: 0.0,
@@ -122,52 +133,78 @@ impl Controller {
         ratio.clamp(0.1, 10.0)
     }
 
+    /// One step of the angle-tracking observer: a critically damped second-order loop of
+    /// bandwidth `speed_observer_bandwidth` from the encoder angle to the speed estimate.
+    fn observe(&mut self, p: &PlantParams, encoder_angle: f64, dt: f64) -> f64 {
+        let w = p.speed_observer_bandwidth;
+        let error = encoder_angle - self.observer_angle;
+        self.observer_angle += dt * (self.observer_speed + 2.0 * w * error);
+        self.observer_speed += dt * w * w * error;
+        self.observer_speed
+    }
+
     /// Run the cascade once and return the q-axis voltage command.
     pub(crate) fn update(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
+        let speed = self.observe(p, m.encoder_angle, dt);
         let schedule = self.stiffness_schedule(p, m.force_feedback);
+        let limit = p.reachable_speed();
+        let error = m.force_demand - m.force_feedback;
+        let holding = p.hold_mode != 0
+            && m.force_demand >= p.clearance_threshold
+            && self.mode == Mode::Force
+            && error.abs() < p.hold_band;
+        if holding {
+            // Bumpless: the speed loop resumes from the current command of the hold.
+            self.speed_command = 0.0;
+            if p.hold_mode == 2 {
+                let ramp = p.hold_ramp_rate * dt;
+                self.current_command -= saturate(self.current_command, ramp);
+            }
+            self.speed_integral = self.current_command;
+            return self.current_loop(p, m, speed, dt);
+        }
         self.speed_command = if m.force_demand >= p.clearance_threshold {
             self.mode = Mode::Force;
-            let error = m.force_demand - m.force_feedback;
             let kp = p.force_kp * schedule;
             if m.force_feedback < p.approach_force.min(0.5 * m.force_demand) {
-                let u = saturate(kp * error + self.force_integral, p.speed_limit);
-                u.max(saturate(p.approach_speed, p.speed_limit))
+                let u = saturate(kp * error + self.force_integral, limit);
+                u.max(saturate(p.approach_speed, limit))
             } else {
                 let ki = if error.abs() < p.force_integration_band {
                     p.force_ki * schedule
                 } else {
                     0.0
                 };
-                pi(
-                    kp,
-                    ki,
-                    error,
-                    &mut self.force_integral,
-                    0.0,
-                    p.speed_limit,
-                    dt,
-                )
+                pi(kp, ki, error, &mut self.force_integral, 0.0, limit, dt)
             }
         } else {
             self.mode = Mode::Clearance;
             self.force_integral = 0.0;
-            saturate(-p.position_kp * m.encoder_angle, p.release_speed_limit)
+            saturate(
+                -p.position_kp * m.encoder_angle,
+                p.release_speed_limit.min(limit),
+            )
         };
         self.current_command = pi(
             p.speed_kp,
             p.speed_ki,
-            self.speed_command - m.speed,
+            self.speed_command - speed,
             &mut self.speed_integral,
             0.0,
             p.current_limit,
             dt,
         );
+        self.current_loop(p, m, speed, dt)
+    }
+
+    /// The current loop: PI with back-EMF feed-forward at the observed speed.
+    fn current_loop(&mut self, p: &PlantParams, m: &Measurements, speed: f64, dt: f64) -> f64 {
         pi(
             p.inductance * p.current_bandwidth,
             p.resistance * p.current_bandwidth,
             self.current_command - m.current,
             &mut self.current_integral,
-            p.ke * m.speed,
+            p.ke * speed,
             p.supply_voltage,
             dt,
         )

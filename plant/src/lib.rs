@@ -5,12 +5,15 @@
 //! screw losses and Karnopp stick/slip; the caliper has an air gap, a cubic stiffness,
 //! two-time-constant viscoelastic relaxation and hysteresis; the rotor obeys Eq. (5).
 //! A cascaded force/speed/current PI controller closes the loop on the force sensor or on an
-//! external force estimate. Sensors: encoder, current sensor, force sensor, all seeded.
+//! external force estimate. Sensors: encoder, current sensor, force sensor (with lag and
+//! placement hysteresis), all seeded. The drifts of a real brake (temperatures, wear, contact
+//! scatter, knock-back, disc thickness variation) are in [`drift`].
 //!
 //! Constants and their sources: [`PlantParams`]. Braking profiles: [`profiles`].
 
 mod caliper;
 mod controller;
+pub mod drift;
 mod friction;
 mod motor;
 mod params;
@@ -18,25 +21,48 @@ pub mod profiles;
 mod sensors;
 
 pub use controller::Mode;
+pub use drift::{Drift, Tunables};
 pub use params::PlantParams;
 pub use profiles::Profile;
 
 use caliper::Caliper;
 use controller::{Controller, Measurements};
+use drift::Drifts;
 use motor::Motor;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sensors::Readings;
+use sensors::{ForceSensor, Readings, Truth};
 use serde::{Deserialize, Serialize};
 
 /// Accepted range of the internal step \[s\]; `params.dt` is clamped into it.
 const DT_RANGE: (f64, f64) = (1e-7, 1e-4);
-/// Tolerance of the grid rule, in internal steps: wide enough for a master that accumulates
-/// its communication time (`t += h` drifts by ~1e-10 s over 32 s of 0.2 ms steps), narrow
-/// enough that no sensible communication point is rounded up to the next internal step.
+/// Tolerance of the step rule, in internal steps: a communication step within this of a whole
+/// number of internal steps is that number (1e-3 of 10 us is 10 ns, far above the rounding of
+/// any step size a master computes, far below any step size it means).
 const GRID_TOLERANCE: f64 = 1e-3;
+/// Stream of the event generator (contact scatter, knock-back), apart from the sensor noise.
+const EVENT_STREAM: u64 = 1;
 
-/// Inputs, held constant over one [`Plant::advance`].
+/// The step rule: the whole internal steps of `dt` that a communication step of `step` and the
+/// carried remainder `owed` (in steps) make up; the new remainder is left in `owed`. A step
+/// <= 0 or NaN makes none.
+fn whole_steps(owed: &mut f64, step: f64, dt: f64) -> u64 {
+    if step.is_nan() || step <= 0.0 {
+        return 0;
+    }
+    let total = *owed + step / dt;
+    let whole = (total + GRID_TOLERANCE).floor();
+    let rest = total - whole;
+    *owed = if rest.abs() < GRID_TOLERANCE {
+        0.0
+    } else {
+        rest
+    };
+    // Float-to-int casts saturate, so a huge step is bounded.
+    whole as u64
+}
+
+/// Inputs, held constant over one [`Plant::advance_by`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Inputs {
     /// Clamp-force demand \[N\]; below `clearance_threshold` the brake releases to theta = 0.
@@ -46,6 +72,9 @@ pub struct Inputs {
     pub force_feedback: f64,
     /// Close the force loop on `force_feedback` instead of the plant's force sensor.
     pub use_external_feedback: bool,
+    /// Vehicle speed \[m/s\] (0 on a bench): drives the braking power (heating, wear), the disc
+    /// thickness variation at wheel frequency and knock-back.
+    pub vehicle_speed: f64,
 }
 
 /// Outputs at the last grid point reached.
@@ -55,7 +84,7 @@ pub struct Outputs {
     pub motor_angle: f64,
     /// Measured q-axis current (noise, offset, ADC quantisation) \[A\].
     pub motor_current_q: f64,
-    /// Rotor speed (the true speed, the one the speed loop uses) \[rad/s\].
+    /// Rotor speed (the true speed; the speed loop uses an observer on the encoder) \[rad/s\].
     pub motor_speed: f64,
     /// Exact clamp force \[N\].
     pub clamp_force: f64,
@@ -84,6 +113,8 @@ pub struct Internals {
     pub viscoelastic_force: f64,
     /// Hysteresis element force \[N\].
     pub hysteresis_force: f64,
+    /// Speed of the encoder observer, the speed loop's feedback \[rad/s\].
+    pub observed_speed: f64,
     /// Speed command of the outer loop \[rad/s\].
     pub speed_command: f64,
     /// q-current command of the speed loop \[A\].
@@ -112,6 +143,9 @@ pub struct Plant {
     dt: f64,
     /// Grid index k of the current state, t = k*dt.
     step: u64,
+    /// Communication time given by [`Plant::advance_by`] and not yet integrated, in internal
+    /// steps (within (-GRID_TOLERANCE, 1)).
+    owed: f64,
     theta: f64,
     omega: f64,
     current: f64,
@@ -120,8 +154,11 @@ pub struct Plant {
     motor: Motor,
     caliper: Caliper,
     controller: Controller,
+    drifts: Drifts,
+    force_sensor: ForceSensor,
     readings: Readings,
     rng: ChaCha8Rng,
+    events: ChaCha8Rng,
 }
 
 impl Plant {
@@ -134,14 +171,28 @@ impl Plant {
             PlantParams::default().dt
         };
         let mut rng = ChaCha8Rng::seed_from_u64(params.noise_seed);
-        let readings = sensors::read(&params, &mut rng, 0.0, 0.0, 0.0);
+        let mut events = ChaCha8Rng::seed_from_u64(params.noise_seed);
+        events.set_stream(EVENT_STREAM);
+        let drifts = Drifts::new(&params, dt);
+        let mut force_sensor = ForceSensor::new(&params, dt);
+        let truth = Truth {
+            theta: 0.0,
+            current: 0.0,
+            force: 0.0,
+            encoder_offset: drifts.tunables.encoder_offset,
+            current_offset: drifts.current_offset,
+        };
+        let readings = sensors::read(&params, &mut rng, &mut force_sensor, &truth);
         Self {
-            motor: Motor::new(&params, dt),
+            motor: Motor::new(&params, drifts.resistance, dt),
             caliper: Caliper::new(&params, dt),
             controller: Controller::new(&params),
+            drifts,
+            force_sensor,
             params,
             dt,
             step: 0,
+            owed: 0.0,
             theta: 0.0,
             omega: 0.0,
             current: 0.0,
@@ -149,38 +200,62 @@ impl Plant {
             friction_torque: 0.0,
             readings,
             rng,
+            events,
         }
     }
 
-    /// The parameters the plant was built with.
+    /// The parameters the plant was built with, with the current tunable values.
     pub fn params(&self) -> &PlantParams {
         &self.params
     }
 
-    /// Advance with `inputs` held from the current time to `t_end`.
+    /// The current values of the tunable parameters.
+    pub fn tunables(&self) -> Tunables {
+        self.drifts.tunables
+    }
+
+    /// Change the tunable parameters from the next internal step on (e.g. a stiffness change
+    /// mid-run: `let mut t = plant.tunables(); t.stiffness_scale = 1.2; plant.set_tunables(t)`).
+    pub fn set_tunables(&mut self, tunables: Tunables) {
+        if tunables != self.drifts.tunables {
+            tunables.apply(&mut self.params);
+            self.drifts.tunables = tunables;
+            self.drifts.derive(&self.params);
+        }
+    }
+
+    /// Advance by a communication step of `step` seconds with `inputs` held.
     ///
-    /// Grid rule: the state lives on t_k = k*dt; this integrates every whole internal step
-    /// whose end t_k+1 satisfies t_k+1 <= t_end + 1e-6*dt, and nothing else. Outputs are the
-    /// sensor readings at the last grid point reached. Results therefore depend only on the
-    /// grid points reached, never on how the caller splits time: advance(2e-4) with dt = 1e-5
-    /// does 20 steps, exactly as advance(1e-4) followed by advance(2e-4). A `t_end` at or
-    /// before the current time (or NaN) does nothing.
-    pub fn advance(&mut self, t_end: f64, inputs: &Inputs) {
-        let target = t_end / self.dt + GRID_TOLERANCE;
-        // Float-to-int casts saturate, so huge targets are bounded and NaN maps to 0.
-        let target = if target >= 1.0 {
-            target.floor() as u64
-        } else {
-            0
-        };
-        while self.step < target {
+    /// Step rule: the state lives on t_k = k*dt; a step integrates the whole internal steps
+    /// that `step` and the remainder of the earlier steps make up (within 1e-3 of an internal
+    /// step, a whole number counts as whole; a remainder carries to the next call). The count
+    /// depends only on the step sizes taken, never on the absolute time, so a master that steps
+    /// with t = k*h and one that accumulates t += h reach bit-identical states, however long
+    /// the run; variable and non-multiple steps are integrated on the same grid. Outputs are
+    /// the sensor readings at the last grid point reached. A step <= 0 (or NaN) does nothing.
+    pub fn advance_by(&mut self, step: f64, inputs: &Inputs) {
+        let n = whole_steps(&mut self.owed, step, self.dt);
+        self.drifts
+            .set_vehicle_speed(&self.params, inputs.vehicle_speed, self.dt);
+        for _ in 0..n {
             self.integrate_step(inputs);
         }
+    }
+
+    /// Advance to the communication point `t_end`: the step from the communication time
+    /// reached so far, (k + remainder)*dt, by [`Plant::advance_by`].
+    pub fn advance(&mut self, t_end: f64, inputs: &Inputs) {
+        self.advance_by(t_end - (self.step as f64 + self.owed) * self.dt, inputs);
     }
 
     /// Grid time of the current state, k*dt \[s\].
     pub fn time(&self) -> f64 {
         self.step as f64 * self.dt
+    }
+
+    /// The true drift states at the current grid point.
+    pub fn drift(&self) -> Drift {
+        self.drifts.state(&self.params)
     }
 
     /// Sensor readings and exact force at the current grid point.
@@ -201,11 +276,12 @@ impl Plant {
             motor_speed: self.omega,
             current_q: self.current,
             voltage_q: self.voltage,
-            motor_torque: motor::torque(&self.params, self.current),
+            motor_torque: self.drifts.km * self.current,
             friction_torque: self.friction_torque,
             elastic_force: self.caliper.elastic,
             viscoelastic_force: self.caliper.maxwell[0] + self.caliper.maxwell[1],
             hysteresis_force: self.caliper.hysteresis,
+            observed_speed: self.controller.observer_speed,
             speed_command: self.controller.speed_command,
             current_command: self.controller.current_command,
             mode: self.controller.mode,
@@ -224,29 +300,82 @@ impl Plant {
                 self.readings.force
             },
             encoder_angle: self.readings.angle,
-            speed: self.omega,
             current: self.readings.current,
         };
+        let d = &mut self.drifts;
         self.voltage = self.controller.update(p, &measurements, dt);
         self.current = self
             .motor
-            .current_step(p, self.current, self.voltage, self.omega);
+            .current_step(d.ke, self.current, self.voltage, self.omega);
         let force = self.caliper.force;
-        // Eq. (5) with T_l = gamma*F (Eq. (6)); friction (Eq. (7) + load terms) in the step.
-        let drive =
-            motor::torque(p, self.current) + motor::cogging(p, self.theta) - p.gamma * force;
-        let (omega, friction) = friction::speed_step(p, self.omega, drive, force, dt);
+        // Eq. (5) with T_l = gamma*F (Eq. (6)) and Eq. (3) T_m = km*i_q; friction (Eq. (7) +
+        // load terms) in the step.
+        let drive = d.km * self.current + motor::cogging(p, self.theta) - p.gamma * force;
+        let (omega, friction) = friction::speed_step(p, &d.friction, self.omega, drive, force, dt);
         self.omega = omega;
         self.friction_torque = friction;
         self.theta += dt * omega;
-        self.caliper.update(p, self.theta);
-        self.readings = sensors::read(
-            p,
-            &mut self.rng,
-            self.theta,
-            self.current,
-            self.caliper.force,
-        );
+        self.caliper
+            .update(p, self.theta, d.gap, d.stiffness, d.dtv);
+        let in_contact = self.caliper.force > 0.0;
+        d.contact_events(p, &mut self.events, p.gamma * self.theta, in_contact);
+        if d.step(p, self.caliper.force, self.current, dt) {
+            self.motor = Motor::new(p, d.resistance, dt);
+        }
+        let truth = Truth {
+            theta: self.theta,
+            current: self.current,
+            force: self.caliper.force,
+            encoder_offset: d.tunables.encoder_offset,
+            current_offset: d.current_offset,
+        };
+        self.readings = sensors::read(p, &mut self.rng, &mut self.force_sensor, &truth);
         self.step += 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::whole_steps;
+
+    /// One hour of communication steps at 0.2 ms and 1 ms: a master stepping with t = k*h and
+    /// one accumulating t += h (its clock drifts by about 1e-6 s over the hour) hand the FMU
+    /// step sizes t_k+1 - t_k that differ in their last bits; every step makes the same whole
+    /// number of 10 us internal steps, so both runs integrate exactly the same steps.
+    #[test]
+    fn an_hour_of_accumulated_or_multiplied_time_makes_the_same_steps() {
+        let dt = 1e-5;
+        for (h, per_step) in [(2e-4, 20), (1e-3, 100)] {
+            let n = (3600.0 / h) as u64;
+            let (mut owed_k, mut owed_acc) = (0.0, 0.0);
+            let mut t_acc = 0.0_f64;
+            let mut drift = 0.0_f64;
+            for k in 0..n {
+                let step_k = (k + 1) as f64 * h - k as f64 * h;
+                let next = t_acc + h;
+                let step_acc = next - t_acc;
+                t_acc = next;
+                assert_eq!(
+                    whole_steps(&mut owed_k, step_k, dt),
+                    per_step,
+                    "k*h, k = {k}"
+                );
+                assert_eq!(
+                    whole_steps(&mut owed_acc, step_acc, dt),
+                    per_step,
+                    "t += h, k = {k}"
+                );
+                drift = drift.max((t_acc - (k + 1) as f64 * h).abs());
+            }
+            assert_eq!((owed_k, owed_acc), (0.0, 0.0));
+            assert!(drift > 1e-8, "the accumulated clock drifts by {drift} s");
+        }
+        // A step that is not a multiple of dt carries its remainder: 1.5 + 1.5 steps = 3.
+        let mut owed = 0.0;
+        assert_eq!(whole_steps(&mut owed, 1.5e-5, dt), 1);
+        assert_eq!(whole_steps(&mut owed, 1.5e-5, dt), 2);
+        assert_eq!(owed, 0.0);
+        assert_eq!(whole_steps(&mut owed, -1.0, dt), 0);
+        assert_eq!(whole_steps(&mut owed, f64::NAN, dt), 0);
     }
 }

@@ -3,7 +3,8 @@
 //! Eq. (1) with field-oriented control (i_d = 0, so psi_d = phi) reduces to the q-axis equation
 //! L di_q/dt = v_q - R i_q - ke*omega, where the rotational EMF omega_r*phi is written on the
 //! mechanical speed through Eq. (4). The air-gap torque is Eq. (3), T_m = km*i_q, plus a
-//! position-periodic cogging ripple (Section II.C).
+//! position-periodic cogging ripple (Section II.C). R, km and ke are those of the winding
+//! temperature ([`crate::drift`]).
 
 use crate::params::PlantParams;
 use serde::{Deserialize, Serialize};
@@ -18,13 +19,13 @@ pub(crate) struct Motor {
 }
 
 impl Motor {
-    pub(crate) fn new(p: &PlantParams, dt: f64) -> Self {
-        let x = p.resistance * dt / p.inductance;
-        if p.resistance > 0.0 && x.is_finite() {
-            let decay = (-x).exp();
+    /// Step constants for the winding resistance `resistance` \[ohm\].
+    pub(crate) fn new(p: &PlantParams, resistance: f64, dt: f64) -> Self {
+        let x = resistance * dt / p.inductance;
+        if resistance > 0.0 && x.is_finite() {
             Self {
-                decay,
-                gain: -(-x).exp_m1() / p.resistance,
+                decay: libm::exp(-x),
+                gain: -libm::expm1(-x) / resistance,
             }
         } else {
             Self {
@@ -34,19 +35,14 @@ impl Motor {
         }
     }
 
-    /// q-axis current after one step with v_q and omega held (exact for the linear Eq. (1)).
-    pub(crate) fn current_step(&self, p: &PlantParams, i_q: f64, v_q: f64, omega: f64) -> f64 {
-        let v_net = v_q - p.ke * omega;
-        self.decay * i_q + self.gain * v_net
+    /// q-axis current after one step with v_q and omega held (exact for the linear Eq. (1)),
+    /// back-EMF constant `ke`.
+    pub(crate) fn current_step(&self, ke: f64, i_q: f64, v_q: f64, omega: f64) -> f64 {
+        self.decay * i_q + self.gain * (v_q - ke * omega)
     }
-}
-
-/// Electromagnetic torque of Eq. (3), T_m = km * i_q.
-pub(crate) fn torque(p: &PlantParams, i_q: f64) -> f64 {
-    p.km * i_q
 }
 
 /// Cogging torque, periodic in the rotor angle: A * sin(N * theta).
 pub(crate) fn cogging(p: &PlantParams, theta: f64) -> f64 {
-    p.cogging_amplitude * (p.cogging_periods * theta).sin()
+    p.cogging_amplitude * libm::sin(p.cogging_periods * theta)
 }

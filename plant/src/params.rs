@@ -8,6 +8,9 @@
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
+/// Load-dependent gear/screw friction of published EMB models \[N m/N\] (apply direction).
+const PUBLISHED_LOAD_FRICTION: f64 = 2.86e-6;
+
 /// Physical, sensor and controller constants of the plant (SI units throughout).
 ///
 /// The fields `stiffness_scale`, `friction_scale`, `air_gap`, `current_noise_std`,
@@ -36,9 +39,11 @@ pub struct PlantParams {
     /// q-axis inductance L_q of Eq. (1) \[H\]. Chosen for this bench: the order of the terminal
     /// inductance of the same motor class; gives an electrical time constant L/R of 0.2 ms.
     pub inductance: f64,
-    /// Supply (DC-link) voltage limit on |v_q| \[V\]. Chosen for this bench: 24 V winding version.
-    /// With `ke` the no-load speed is about 1,100 rad/s, so the speed is voltage-limited below the
-    /// 15,000 rpm rating.
+    /// Supply (DC-link) voltage limit on |v_q| \[V\]: 12 V class (9-16 V), 24 V or 48 V board
+    /// nets. Chosen for this bench: 24 V. With `ke` the no-load speed supply_voltage/ke is
+    /// 1,106 rad/s (10.6 krpm), so the speed commands are capped below it
+    /// ([`PlantParams::reachable_speed`]); the bench's 15,000 rpm need the 48 V class, for which
+    /// the force gains, tuned at 24 V, would have to be retuned (a 5 kN step then overshoots).
     pub supply_voltage: f64,
     /// Amplitude of the position-periodic cogging torque \[N m\] (the force ripple of
     /// Section II.C). Chosen for this bench: 0.5 mN m, about 0.5 % of the ~0.1 N m continuous
@@ -51,10 +56,20 @@ pub struct PlantParams {
     pub inertia: f64,
 
     // ---------------------------------------------------------------- transmission, Eq. (6)
-    /// Gear-train gain gamma = p_s / (2 pi n_g eta) of Eq. (6) \[m\]: load torque Tl = gamma*F
-    /// and pad travel x = gamma*theta per motor radian (ideal transmission; losses are in the
-    /// friction terms). Source: published EMB models.
+    /// Gear-train gain gamma = p_s / (2 pi n_g) of Eq. (6) \[m\]: load torque Tl = gamma*F and
+    /// pad travel x = gamma*theta per motor radian. Pure kinematics (screw lead p_s, gear ratio
+    /// n_g), no efficiency in it: the losses are the load-dependent friction alone
+    /// ([`PlantParams::load_friction`]). Source: published EMB models.
     pub gamma: f64,
+    /// Lead angle alpha of the ball screw \[rad\]. Chosen for this bench: 3.03 deg, a 2 mm lead
+    /// on a 12 mm screw (tan alpha = p_s / (pi d)).
+    pub lead_angle: f64,
+    /// Friction angle phi = atan(mu) of gear and screw, lumped on the screw \[rad\]. With
+    /// `lead_angle` it gives the forward efficiency eta = tan(alpha)/tan(alpha + phi) and the
+    /// backward efficiency eta' = tan(alpha - phi)/tan(alpha) <= eta (releasing is never more
+    /// efficient than applying). Source: published EMB models: the default is the angle whose
+    /// forward loss gamma*(1/eta - 1) equals the published 2.86e-6 N m/N (eta = 0.869).
+    pub friction_angle: f64,
 
     // ---------------------------------------------------------------- friction, Eq. (7)
     /// Coulomb friction torque T_c of Eq. (7) \[N m\]. Source: published EMB models.
@@ -67,13 +82,6 @@ pub struct PlantParams {
     pub stribeck_speed: f64,
     /// Viscous friction coefficient B_v of Eq. (7) \[N m s/rad\]. Source: published EMB models.
     pub viscous_coeff: f64,
-    /// Load-dependent gear/screw friction while applying (omega > 0, closing) \[N m/N\], times
-    /// the clamp force. Source: published EMB models.
-    pub load_friction_apply: f64,
-    /// Load-dependent gear/screw friction while releasing (omega < 0) \[N m/N\]. Chosen for this
-    /// bench: 0.6 x the apply value, so that one friction coefficient cannot describe both
-    /// directions (the error source of the torque-balance model).
-    pub load_friction_release: f64,
     /// Karnopp stick band \[rad/s\]: below this speed the rotor sticks (omega = 0) while the
     /// driving torque stays below the breakaway torque. Chosen for this bench: 0.01 rad/s,
     /// below the 0.03-0.1 rad/s speed change that one step of breakaway friction produces
@@ -110,15 +118,102 @@ pub struct PlantParams {
     /// Chosen for this bench: 2e7 N/m, so after a reversal the element changes sides within
     /// 2.5 um (at 1 kN) to 12.5 um (at 5 kN) of pad travel, under one motor turn.
     pub hysteresis_stiffness: f64,
+    /// Constant part of the hysteresis bound \[N\] (guide-pin and abutment friction, present
+    /// from the first newton of contact): the bound is `hysteresis_constant +
+    /// hysteresis_fraction * F_e`. Chosen for this bench (est.): 40 N.
+    pub hysteresis_constant: f64,
+
+    // ---------------------------------------------------------------- drifts of a real brake
+    /// Wear of the pads \[m\] at the start, added to the wear accumulated by braking: opens the
+    /// contact point by the same travel and stiffens the thinner pad. Tunable. Default 0 (new).
+    pub pad_wear: f64,
+    /// Pad wear per joule of friction work \[m/J\]. Chosen for this bench (est.): 6e-11 m/J,
+    /// 3 um for the 50 kJ one front brake takes in a 50 km/h stop ("a few um per stop").
+    pub wear_rate: f64,
+    /// Thickness of the new pad's friction material \[m\]. Chosen for this bench (est.): 11 mm.
+    pub pad_thickness: f64,
+    /// Share of the pads in the caliper's compliance at 20 C, new \[1\]. Chosen for this bench
+    /// (est.): 0.5 (pad compressibility and housing/yoke deflection of the same order).
+    pub pad_compliance_share: f64,
+    /// Increase of the pad compressibility per kelvin above 20 C \[1/K\]. Source: pad
+    /// compressibility roughly doubles between 20 and 300 C (SAE brake colloquium data; Saric,
+    /// Bab-Hadiashar, van der Walt 2009 for the direction): 1/280 per K.
+    pub pad_compressibility_temperature: f64,
+    /// Thermal expansion of disc and pads toward each other \[m/K\], closing the contact point.
+    /// Chosen for this bench (est.): 0.36 um/K, about 0.1 mm at 300 C.
+    pub thermal_expansion: f64,
+    /// Random contact-point scatter from apply to apply, uniform half-width \[m\] (drawn while
+    /// released). Chosen for this bench (est.): 15 um (+-10 to 20 um).
+    pub contact_scatter: f64,
+    /// Probability that a release while the vehicle moves (`vehicle_speed` > 0) ends with a
+    /// knock-back (cornering pushing the pads back) \[1\]. Chosen for this bench (est.): 0.1.
+    pub knock_back_probability: f64,
+    /// Extra air gap of a knock-back, uniform in \[0.5, 1.5\] x this value, until the next
+    /// release \[m\]. Chosen for this bench (est.): 0.2 mm (0.1 to 0.3 mm).
+    pub knock_back_gap: f64,
+    /// Disc thickness variation, peak to peak \[m\]: a clamp-force ripple at wheel frequency
+    /// while the vehicle moves. Chosen for this bench (est.): 10 um.
+    pub disc_thickness_variation: f64,
+    /// Dynamic wheel radius \[m\] (wheel frequency = vehicle_speed / (2 pi r)). Chosen for this
+    /// bench: 0.31 m (a 205/55 R16 tyre).
+    pub wheel_radius: f64,
+    /// Effective friction radius of the pads on the disc \[m\]. Chosen for this bench: 0.13 m
+    /// (a 300 mm front disc).
+    pub friction_radius: f64,
+    /// Pad-disc friction coefficient mu \[1\]: braking torque 2 mu F r. Chosen for this bench:
+    /// 0.4 (typical organic / low-metallic pads, 0.35-0.45).
+    pub pad_friction: f64,
+
+    // ---------------------------------------------------------------- thermal
+    /// Ambient temperature \[C\], the start temperature of the motor winding. Tunable.
+    /// Default 20 C.
+    pub ambient_temperature: f64,
+    /// Brake (disc + pads) temperature at the start \[C\]. Default 20 C, the default ambient.
+    pub initial_brake_temperature: f64,
+    /// Heat capacity of the lumped disc and pads \[J/K\]. Chosen for this bench (est.): 3,200
+    /// J/K, a 7 kg cast-iron front disc; a 50 km/h stop then heats it by about 16 K.
+    pub brake_heat_capacity: f64,
+    /// Cooling time constant of disc and pads \[s\]. Source (est.): tens of seconds to minutes;
+    /// 60 s.
+    pub brake_cooling_tau: f64,
+    /// Thermal resistance of the motor winding to ambient \[K/W\]. Chosen for this bench
+    /// (est.): 4 K/W, the order of a 200 W EC-4pole 30 class motor's winding-to-ambient value.
+    pub motor_thermal_resistance: f64,
+    /// Thermal time constant of the motor winding \[s\]. Chosen for this bench (est.): 30 s.
+    pub motor_thermal_tau: f64,
+    /// Relative change of the torque and back-EMF constants per kelvin of winding temperature
+    /// above 20 C \[1/K\]. Source (est.): about -0.1 %/K for NdFeB magnets.
+    pub km_temperature: f64,
+    /// Relative change of the winding resistance per kelvin above 20 C \[1/K\]. Source: copper,
+    /// 0.393 %/K.
+    pub resistance_temperature: f64,
+    /// Relative change of the grease (Coulomb, stiction, viscous) friction per kelvin of the
+    /// actuator (winding) temperature above 20 C, bounded to a factor \[0.3, 3\] \[1/K\].
+    /// Chosen for this bench (est.): -0.3 %/K (thinner grease when hot).
+    pub grease_temperature: f64,
 
     // ---------------------------------------------------------------- sensors
     /// Encoder counts per motor turn. Source: bench.
     pub encoder_counts: u32,
+    /// Encoder zero error \[rad\]: the encoder reads theta + `encoder_offset` (a lost zero after a
+    /// reset or a slipped index). Tunable. Default 0.
+    pub encoder_offset: f64,
     /// Standard deviation of the current-sensor Gaussian noise \[A\]. Chosen for this bench:
     /// 0.05 A. Robustness knob.
     pub current_noise_std: f64,
-    /// Current-sensor offset \[A\]. Chosen for this bench: 0.02 A. Robustness knob.
+    /// Constant q-axis current-sensor offset \[A\]. Default 0: the phase sensors' offsets show
+    /// as `current_ripple` in the q axis, and their drift as `current_offset_drift`.
+    /// Robustness knob.
     pub current_offset: f64,
+    /// Drift of the q-axis current offset per kelvin of winding (sensor board) temperature above
+    /// ambient \[A/K\]. Chosen for this bench (est.): 1 mA/K.
+    pub current_offset_drift: f64,
+    /// Amplitude of the ripple at the electrical frequency that phase-sensor offsets cause in
+    /// the measured q current \[A\]. Chosen for this bench (est.): 0.03 A, offsets of about 0.1 %
+    /// of the 40 A range.
+    pub current_ripple: f64,
+    /// Pole pairs of the motor (electrical angle = pole_pairs * theta). Source: bench (four-pole).
+    pub pole_pairs: f64,
     /// Current ADC resolution \[bit\]. Chosen for this bench: 12 bit (LSB 19.5 mA over +-40 A).
     pub current_adc_bits: u32,
     /// Current ADC full scale, symmetric \[A\]. Chosen for this bench: +-40 A, above the
@@ -127,6 +222,13 @@ pub struct PlantParams {
     /// Standard deviation of the force-sensor Gaussian noise \[N\]. Chosen for this bench: 8 N,
     /// under 0.1 % of full scale (the force sensor is the ground truth of tuning).
     pub force_noise_std: f64,
+    /// First-order lag of the force sensor's amplifier and anti-alias filter \[s\] (0 to 5 ms).
+    /// Chosen for this bench (est.): 1 ms, the fast end of 1-5 ms.
+    pub force_sensor_tau: f64,
+    /// Placement hysteresis of the force sensor as a fraction of the force \[1\]: the reading
+    /// lags reversals by a play of this fraction (the method paper, Sec. I, on sensors between
+    /// the pads). Chosen for this bench (est.): 0.5 %.
+    pub force_sensor_hysteresis: f64,
     /// Seed of the sensor-noise generator (ChaCha8). Robustness knob.
     pub noise_seed: u64,
 
@@ -146,7 +248,9 @@ pub struct PlantParams {
     /// 200 N, so it removes small residual errors but does not wind up over a large step.
     pub force_integration_band: f64,
     /// Speed-command limit of the force loop \[rad/s\]. Source: bench (15,000 rpm = 1,571 rad/s),
-    /// rounded down to 1,500 rad/s.
+    /// rounded down to 1,500 rad/s. The controller also caps every speed command at 90 % of the
+    /// no-load speed supply_voltage/ke ([`PlantParams::reachable_speed`]), so a low supply
+    /// (12 V class) saturates the command, not the voltage.
     pub speed_limit: f64,
     /// Speed PI proportional gain \[A/(rad/s)\]. Chosen for this bench: J*omega_c/km with a
     /// speed-loop crossover omega_c of about 1,250 rad/s (200 Hz).
@@ -160,6 +264,20 @@ pub struct PlantParams {
     /// cancellation) plus back-EMF feed-forward. Source: published EMB models ("several kHz");
     /// 2 kHz chosen.
     pub current_bandwidth: f64,
+    /// Bandwidth of the angle-tracking observer that derives the speed loop's speed from the
+    /// encoder \[rad/s\] (critically damped, second order). Chosen for this bench: 4,000 rad/s,
+    /// about three times the speed-loop crossover.
+    pub speed_observer_bandwidth: f64,
+    /// Holding strategy inside `hold_band`: 0 = the PI loops as everywhere (they hunt inside
+    /// the stiction band), 1 = dead band (speed command 0, force integrator and q-current
+    /// command frozen), 2 = ramp-down of the q-current command at `hold_ramp_rate` until the
+    /// force leaves the band (the least holding current). Default 0.
+    pub hold_mode: u32,
+    /// Force error inside which the hold modes 1 and 2 act \[N\]. Chosen for this bench: 60 N.
+    pub hold_band: f64,
+    /// Ramp-down rate of the q-current command in hold mode 2 \[A/s\]. Chosen for this bench:
+    /// 20 A/s.
+    pub hold_ramp_rate: f64,
     /// Force demand below which the controller is in clearance mode \[N\]. Chosen for this
     /// bench: 20 N.
     pub clearance_threshold: f64,
@@ -180,6 +298,8 @@ pub struct PlantParams {
 impl Default for PlantParams {
     fn default() -> Self {
         let km = 21.7e-3;
+        let gamma = 1.889e-5;
+        let lead_angle = libm::atan(2e-3 / (PI * 12e-3));
         let inertia = 4.6e-6;
         let speed_crossover = 1250.0;
         let speed_kp = inertia * speed_crossover / km;
@@ -193,13 +313,15 @@ impl Default for PlantParams {
             cogging_amplitude: 0.5e-3,
             cogging_periods: 12.0,
             inertia,
-            gamma: 1.889e-5,
+            gamma,
+            lead_angle,
+            friction_angle: libm::atan(
+                libm::tan(lead_angle) * (gamma + PUBLISHED_LOAD_FRICTION) / gamma,
+            ) - lead_angle,
             coulomb_torque: 10.4e-3,
             stiction_torque: 14.9e-3,
             stribeck_speed: 10.0,
             viscous_coeff: 2.16e-5,
-            load_friction_apply: 2.86e-6,
-            load_friction_release: 0.6 * 2.86e-6,
             stick_speed_band: 0.01,
             friction_scale: 1.0,
             air_gap: 0.3e-3,
@@ -210,12 +332,41 @@ impl Default for PlantParams {
             maxwell_tau: [0.05, 0.8],
             hysteresis_fraction: 0.025,
             hysteresis_stiffness: 2e7,
+            hysteresis_constant: 40.0,
+            pad_wear: 0.0,
+            wear_rate: 6e-11,
+            pad_thickness: 11e-3,
+            pad_compliance_share: 0.5,
+            pad_compressibility_temperature: 1.0 / 280.0,
+            thermal_expansion: 0.36e-6,
+            contact_scatter: 15e-6,
+            knock_back_probability: 0.1,
+            knock_back_gap: 0.2e-3,
+            disc_thickness_variation: 10e-6,
+            wheel_radius: 0.31,
+            friction_radius: 0.13,
+            pad_friction: 0.4,
+            ambient_temperature: 20.0,
+            initial_brake_temperature: 20.0,
+            brake_heat_capacity: 3200.0,
+            brake_cooling_tau: 60.0,
+            motor_thermal_resistance: 4.0,
+            motor_thermal_tau: 30.0,
+            km_temperature: -1e-3,
+            resistance_temperature: 3.93e-3,
+            grease_temperature: -3e-3,
             encoder_counts: 1000,
+            encoder_offset: 0.0,
             current_noise_std: 0.05,
-            current_offset: 0.02,
+            current_offset: 0.0,
+            current_offset_drift: 1e-3,
+            current_ripple: 0.03,
+            pole_pairs: 2.0,
             current_adc_bits: 12,
             current_adc_range: 40.0,
             force_noise_std: 8.0,
+            force_sensor_tau: 1e-3,
+            force_sensor_hysteresis: 0.005,
             noise_seed: 1,
             force_kp: 0.2,
             force_ki: 2.0,
@@ -226,6 +377,10 @@ impl Default for PlantParams {
             speed_ki: speed_kp * speed_crossover / 5.0,
             current_limit: 30.0,
             current_bandwidth: 2.0 * PI * 2000.0,
+            speed_observer_bandwidth: 4000.0,
+            hold_mode: 0,
+            hold_band: 60.0,
+            hold_ramp_rate: 20.0,
             clearance_threshold: 20.0,
             position_kp: 30.0,
             release_speed_limit: 800.0,
@@ -236,9 +391,37 @@ impl Default for PlantParams {
 }
 
 impl PlantParams {
-    /// Motor angle of first pad contact, theta_c = air_gap / gamma \[rad\].
+    /// Motor angle of first pad contact of the new, cold brake, theta_c = air_gap / gamma
+    /// \[rad\] (the drifts move it: [`crate::Drift::contact_angle`]).
     pub fn contact_angle(&self) -> f64 {
         self.air_gap / self.gamma
+    }
+
+    /// Forward efficiency eta = tan(alpha) / tan(alpha + phi) and backward efficiency
+    /// eta' = tan(alpha - phi) / tan(alpha) of the screw (`lead_angle`, `friction_angle`).
+    pub fn efficiencies(&self) -> (f64, f64) {
+        let t = libm::tan(self.lead_angle);
+        (
+            t / libm::tan(self.lead_angle + self.friction_angle),
+            (libm::tan(self.lead_angle - self.friction_angle) / t).max(0.0),
+        )
+    }
+
+    /// Load-dependent friction torque per newton of clamp force \[N m/N\], applying and
+    /// releasing: gamma*(1/eta - 1) (the motor drives the load) and gamma*(1 - eta') (the load
+    /// drives the motor).
+    pub fn load_friction(&self) -> (f64, f64) {
+        let (eta, eta_back) = self.efficiencies();
+        (
+            self.gamma * (1.0 / eta - 1.0),
+            self.gamma * (1.0 - eta_back),
+        )
+    }
+
+    /// Largest speed command the controller gives \[rad/s\]: `speed_limit`, capped at 90 % of
+    /// the no-load speed supply_voltage/ke.
+    pub fn reachable_speed(&self) -> f64 {
+        self.speed_limit.min(0.9 * self.supply_voltage / self.ke)
     }
 
     /// Static elastic clamp force F_e at a motor angle \[N\]: zero inside the air gap, then

@@ -22,17 +22,25 @@ pub(crate) struct Readings {
     pub(crate) force: f64,
 }
 
-/// Encoder: the angle floored to a multiple of 2 pi / counts (zero at the released position).
-pub(crate) fn encoder(p: &PlantParams, theta: f64) -> f64 {
+/// Encoder: theta + `offset` floored to a multiple of 2 pi / counts.
+pub(crate) fn encoder(p: &PlantParams, theta: f64, offset: f64) -> f64 {
     let res = TAU / f64::from(p.encoder_counts.max(1));
-    (theta / res).floor() * res
+    ((theta + offset) / res).floor() * res
 }
 
-/// Current sensor: offset and Gaussian noise, then a symmetric ADC of `current_adc_bits`
-/// over +-`current_adc_range` (rounded to the nearest code, saturating at the rails).
-pub(crate) fn current_sensor(p: &PlantParams, i_q: f64, normal: f64) -> f64 {
-    let raw = i_q + p.current_offset + p.current_noise_std * normal;
-    let half_codes = 2f64.powi(p.current_adc_bits.clamp(1, 52) as i32 - 1);
+/// Current sensor: offset `offset`, the electrical-frequency ripple of the phase offsets and
+/// Gaussian noise, then a symmetric ADC of `current_adc_bits` over +-`current_adc_range`
+/// (rounded to the nearest code, saturating at the rails).
+pub(crate) fn current_sensor(
+    p: &PlantParams,
+    i_q: f64,
+    theta: f64,
+    offset: f64,
+    normal: f64,
+) -> f64 {
+    let ripple = p.current_ripple * libm::sin(p.pole_pairs * theta);
+    let raw = i_q + offset + ripple + p.current_noise_std * normal;
+    let half_codes = f64::from(1u32 << (p.current_adc_bits.clamp(1, 31) - 1));
     let lsb = p.current_adc_range.abs() / half_codes;
     if lsb > 0.0 {
         (raw / lsb).round().max(-half_codes).min(half_codes - 1.0) * lsb
@@ -41,25 +49,69 @@ pub(crate) fn current_sensor(p: &PlantParams, i_q: f64, normal: f64) -> f64 {
     }
 }
 
-/// Force sensor: exact clamp force plus Gaussian noise.
-pub(crate) fn force_sensor(p: &PlantParams, force: f64, normal: f64) -> f64 {
-    force + p.force_noise_std * normal
+/// Force sensor dynamics: the amplifier/anti-alias lag (first order, `force_sensor_tau`) and
+/// the placement hysteresis, a play of +-`force_sensor_hysteresis` x the lagged force.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub(crate) struct ForceSensor {
+    /// Per-step weight 1 - exp(-dt/tau) of the lag (1 without lag).
+    weight: f64,
+    /// Lagged force \[N\].
+    lagged: f64,
+    /// Output of the play \[N\].
+    played: f64,
+}
+
+impl ForceSensor {
+    pub(crate) fn new(p: &PlantParams, dt: f64) -> Self {
+        let weight = if p.force_sensor_tau > 0.0 {
+            -libm::expm1(-dt / p.force_sensor_tau)
+        } else {
+            1.0
+        };
+        Self {
+            weight,
+            lagged: 0.0,
+            played: 0.0,
+        }
+    }
+
+    /// Reading after one step at the exact force `force`, with noise.
+    fn read(&mut self, p: &PlantParams, force: f64, normal: f64) -> f64 {
+        self.lagged += self.weight * (force - self.lagged);
+        let play = (p.force_sensor_hysteresis * self.lagged).abs();
+        self.played = self.played.max(self.lagged - play).min(self.lagged + play);
+        self.played + p.force_noise_std * normal
+    }
+}
+
+/// The true signals the sensors read at one grid point.
+pub(crate) struct Truth {
+    pub(crate) theta: f64,
+    pub(crate) current: f64,
+    pub(crate) force: f64,
+    pub(crate) encoder_offset: f64,
+    pub(crate) current_offset: f64,
 }
 
 /// Read every sensor, drawing this step's noise.
 pub(crate) fn read(
     p: &PlantParams,
     rng: &mut ChaCha8Rng,
-    theta: f64,
-    i_q: f64,
-    force: f64,
+    force_sensor: &mut ForceSensor,
+    truth: &Truth,
 ) -> Readings {
     let n_current: f64 = rng.sample(StandardNormal);
     let n_force: f64 = rng.sample(StandardNormal);
     Readings {
-        angle: encoder(p, theta),
-        current: current_sensor(p, i_q, n_current),
-        force: force_sensor(p, force, n_force),
+        angle: encoder(p, truth.theta, truth.encoder_offset),
+        current: current_sensor(
+            p,
+            truth.current,
+            truth.theta,
+            truth.current_offset,
+            n_current,
+        ),
+        force: force_sensor.read(p, truth.force, n_force),
     }
 }
 
@@ -71,21 +123,46 @@ mod tests {
     fn encoder_quantises_to_counts() {
         let p = PlantParams::default();
         let res = TAU / 1000.0;
-        assert_eq!(encoder(&p, 0.0), 0.0);
-        assert_eq!(encoder(&p, 0.999 * res), 0.0);
-        assert!((encoder(&p, 1.001 * res) - res).abs() < 1e-15);
-        assert!((encoder(&p, -0.5 * res) + res).abs() < 1e-15);
-        assert!((encoder(&p, 20.0) - 20.0).abs() < res);
+        assert_eq!(encoder(&p, 0.0, 0.0), 0.0);
+        assert_eq!(encoder(&p, 0.999 * res, 0.0), 0.0);
+        assert!((encoder(&p, 1.001 * res, 0.0) - res).abs() < 1e-15);
+        assert!((encoder(&p, -0.5 * res, 0.0) + res).abs() < 1e-15);
+        assert!((encoder(&p, 20.0, 0.0) - 20.0).abs() < res);
+        assert!((encoder(&p, 20.0, 1.5) - 21.5).abs() < res);
     }
 
     #[test]
     fn current_adc_quantises_and_saturates() {
-        let p = PlantParams::default();
+        let p = PlantParams {
+            current_ripple: 0.0,
+            ..PlantParams::default()
+        };
         let lsb = 40.0 / 2048.0;
-        let q = current_sensor(&p, 5.0, 0.0);
+        let q = current_sensor(&p, 5.0, 0.0, 0.02, 0.0);
         assert!(((q / lsb).round() * lsb - q).abs() < 1e-12);
         assert!((q - 5.02).abs() <= 0.5 * lsb + 1e-12);
-        assert_eq!(current_sensor(&p, 1e9, 0.0), 2047.0 * lsb);
-        assert_eq!(current_sensor(&p, -1e9, 0.0), -40.0);
+        assert_eq!(current_sensor(&p, 1e9, 0.0, 0.0, 0.0), 2047.0 * lsb);
+        assert_eq!(current_sensor(&p, -1e9, 0.0, 0.0, 0.0), -40.0);
+    }
+
+    #[test]
+    fn force_sensor_lags_and_plays() {
+        let p = PlantParams {
+            force_noise_std: 0.0,
+            ..PlantParams::default()
+        };
+        let dt = p.dt;
+        let mut s = ForceSensor::new(&p, dt);
+        // A 1 kN step reaches 1 - 1/e of itself after tau (less the play).
+        let n = (p.force_sensor_tau / dt).round() as usize;
+        let mut y = 0.0;
+        for _ in 0..n {
+            y = s.read(&p, 1000.0, 0.0);
+        }
+        let lagged = 1000.0 * (1.0 - (-1.0f64).exp());
+        assert!(
+            (y - lagged * (1.0 - p.force_sensor_hysteresis)).abs() < 1.0,
+            "{y}"
+        );
     }
 }

@@ -113,8 +113,8 @@ fn apply_torque_exceeds_release_torque_by_the_friction_band() {
     // The torque balance: load torque difference (viscoelastic/hysteretic force difference at
     // equal angle) plus the friction of both directions.
     let friction_band = band - params.gamma * (f_apply - f_release);
-    let load_terms =
-        params.load_friction_apply * f_apply + params.load_friction_release * f_release;
+    let (c_apply, c_release) = params.load_friction();
+    let load_terms = c_apply * f_apply + c_release * f_release;
     let viscous = params.viscous_coeff * (w_apply + w_release);
     let low = 2.0 * params.coulomb_torque + load_terms + viscous;
     let high = 2.0 * params.stiction_torque + load_terms + viscous;
@@ -155,8 +155,13 @@ fn step_to_5kn_is_tracked() {
     assert!(rise <= 0.015, "10-90 % rise time {rise} s");
     assert!(t90 <= 0.04, "90 % reached at {t90} s");
     assert!(peak <= 1.01 * level, "overshoot to {peak} N");
+    // The loop holds the sensor reading; the exact force is off by at most the sensor's play.
     let mean_error = err / n as f64;
-    assert!(mean_error.abs() < 5.0, "steady-state error {mean_error} N");
+    let play = PlantParams::default().force_sensor_hysteresis * level;
+    assert!(
+        mean_error.abs() < 5.0 + play,
+        "steady-state error {mean_error} N"
+    );
     assert_eq!(plant.internals().mode, Mode::Force);
 }
 
@@ -291,6 +296,7 @@ fn external_feedback_closes_the_force_loop() {
             force_demand: 4000.0,
             force_feedback: estimate,
             use_external_feedback: true,
+            ..Inputs::default()
         };
         plant.advance(t, &inputs);
     }
@@ -317,7 +323,14 @@ fn release_returns_to_the_released_position() {
 
 #[test]
 fn sensors_are_quantised_and_noisy() {
-    let params = PlantParams::default();
+    let params = PlantParams {
+        current_offset: 0.02,
+        current_ripple: 0.0,
+        current_offset_drift: 0.0,
+        force_sensor_tau: 0.0,
+        force_sensor_hysteresis: 0.0,
+        ..PlantParams::default()
+    };
     let res = std::f64::consts::TAU / 1000.0;
     let lsb = 40.0 / 2048.0;
     let mut plant = Plant::new(params);
