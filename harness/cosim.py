@@ -82,17 +82,28 @@ def require(path: Path) -> Path:
     return path
 
 
-def profile(name: str) -> np.ndarray:
-    """The demand [N] of a braking profile at t = k*h, k = 0, 1, ... (from `virtual-bench profile`)."""
+def profile_table(name: str) -> np.ndarray:
+    """Rows (time, demand [N], vehicle speed [m/s]) of a braking profile at t = k*h (from
+    `virtual-bench profile`)."""
     text = subprocess.run(
         [require(VIRTUAL_BENCH), "profile", name], check=True, capture_output=True, text=True
     ).stdout
     header, *rows = text.splitlines()
-    assert header == "time,force_demand", header
+    assert header == "time,force_demand,vehicle_speed", header
     table = np.array([[float(x) for x in row.split(",")] for row in rows])
     # The harness computes t = k*h itself; the profile must be sampled on that very grid.
     assert np.array_equal(table[:, 0], np.arange(len(rows)) * H), "virtual-bench profile is not on the k*h grid"
-    return table[:, 1]
+    return table
+
+
+def profile(name: str) -> np.ndarray:
+    """The demand [N] of a braking profile at t = k*h, k = 0, 1, ... (from `virtual-bench profile`)."""
+    return profile_table(name)[:, 1]
+
+
+def vehicle_speed(name: str) -> np.ndarray:
+    """The vehicle speed [m/s] of a braking profile at t = k*h (0 for the bench profiles)."""
+    return profile_table(name)[:, 2]
 
 
 def parse_assignments(items) -> dict:
@@ -207,17 +218,19 @@ class Reals:
         return self.values[:]
 
 
-def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_feedback=None) -> dict:
+def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_feedback=None, speed=None) -> dict:
     """Runs len(demand) communication steps and returns the recording as {column: array}.
 
     `force_feedback(k, row)`, if given, sets the plant's `force_feedback` input from the row
-    recorded at step k (used with `feedback_source = 1`), right before the plant's doStep."""
+    recorded at step k (used with `feedback_source = 1`), right before the plant's doStep.
+    `speed`, if given, is the plant's `vehicle_speed` input per step, set with the demand."""
     demand = np.asarray(demand, dtype=float)
     n = len(demand)
+    speed = np.zeros(n) if speed is None else np.asarray(speed, dtype=float)
     plant = Slave(PLANT_FMU, "plant", plant_parameters)
     estimator = Slave(ESTIMATOR_FMU, "estimator", estimator_parameters)
     try:
-        p_demand = plant.reals(["force_demand"])
+        p_demand = plant.reals(["force_demand", "vehicle_speed"])
         p_feedback = plant.reals(["force_feedback"])
         p_out = plant.reals(PLANT_OUTPUTS)
         e_in = estimator.reals(["motor_angle", "motor_current_q"])
@@ -228,7 +241,7 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
         rows = np.empty((n, len(COLUMNS)))
         for k in range(n):
             t = k * H
-            p_demand.set(demand[k])
+            p_demand.set(demand[k], speed[k])
             outputs = p_out.get()
             e_in.set(outputs[0], outputs[1])
             estimator.do_step(t, H)
@@ -294,7 +307,8 @@ def run_estimator(fmu: Path, angle, current, step: float, parameters=None, logge
 
 
 def run_profile(name: str, plant_parameters=None, estimator_parameters=None) -> dict:
-    return cosimulate(profile(name), plant_parameters, estimator_parameters)
+    table = profile_table(name)
+    return cosimulate(table[:, 1], plant_parameters, estimator_parameters, speed=table[:, 2])
 
 
 def rmse(recording: dict) -> dict:
@@ -368,7 +382,7 @@ def contact_angle(plant_parameters: dict | None = None) -> float:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m harness.cosim", description=__doc__.split("\n\n")[0])
-    parser.add_argument("profile", help="stepwise, ramp, abs, panic or random")
+    parser.add_argument("profile", help="stepwise, ramp, abs, panic, random, city or downhill")
     parser.add_argument("--out", type=Path, help="write the recording as CSV")
     parser.add_argument("--plot", type=Path, help="plot demand, force, angle and current as PNG")
     parser.add_argument("--set-plant", action="append", metavar="NAME=VALUE", help="plant FMU parameter")

@@ -5,7 +5,9 @@ builds:
   variable tables): EmbForceEstimator's in README.md, EmbPlant's in docs/plant.md, each between
   `<!-- variables NAME -->` and `<!-- end variables NAME -->`;
 - the results table, from target/fmu/report/report.json (the calibration report of
-  `emb-calibrate all`), in README.md between `<!-- results -->` and `<!-- end results -->`.
+  `emb-calibrate all`) and, for its preset rows, target/fmu/report/presets/NAME/report.json
+  (the same on the plant preset NAME, calibrated on its own), in README.md between
+  `<!-- results -->` and `<!-- end results -->`.
 
     python -m harness.readme_tables            prints every block
     python -m harness.readme_tables --check    exit status 1 and the stale names if a file lacks its current block
@@ -30,6 +32,12 @@ FMUS = {"EmbForceEstimator": cosim.ESTIMATOR_FMU, "EmbPlant": cosim.PLANT_FMU}
 REPORT_JSON = cosim.FMU_DIR / "report" / "report.json"
 RESULTS = "results"
 """Name of the results block."""
+PRESETS = ("method-like", "hot", "worn")
+"""The plant presets whose stepwise rows the results table gains (./build-fmu calibrates them)."""
+
+
+def preset_report_json(name: str) -> Path:
+    return cosim.FMU_DIR / "report" / "presets" / name / "report.json"
 
 DOCS = {
     "EmbForceEstimator": ROOT / "README.md",
@@ -83,10 +91,11 @@ def _recording(row: dict, full_names: bool) -> str:
     return f"{name} (held out)" if row["held_out"] else name
 
 
-def results_table(rep: dict, full_names: bool = False) -> str:
+def results_table(rep: dict, full_names: bool = False, presets: dict | None = None) -> str:
     """The calibration result table, with the columns and number formats of the report's own
     Markdown (`Report::markdown` in calibration/src/report.rs); with `full_names` it equals the
-    table at the top of report.md line for line."""
+    table at the top of report.md line for line. `presets` (name -> report) adds each preset's
+    stepwise row, named `stepwise, NAME plant`."""
     method = rep.get("method_tuning") is not None
     header = (
         "| recording | samples | stiffness model [N] | torque balance model [N] | untuned filter [N] | GA-tuned filter [N] |"
@@ -98,9 +107,13 @@ def results_table(rep: dict, full_names: bool = False) -> str:
         header += " vs untuned | vs better model |"
         rule = "| --- |" + " ---: |" * 7
     lines = [header, rule]
-    for r in rep["rows"]:
+    rows = [(r, _recording(r, full_names)) for r in rep["rows"]]
+    for name, preset in (presets or {}).items():
+        row = next(r for r in preset["rows"] if r["recording"].endswith(":stepwise"))
+        rows.append((row, f"stepwise, {name} plant"))
+    for r, label in rows:
         line = (
-            f"| {_recording(r, full_names)} | {r['samples']} | {r['stiffness']:.3f} | {r['torque_balance']:.3f} "
+            f"| {label} | {r['samples']} | {r['stiffness']:.3f} | {r['torque_balance']:.3f} "
             f"| {r['untuned']:.3f} | {r['tuned']:.3f} |"
         )
         if method:
@@ -111,8 +124,9 @@ def results_table(rep: dict, full_names: bool = False) -> str:
     return "\n".join(lines)
 
 
-def results(rep: dict) -> str:
-    """The results block: the table, then the baked filter and torque balance settings."""
+def results(rep: dict, presets: dict | None = None) -> str:
+    """The results block: the table (with the preset rows of `presets`, name -> report), then
+    the baked filter and torque balance settings."""
     t = rep["tuned"]
     q, r = t["process_noise"], t["measurement_noise"]
     tuning = rep.get("tuning")
@@ -124,11 +138,17 @@ def results(rep: dict) -> str:
         bench = f" Virtual bench plant: the defaults with {', '.join(plant)}."
     else:
         bench = " Virtual bench plant: the defaults."
+    named = ""
+    if presets:
+        named = (
+            f" Rows `stepwise, NAME plant`: the plant preset plant/presets/NAME.json, identified and "
+            f"GA-tuned on its own stepwise recording."
+        )
     return (
-        f"{results_table(rep)}\n\n"
+        f"{results_table(rep, presets=presets)}\n\n"
         f"Baked: Q = {_exp(q, 4)} N², R = {_exp(r, 4)} N², Q/R = {_exp(q / r, 3)}{gain}, "
         f"standstill speed {t['torque_balance']['standstill_speed']:g} rad/s, "
-        f"differentiator bandwidth {t['differentiator_bandwidth']:g} rad/s.{bench}"
+        f"differentiator bandwidth {t['differentiator_bandwidth']:g} rad/s.{bench}{named}"
     )
 
 
@@ -146,7 +166,7 @@ def end(name: str) -> str:
 def content(name: str) -> str:
     """The current text of block `name`, freshly generated from the build's artefacts."""
     if name == RESULTS:
-        return results(report())
+        return results(report(), {p: report(preset_report_json(p)) for p in PRESETS})
     return table(cosim.require(FMUS[name]))
 
 

@@ -48,6 +48,14 @@ def incremental_stiffness(p: dict, force: float) -> float:
     return p["gamma"] * p["stiffness_scale"] * (p["k1"] + 3 * p["k3"] * d**2)
 
 
+def load_friction(p: dict) -> tuple:
+    """(apply, release) load-dependent friction [N m/N] of the screw efficiencies
+    eta = tan(a)/tan(a + phi), eta' = tan(a - phi)/tan(a)."""
+    a, phi = p["lead_angle"], p["friction_angle"]
+    eta, eta_back = np.tan(a) / np.tan(a + phi), np.tan(a - phi) / np.tan(a)
+    return p["gamma"] * (1 / eta - 1), p["gamma"] * (1 - eta_back)
+
+
 def ramp_phases(rec: dict):
     """Masks of the apply and release halves of the second and third triangle (the first one
     starts from the released state)."""
@@ -120,7 +128,8 @@ def test_apply_and_release_current_differ_by_the_friction_band(ramp, params, rep
     """At the same exact force the load torque gamma*F is the same, so the mean q-current of
     the apply and release passes differs by the friction band: Eq. (7) at the pass speeds
     plus the load-dependent terms, 2*Tc + (Ts - Tc)(exp(-|w_a|/w_s) + exp(-|w_r|/w_s))
-    + (mu_apply + mu_release)*F + Bv(|w_a| + |w_r|), divided by km (noise and offset
+    + (c_apply + c_release)*F + Bv(|w_a| + |w_r|), divided by km, with the screw's load
+    friction c_apply = gamma (1/eta - 1), c_release = gamma (1 - eta') (noise and offset
     cancel). The band seen at the 0.2 ms samples is 0-5 % short of it, most at low force: the
     ramp's demand is a staircase of 0.9 N per sample, and the current ripple that each stair
     causes is seen at the same phase on every sample, with opposite signs for apply and
@@ -141,7 +150,7 @@ def test_apply_and_release_current_differ_by_the_friction_band(ramp, params, rep
         wa, wr = speed[a].mean(), -speed[r].mean()
         assert wa > 0 and wr > 0
         torque = s * (
-            stribeck(wa) + stribeck(wr) + (p["load_friction_apply"] + p["load_friction_release"]) * level
+            stribeck(wa) + stribeck(wr) + sum(load_friction(p)) * level
             + p["viscous_coeff"] * (wa + wr)
         )
         documented = torque / p["km"]

@@ -73,6 +73,108 @@ pub struct Row {
     /// The same on the recording's modulation section, if the run names one (the virtual
     /// bench's `abs` from 1 s to 9 s) [ms].
     pub modulation_delay_ms: Option<f64>,
+    /// The RMSEs split by regime ([`Regimes`]).
+    pub regimes: Regimes,
+}
+
+/// Speed of the encoder angle above which a sample counts as moving [rad/s] ([`Regimes`]).
+pub const REGIME_SPEED: f64 = 5.0;
+/// Half-width of the central difference of the encoder angle that gives a sample's speed
+/// ([`Regimes`]) [samples]: 5 samples, 1 ms at 0.2 ms.
+pub const REGIME_HALF_WIDTH: usize = 5;
+
+/// RMSEs of one estimate in each regime [N]; NaN where a regime has no sample.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RegimeErrors {
+    pub moving: f64,
+    pub standstill: f64,
+    pub applying: f64,
+    pub releasing: f64,
+}
+
+/// The errors of the fused, stiffness and torque balance estimates by regime: moving or at
+/// standstill, and, moving, applying (closing) or releasing. A sample's regime is the sign and
+/// size of the encoder angle's central difference over +-[`REGIME_HALF_WIDTH`] samples against
+/// +-[`REGIME_SPEED`] (every log has the angle, not every log has a speed).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Regimes {
+    pub fused: RegimeErrors,
+    pub stiffness: RegimeErrors,
+    pub torque_balance: RegimeErrors,
+    /// Share of the samples moving [1].
+    pub moving_share: f64,
+    /// Share of the samples applying [1].
+    pub applying_share: f64,
+}
+
+/// A sample's regime: -1 releasing, 0 standstill, 1 applying.
+fn regime_of(angle: &[f64], time: &[f64]) -> Vec<i8> {
+    let n = angle.len();
+    (0..n)
+        .map(|k| {
+            let (a, b) = (
+                k.saturating_sub(REGIME_HALF_WIDTH),
+                (k + REGIME_HALF_WIDTH).min(n - 1),
+            );
+            let dt = time[b] - time[a];
+            let speed = if dt > 0.0 {
+                (angle[b] - angle[a]) / dt
+            } else {
+                0.0
+            };
+            if speed > REGIME_SPEED {
+                1
+            } else if speed < -REGIME_SPEED {
+                -1
+            } else {
+                0
+            }
+        })
+        .collect()
+}
+
+impl Regimes {
+    /// The split of `fused`, `stiffness`, `torque` against `reference` by the regimes of the
+    /// recording's encoder angle.
+    pub fn new(
+        rec: &Recording,
+        fused: &[f64],
+        stiffness: &[f64],
+        torque: &[f64],
+        reference: &[f64],
+    ) -> Self {
+        let regime = regime_of(rec.motor_angle(), rec.time());
+        let errors = |estimate: &[f64]| {
+            let of = |keep: &dyn Fn(i8) -> bool| {
+                let (mut sum, mut n) = (0.0, 0usize);
+                for ((e, r), &g) in estimate.iter().zip(reference).zip(&regime) {
+                    if keep(g) {
+                        sum += (e - r) * (e - r);
+                        n += 1;
+                    }
+                }
+                if n == 0 {
+                    f64::NAN
+                } else {
+                    (sum / n as f64).sqrt()
+                }
+            };
+            RegimeErrors {
+                moving: of(&|g| g != 0),
+                standstill: of(&|g| g == 0),
+                applying: of(&|g| g > 0),
+                releasing: of(&|g| g < 0),
+            }
+        };
+        let n = regime.len().max(1) as f64;
+        Self {
+            fused: errors(fused),
+            stiffness: errors(stiffness),
+            torque_balance: errors(torque),
+            moving_share: regime.iter().filter(|&&g| g != 0).count() as f64 / n,
+            applying_share: regime.iter().filter(|&&g| g > 0).count() as f64 / n,
+        }
+    }
 }
 
 /// A log a calibration read, and what the reader did to it.
@@ -332,6 +434,13 @@ pub fn evaluate<'a>(
     );
     let fused: Vec<f64> = with_tuned.iter().map(|e| e.clamp_force).collect();
     let errors = ErrorStats::new(&fused, force);
+    let regimes = Regimes::new(
+        rec,
+        &fused,
+        &with_tuned.iter().map(|e| e.stiffness).collect::<Vec<_>>(),
+        &with_tuned.iter().map(|e| e.torque).collect::<Vec<_>>(),
+        force,
+    );
     let ts = tuned.sample_period;
     let modulation_delay_ms = modulation.map(|(t0, t1)| {
         let time = rec.time();
@@ -359,6 +468,7 @@ pub fn evaluate<'a>(
         p95_error: errors.p95_abs,
         delay_ms: 1e3 * delay(&fused, force, ts, MAX_DELAY),
         modulation_delay_ms,
+        regimes,
     };
     Ok((
         row,
@@ -523,6 +633,45 @@ impl Report {
             out += "Delay, modulation: the same over the profile's modulation section \
                     (abs: 1 s to 9 s).\n";
         }
+        out + &self.regimes_markdown()
+    }
+
+    /// The third table: the RMSEs of the three estimates by regime.
+    fn regimes_markdown(&self) -> String {
+        let mut out = String::from(
+            "\nRMSE by regime, GA-tuned filter / stiffness model / torque balance model [N]:\n\n\
+             | recording | moving | standstill | applying | releasing | moving share | applying share |\n\
+             | --- | ---: | ---: | ---: | ---: | ---: | ---: |\n",
+        );
+        for r in &self.rows {
+            let g = &r.regimes;
+            let cell = |f: fn(&RegimeErrors) -> f64| {
+                format!(
+                    "{:.0} / {:.0} / {:.0}",
+                    f(&g.fused),
+                    f(&g.stiffness),
+                    f(&g.torque_balance)
+                )
+            };
+            let _ = writeln!(
+                out,
+                "| {} | {} | {} | {} | {} | {:.1} % | {:.1} % |",
+                r.recording,
+                cell(|e| e.moving),
+                cell(|e| e.standstill),
+                cell(|e| e.applying),
+                cell(|e| e.releasing),
+                100.0 * g.moving_share,
+                100.0 * g.applying_share
+            );
+        }
+        let _ = writeln!(
+            out,
+            "\nRegimes: moving where the encoder angle's central difference over ±{} samples \
+             exceeds {REGIME_SPEED} rad/s, applying (closing) or releasing by its sign, standstill \
+             otherwise.",
+            REGIME_HALF_WIDTH
+        );
         out
     }
 
@@ -926,6 +1075,20 @@ fn draw_scatter(path: &Path, traces: &Traces) -> Drawn {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn regimes_follow_the_encoder_angle() {
+        // 0.2 ms samples: 100 closing at 20 rad/s, 100 held, 100 opening at 20 rad/s.
+        let time: Vec<f64> = (0..300).map(|k| k as f64 * 2e-4).collect();
+        let angle: Vec<f64> = time
+            .iter()
+            .map(|&t| 20.0 * t.min(0.02) - 20.0 * (t - 0.04).max(0.0))
+            .collect();
+        let r = regime_of(&angle, &time);
+        assert!(r[..95].iter().all(|&g| g == 1));
+        assert!(r[106..195].iter().all(|&g| g == 0));
+        assert!(r[206..].iter().all(|&g| g == -1));
+    }
 
     #[test]
     fn error_stats_of_a_known_error() {

@@ -34,6 +34,7 @@ pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams
         let t = k as f64 * SAMPLE_INTERVAL;
         let inputs = Inputs {
             force_demand: profile.demand(t),
+            vehicle_speed: profile.vehicle_speed(t),
             ..Inputs::default()
         };
         let out = rig.outputs();

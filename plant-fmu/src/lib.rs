@@ -1054,6 +1054,46 @@ impl Model for PlantFmu {
     }
 }
 
+/// The plant presets: parameter files `plant/presets/NAME.json` (FMU parameter names to
+/// values, usable as fmpy start values), by name.
+pub const PRESETS: [(&str, &str); 4] = [
+    ("default", include_str!("../../plant/presets/default.json")),
+    (
+        "method-like",
+        include_str!("../../plant/presets/method-like.json"),
+    ),
+    ("hot", include_str!("../../plant/presets/hot.json")),
+    ("worn", include_str!("../../plant/presets/worn.json")),
+];
+
+/// The `NAME=VALUE` assignments of an item of `--set-plant`: `@PRESET` (one of [`PRESETS`]) or
+/// `@FILE` (a JSON object of parameter names to numbers) expand to their assignments in file
+/// order, anything else is one assignment.
+fn expand(item: &str) -> Result<Vec<String>, AssignmentError> {
+    let Some(source) = item.strip_prefix('@') else {
+        return Ok(vec![item.to_owned()]);
+    };
+    let bad = |reason: Refusal| AssignmentError {
+        assignment: item.into(),
+        reason,
+    };
+    let text = match PRESETS.iter().find(|(name, _)| *name == source) {
+        Some((_, text)) => (*text).to_owned(),
+        None => std::fs::read_to_string(source).map_err(|e| bad(Refusal::File(e.to_string())))?,
+    };
+    let values: serde_json::Map<String, serde_json::Value> =
+        serde_json::from_str(&text).map_err(|e| bad(Refusal::File(e.to_string())))?;
+    values
+        .into_iter()
+        .map(|(name, value)| match value {
+            serde_json::Value::Number(n) => Ok(format!("{name}={n}")),
+            other => Err(bad(Refusal::File(format!(
+                "{name}: {other} is not a number"
+            )))),
+        })
+        .collect()
+}
+
 /// A `--set-plant NAME=VALUE` assignment that [`plant_params`] refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("--set-plant {assignment}: {reason}")]
@@ -1079,19 +1119,32 @@ pub enum Refusal {
     Range { min: String, max: String },
     #[error("not a settable Real or Integer parameter")]
     NotSettable,
+    #[error("not a preset ({names}) or a readable JSON object of numbers: {0}", names = preset_names())]
+    File(String),
+}
+
+/// The preset names, comma-separated.
+fn preset_names() -> String {
+    PRESETS.map(|(name, _)| name).join(", ")
 }
 
 /// The plant parameters after `name=value` assignments (the `--set-plant` option of the bench
-/// tools), each checked against [`PlantFmu`]'s variable table as `fmi2SetReal`/`fmi2SetInteger`
-/// would check it (name, type, bounds). `feedback_source` is refused: the native bench closes
-/// the force loop on the plant's force sensor.
+/// tools; `@PRESET` or `@FILE` stand for a preset's or a JSON file's assignments, see
+/// [`PRESETS`]), each checked against [`PlantFmu`]'s variable table as
+/// `fmi2SetReal`/`fmi2SetInteger` would check it (name, type, bounds), later ones overriding
+/// earlier ones. `feedback_source` is refused: the native bench closes the force loop on the
+/// plant's force sensor.
 ///
 /// # Errors
 /// The first refused assignment and why.
 pub fn plant_params(assignments: &[impl AsRef<str>]) -> Result<PlantParams, AssignmentError> {
     let mut model = PlantFmu::default();
+    let mut items = Vec::new();
     for item in assignments {
-        let item = item.as_ref();
+        items.extend(expand(item.as_ref())?);
+    }
+    for item in &items {
+        let item = item.as_str();
         let bad = |reason: Refusal| AssignmentError {
             assignment: item.into(),
             reason,
@@ -1166,6 +1219,12 @@ mod tests {
         let p = plant_params(&["friction_scale = 0.25", "noise_seed=7"]).unwrap();
         assert_eq!((p.friction_scale, p.noise_seed), (0.25, 7));
         assert_eq!(plant_params(&[""; 0]).unwrap(), PlantParams::default());
+        assert_eq!(plant_params(&["@default"]).unwrap(), PlantParams::default());
+        let worn = plant_params(&["@worn", "noise_seed=3"]).unwrap();
+        assert_eq!((worn.pad_wear, worn.noise_seed), (0.006, 3));
+        for (name, _) in PRESETS {
+            plant_params(&[format!("@{name}")]).unwrap();
+        }
         for (item, why) in [
             ("friction_scale", "expected NAME=VALUE"),
             ("no_such=1", "EmbPlant has no parameter 'no_such'"),
@@ -1176,6 +1235,10 @@ mod tests {
             ),
             ("noise_seed=0.5", "not an integer"),
             ("motor_angle=1", "no parameter 'motor_angle'"),
+            (
+                "@no-such-preset",
+                "not a preset (default, method-like, hot, worn)",
+            ),
         ] {
             let err = plant_params(&[item]).unwrap_err().to_string();
             assert!(

@@ -2,7 +2,9 @@
 //! a motor-winding node driven by copper losses, pad wear by friction work, contact-point
 //! scatter and knock-back per release, disc thickness variation at wheel frequency, and what
 //! they move: contact point, caliper stiffness, torque constant, winding resistance, grease
-//! friction and current-sensor offset.
+//! friction and current-sensor offset. The encoder is zeroed at the released position at
+//! power-up (`Plant::new`), so the wear present then (`pad_wear`) only stiffens the pad; wear
+//! from braking, or a `pad_wear` changed during the run, also opens the contact point.
 //!
 //! The slow states (temperatures, wear) advance every [`SLOW_PERIOD`] of internal steps from
 //! the friction work and copper losses summed over the period, so the per-step cost is two
@@ -84,6 +86,9 @@ pub(crate) struct Drifts {
     brake_temperature: f64,
     motor_temperature: f64,
     wear: f64,
+    /// Total wear when the encoder was zeroed at the released position (power-up): only wear
+    /// beyond it moves the contact point.
+    zeroed_wear: f64,
     /// Contact-point offset of the current apply (scatter plus knock-back) \[m\].
     apply_offset: f64,
     /// Set while in contact; a release far enough from contact draws the next apply's offset.
@@ -120,6 +125,7 @@ impl Drifts {
             brake_temperature: p.initial_brake_temperature,
             motor_temperature: p.ambient_temperature,
             wear: 0.0,
+            zeroed_wear: p.pad_wear.max(0.0),
             apply_offset: 0.0,
             armed: false,
             wheel: (0.0, 1.0),

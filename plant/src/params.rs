@@ -124,8 +124,10 @@ pub struct PlantParams {
     pub hysteresis_constant: f64,
 
     // ---------------------------------------------------------------- drifts of a real brake
-    /// Wear of the pads \[m\] at the start, added to the wear accumulated by braking: opens the
-    /// contact point by the same travel and stiffens the thinner pad. Tunable. Default 0 (new).
+    /// Wear of the pads \[m\] at the start, added to the wear accumulated by braking; stiffens
+    /// the thinner pad. The encoder is zeroed at the released position at the start, so only
+    /// wear beyond this value (braking, or a change during the run) opens the contact point.
+    /// Tunable. Default 0 (new).
     pub pad_wear: f64,
     /// Pad wear per joule of friction work \[m/J\]. Chosen for this bench (est.): 6e-11 m/J,
     /// 3 um for the 50 kJ one front brake takes in a 50 km/h stop ("a few um per stop").

@@ -146,9 +146,10 @@ enum Command {
 /// The plant variant of the virtual bench.
 #[derive(Args)]
 struct PlantArgs {
-    /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml); repeatable. The
-    /// virtual bench only.
-    #[arg(long = "set-plant", value_name = "NAME=VALUE")]
+    /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml), or @PRESET
+    /// (default, method-like, hot, worn: plant/presets/) or @FILE (a JSON object of them);
+    /// repeatable, later ones override. The virtual bench only.
+    #[arg(long = "set-plant", value_name = "NAME=VALUE|@PRESET|@FILE")]
     set_plant: Vec<String>,
 }
 
@@ -597,12 +598,14 @@ fn print_tuning(t: &Tuning, wall: f64) {
 }
 
 /// The profiles `all` evaluates on, and whether the tuning saw them.
-const EVALUATED: [(Profile, bool); 5] = [
+const EVALUATED: [(Profile, bool); 7] = [
     (Profile::Stepwise, false),
     (Profile::Ramp, false),
     (Profile::Abs, true),
     (Profile::Panic, true),
     (Profile::Random, true),
+    (Profile::City, true),
+    (Profile::Downhill, true),
 ];
 
 /// The window of the stepwise zoom plot: an apply to 7.5 kN, a release to 0.5 kN and an apply

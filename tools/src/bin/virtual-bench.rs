@@ -29,9 +29,9 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Write `time,force_demand` of a profile at t = k * 0.2 ms.
+    /// Write `time,force_demand,vehicle_speed` of a profile at t = k * 0.2 ms.
     Profile {
-        /// stepwise, ramp, abs, panic or random.
+        /// stepwise, ramp, abs, panic, random, city or downhill.
         name: Profile,
         /// Output file (default: standard output).
         #[arg(long)]
@@ -42,13 +42,15 @@ enum Command {
     /// (the same numbers, bit for bit, as an estimator FMU packaged with them). Writes every
     /// recording column as CSV.
     Record {
-        /// stepwise, ramp, abs, panic or random.
+        /// stepwise, ramp, abs, panic, random, city or downhill.
         name: Profile,
         /// Output CSV file.
         #[arg(long)]
         out: PathBuf,
-        /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml); repeatable.
-        #[arg(long = "set-plant", value_name = "NAME=VALUE")]
+        /// A plant FMU parameter (name as in EmbPlant's modelDescription.xml), or @PRESET
+        /// (default, method-like, hot, worn: plant/presets/) or @FILE (a JSON object of them);
+        /// repeatable, later ones override.
+        #[arg(long = "set-plant", value_name = "NAME=VALUE|@PRESET|@FILE")]
         set_plant: Vec<String>,
         /// The estimator's parameter file, as packaged into its FMU (default: the documented
         /// defaults).
@@ -71,10 +73,15 @@ enum Command {
 }
 
 fn profile(name: Profile, out: &mut dyn Write) -> io::Result<()> {
-    writeln!(out, "time,force_demand")?;
+    writeln!(out, "time,force_demand,vehicle_speed")?;
     for k in 0..name.sample_count() {
         let t = k as f64 * SAMPLE_INTERVAL;
-        writeln!(out, "{t:?},{:?}", name.demand(t))?;
+        writeln!(
+            out,
+            "{t:?},{:?},{:?}",
+            name.demand(t),
+            name.vehicle_speed(t)
+        )?;
     }
     Ok(())
 }

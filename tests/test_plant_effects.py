@@ -1,0 +1,335 @@
+"""The drifts and effects of a real brake in the plant FMU (EmbPlant), each measured through
+fmpy against its documented magnitude (the start values of the FMU's modelDescription.xml):
+braking heat and pad wear, what temperature and wear do to the caliper, contact-point scatter
+and knock-back, disc thickness variation, the force sensor's lag and placement hysteresis,
+the encoder's zero error, the tunable parameters, the hold modes and the step rule. Runs are
+short (0.5-12 s of plant time each). The measured figures are printed in the terminal summary."""
+
+import numpy as np
+import pytest
+
+from harness import cosim
+
+H = cosim.H
+OUTPUTS = cosim.PLANT_OUTPUTS + (
+    "brake_temperature",
+    "motor_temperature",
+    "total_pad_wear",
+    "contact_angle",
+    "effective_stiffness_scale",
+)
+
+
+@pytest.fixture(scope="module")
+def params(plant_fmu) -> dict:
+    md = cosim.read_model_description(str(plant_fmu))
+    return {
+        v.name: float(v.start) if v.type == "Real" else int(v.start)
+        for v in md.modelVariables
+        if v.causality == "parameter"
+    }
+
+
+def run(n, demand, parameters=None, speed=0.0, feedback=None, between=None, times=None) -> dict:
+    """The plant FMU over n steps of H: `demand(k)` and `speed(k)` (or constants) set before
+    step k, `feedback(k, row)` sets force_feedback (with feedback_source = 1), `between(k,
+    slave)` may set tunables; `times` (t_k, h_k) replaces t = k*H. Returns {name: array}."""
+    at = lambda f, k: f(k) if callable(f) else f
+    with cosim.Slave(cosim.PLANT_FMU, "plant", parameters) as plant:
+        inputs = plant.reals(["force_demand", "vehicle_speed"])
+        fb = plant.reals(["force_feedback"])
+        out = plant.reals(OUTPUTS)
+        rows = np.empty((n, len(OUTPUTS) + 1))
+        for k in range(n):
+            t, h = (k * H, H) if times is None else times[k]
+            inputs.set(at(demand, k), at(speed, k))
+            if between is not None:
+                between(k, plant)
+            rows[k] = [t, *out.get()]
+            if feedback is not None:
+                fb.set(feedback(k, rows[k]))
+            assert plant.do_step(t, h) == 0
+    return {name: rows[:, i].copy() for i, name in enumerate(("time",) + OUTPUTS)}
+
+
+def first_contact_angles(rec: dict) -> np.ndarray:
+    """The encoder angle at each first sample with force after a released stretch."""
+    f = rec["clamp_force"] > 0
+    starts = np.flatnonzero(f[1:] & ~f[:-1]) + 1
+    return rec["motor_angle"][starts]
+
+
+def applies(n_applies: int, level: float = 1000.0) -> callable:
+    """Demand of n_applies applies of 0.25 s to `level`, each followed by 0.35 s released."""
+    period = int(0.6 / H)
+    return lambda k: level if (k % period) < int(0.25 / H) and k < n_applies * period else 0.0
+
+
+# ------------------------------------------------------------------------------ heat and wear
+
+
+def test_braking_heats_and_wears_the_pads(params, report):
+    """Drag braking at 3 kN and 20 m/s for 10 s: the brake temperature rises by the friction
+    work 2 mu F r_f v / r_w over the heat capacity less the cooling, and the pads wear by
+    wear_rate times that work."""
+    p = params
+    v = 20.0
+    rec = run(int(10.0 / H), 3000.0, speed=v)
+    work = np.sum(2 * p["pad_friction"] * p["friction_radius"] / p["wheel_radius"] * v * rec["clamp_force"] * H)
+    temperature = rec["brake_temperature"] - p["initial_brake_temperature"]
+    # Cooling over the run: the exact first-order node against the mean excess temperature.
+    cooling = np.sum((rec["brake_temperature"] - p["ambient_temperature"]) * H) * p["brake_heat_capacity"] / p["brake_cooling_tau"]
+    expected = (work - cooling) / p["brake_heat_capacity"]
+    assert temperature[-1] == pytest.approx(expected, rel=0.01)
+    assert 20.0 < temperature[-1] < 80.0
+    assert rec["total_pad_wear"][-1] == pytest.approx(p["wear_rate"] * work, rel=0.01)
+    # At standstill there is neither heat nor wear.
+    still = run(int(1.0 / H), 3000.0)
+    assert np.all(still["brake_temperature"] == p["initial_brake_temperature"])
+    assert np.all(still["total_pad_wear"] == 0.0)
+    report(
+        "braking heat and wear",
+        f"10 s at 3 kN, 20 m/s: friction work {work / 1e3:.1f} kJ, +{temperature[-1]:.1f} K "
+        f"(documented model {expected:.1f} K), wear {rec['total_pad_wear'][-1] * 1e6:.2f} um",
+    )
+
+
+def contact_and_stiffness(rec: dict, p: dict, level: float):
+    """(first contact angle, incremental stiffness dF/dtheta at `level`) of a slow apply."""
+    angle, force = rec["motor_angle"], rec["clamp_force"]
+    contact = first_contact_angles(rec)[0]
+    near = np.abs(force - level) < 300
+    slope = np.polyfit(angle[near], force[near], 1)[0]
+    return contact, slope
+
+
+def slow_apply(k):
+    """0 -> 6 kN at 3 kN/s, after 0.2 s released."""
+    return min(max(k * H - 0.2, 0.0) * 3000.0, 6000.0)
+
+
+def curve_slope(p: dict, s: float, force: float) -> float:
+    """dF/dtheta of the documented curve scaled by s at the elastic force `force` [N/rad]."""
+    delta = np.linspace(0.0, 1e-3, 400_001)
+    d = delta[np.searchsorted(s * (p["k1"] + p["k3"] * delta**2) * delta, force)]
+    return p["gamma"] * s * (p["k1"] + 3 * p["k3"] * d**2)
+
+
+def test_hot_and_worn_pads_move_the_contact_point_and_stiffness(params, report):
+    """A slow apply with the brake at 300 C: contact earlier by thermal_expansion * 280 K and
+    the caliper softer, as the pad compressibility grows by pad_compressibility_temperature
+    per K (2x at 300 C); with 6 mm of wear (zeroed at power-up, so the contact stays) the
+    caliper is stiffer (the thinner pad). Stiffness measured as dF/dtheta around 3 kN, as a
+    ratio to the new, cold brake's, against the ratio of the documented curves."""
+    p = params
+    n = int(2.4 / H)
+    cold = run(n, slow_apply)
+    hot = run(n, slow_apply, {"initial_brake_temperature": 300.0})
+    worn = run(n, slow_apply, {"pad_wear": 0.006})
+    c0, k0 = contact_and_stiffness(cold, p, 3000.0)
+    ch, kh = contact_and_stiffness(hot, p, 3000.0)
+    cw, kw = contact_and_stiffness(worn, p, 3000.0)
+    res = 2 * np.pi / p["encoder_counts"]
+    # The node cools during the run: the documented shift at the temperature of the contact.
+    t_contact = hot["brake_temperature"][np.flatnonzero(hot["clamp_force"] > 0)[0]]
+    shift = p["thermal_expansion"] * (t_contact - 20.0) / p["gamma"]
+    assert c0 - ch == pytest.approx(shift, abs=3 * res + 0.02 * shift)
+    assert cw == pytest.approx(c0, abs=2 * res)
+    share, alpha = p["pad_compliance_share"], p["pad_compressibility_temperature"]
+    t_level = hot["brake_temperature"][np.argmin(np.abs(hot["clamp_force"] - 3000.0))]
+    soft = 1 / (share * (1 + alpha * (t_level - 20.0)) + 1 - share)
+    stiff = 1 / (share * (1 - 0.006 / p["pad_thickness"]) + 1 - share)
+    ratio_hot = curve_slope(p, soft, 3000.0) / curve_slope(p, 1.0, 3000.0)
+    ratio_worn = curve_slope(p, stiff, 3000.0) / curve_slope(p, 1.0, 3000.0)
+    assert kh / k0 == pytest.approx(ratio_hot, rel=0.05)
+    assert kw / k0 == pytest.approx(ratio_worn, rel=0.05)
+    assert hot["effective_stiffness_scale"][0] == pytest.approx(1 / (share * (1 + alpha * 280.0) + 1 - share))
+    report(
+        "temperature and wear",
+        f"300 C: contact {c0 - ch:.2f} rad earlier (documented {shift:.2f}), stiffness at 3 kN x{kh / k0:.3f} "
+        f"(documented x{ratio_hot:.3f}); 6 mm wear: stiffness x{kw / k0:.3f} (documented x{ratio_worn:.3f})",
+    )
+
+
+# ------------------------------------------------------------------------------ contact events
+
+
+def test_contact_scatter_and_knock_back(params, report):
+    """20 applies to 1 kN: at standstill the first-contact angle scatters uniformly by
+    +-contact_scatter (std scatter/sqrt(3)); driving with knock_back_probability = 1 every
+    apply after the first starts knock_back_gap (0.5-1.5 x) later."""
+    p = params
+    n = int(20 * 0.6 / H)
+    still = first_contact_angles(run(n, applies(20)))
+    scatter = p["contact_scatter"] / p["gamma"]
+    res = 2 * np.pi / p["encoder_counts"]
+    spread = still - p["air_gap"] / p["gamma"]
+    assert len(still) == 20
+    assert np.all(np.abs(spread) < scatter + 2 * res)
+    assert spread.std() == pytest.approx(scatter / np.sqrt(3), rel=0.4)
+    knocked = first_contact_angles(run(n, applies(20), {"knock_back_probability": 1.0}, speed=10.0))
+    extra = (knocked[1:] - p["air_gap"] / p["gamma"]) * p["gamma"]
+    gap = p["knock_back_gap"]
+    assert np.all((extra > 0.5 * gap - 1.5 * p["contact_scatter"]) & (extra < 1.5 * gap + 1.5 * p["contact_scatter"]))
+    assert extra.mean() == pytest.approx(gap, rel=0.2)
+    report(
+        "contact scatter and knock-back",
+        f"first-contact angle std {spread.std():.3f} rad (documented {scatter / np.sqrt(3):.3f}); "
+        f"knock-back mean {extra.mean() * 1e3:.3f} mm (documented {gap * 1e3:.3f} mm)",
+    )
+
+
+# ------------------------------------------------------------------------------ disc thickness variation
+
+
+def test_disc_thickness_variation_ripples_at_wheel_frequency(params, report):
+    """Applied to 3 kN on the force sensor, then the force loop held on a constant external
+    feedback (the rotor stands still) while driving at 15 m/s: the clamp force ripples at the
+    wheel frequency v / (2 pi r_w) with amplitude dF/dx * disc_thickness_variation / 2."""
+    p = params
+    v = 15.0
+    settle = int(0.6 / H)
+    # Without viscoelastic branches and hysteresis the ripple is the elastic curve's alone.
+    isolated = {"feedback_source": 1, "maxwell_gain_1": 0.0, "maxwell_gain_2": 0.0, "hysteresis_fraction": 0.0, "hysteresis_constant": 0.0}
+    rec = run(
+        int(2.0 / H),
+        3000.0,
+        isolated,
+        speed=lambda k: 0.0 if k < settle else v,
+        feedback=lambda k, row: row[OUTPUTS.index("clamp_force_sensor") + 1] if k < settle else 3000.0,
+    )
+    hold = slice(int(1.0 / H), None)
+    t, f, angle = rec["time"][hold], rec["clamp_force"][hold], rec["motor_angle"][hold]
+    assert np.ptp(angle) < 0.05
+    freq = v / (2 * np.pi * p["wheel_radius"])
+    basis = np.column_stack([np.sin(2 * np.pi * freq * t), np.cos(2 * np.pi * freq * t), np.ones_like(t), t])
+    coef = np.linalg.lstsq(basis, f, rcond=None)[0]
+    amplitude = np.hypot(coef[0], coef[1])
+    # dF/dx of the documented curve at the mean force (the ripple is small against it).
+    stiffness = curve_slope(p, p["stiffness_scale"], f.mean()) / p["gamma"]
+    expected = stiffness * p["disc_thickness_variation"] / 2
+    assert amplitude == pytest.approx(expected, rel=0.1)
+    report(
+        "disc thickness variation",
+        f"force ripple {amplitude:.0f} N at {freq:.2f} Hz (documented {expected:.0f} N)",
+    )
+
+
+# ------------------------------------------------------------------------------ sensors
+
+
+def test_force_sensor_lag_and_placement_hysteresis(params, report):
+    """On the ramp (4.5 kN/s): without play the sensor trails the exact force by
+    force_sensor_tau; without lag it reads force_sensor_hysteresis x F low while applying and
+    high while releasing."""
+    p = params
+    demand = cosim.profile("ramp")[: int(8.0 / H)]
+    n = len(demand)
+    lag = run(n, lambda k: demand[k], {"force_sensor_hysteresis": 0.0, "force_noise_std": 0.0})
+    f, s = lag["clamp_force"], lag["clamp_force_sensor"]
+    slope = np.gradient(f, H)
+    rising = (slope > 2000.0) & (f > 1000.0) & (lag["time"] > 4.0)
+    tau = np.median((f[rising] - s[rising]) / slope[rising])
+    assert tau == pytest.approx(p["force_sensor_tau"], rel=0.1)
+    play = run(n, lambda k: demand[k], {"force_sensor_tau": 0.0, "force_noise_std": 0.0})
+    f, s = play["clamp_force"], play["clamp_force_sensor"]
+    slope = np.gradient(f, H)
+    moving = (np.abs(slope) > 2000.0) & (f > 1000.0) & (play["time"] > 4.0)
+    rel = (s - f)[moving] / f[moving]
+    up, down = rel[slope[moving] > 0], rel[slope[moving] < 0]
+    h = p["force_sensor_hysteresis"]
+    assert np.median(up) == pytest.approx(-h / (1 + h), rel=0.05)
+    assert np.median(down) == pytest.approx(h / (1 - h), rel=0.05)
+    report(
+        "force sensor",
+        f"lag {tau * 1e3:.3f} ms (documented {p['force_sensor_tau'] * 1e3:.3f} ms); play {np.median(up) * 100:+.3f} % "
+        f"applying, {np.median(down) * 100:+.3f} % releasing (documented +-{h * 100:.2f} %)",
+    )
+
+
+def test_encoder_offset_shifts_every_angle_and_is_tunable(params, report):
+    """encoder_offset = 1 rad: the controller releases to encoder 0, so the first contact reads
+    1 rad later; set mid-run (fmi2SetReal, tunable) the reading jumps by the change at once."""
+    p = params
+    base = first_contact_angles(run(int(0.6 / H), applies(1), {"contact_scatter": 0.0}))[0]
+    shifted = first_contact_angles(run(int(0.6 / H), applies(1), {"contact_scatter": 0.0, "encoder_offset": 1.0}))[0]
+    res = 2 * np.pi / p["encoder_counts"]
+    assert shifted - base == pytest.approx(1.0, abs=2 * res)
+    k_set = int(0.1 / H)
+    rec = run(int(0.12 / H), 0.0, between=lambda k, s: s.set("encoder_offset", 0.5) if k == k_set else None)
+    # The reading after the step in which the offset changed.
+    jump = rec["motor_angle"][k_set + 1] - rec["motor_angle"][k_set]
+    assert jump == pytest.approx(0.5, abs=2 * res)
+    report("encoder offset", f"1 rad offset: first contact {shifted - base:.3f} rad later; mid-run +0.5 rad: reading +{jump:.3f} rad")
+
+
+# ------------------------------------------------------------------------------ tunables and holds
+
+
+def test_stiffness_scale_is_tunable_mid_run(params, report):
+    """Held at 3 kN on a constant external feedback (rotor still; no viscoelastic branches or
+    hysteresis, so the clamp force is the elastic force), stiffness_scale set to 1.2 by
+    fmi2SetReal in step mode: the clamp force rises by 20 % within the next step."""
+    settle, k_set = int(0.6 / H), int(1.0 / H)
+    rec = run(
+        int(1.2 / H),
+        3000.0,
+        {"feedback_source": 1, "maxwell_gain_1": 0.0, "maxwell_gain_2": 0.0, "hysteresis_fraction": 0.0, "hysteresis_constant": 0.0},
+        feedback=lambda k, row: row[OUTPUTS.index("clamp_force_sensor") + 1] if k < settle else 3000.0,
+        between=lambda k, s: s.set("stiffness_scale", 1.2) if k == k_set else None,
+    )
+    before, after = rec["clamp_force"][k_set], rec["clamp_force"][k_set + 2]
+    assert rec["effective_stiffness_scale"][k_set + 2] == pytest.approx(1.2)
+    assert after / before == pytest.approx(1.2, rel=0.005)
+    report("tunable stiffness_scale", f"1 -> 1.2 mid-run: clamp force x{after / before:.4f}")
+
+
+def test_hold_modes(params, report):
+    """A 1.5 s hold at 6 kN: the PI loops hunt inside the stiction band (the q current wanders
+    by amperes), the dead band freezes the current command (the current stays within noise of
+    its value), and the ramp-down lowers it toward the least holding current."""
+    k0 = int(0.6 / H)
+    spans, means = {}, {}
+    for mode in (0, 1, 2):
+        rec = run(int(2.0 / H), 6000.0, {"hold_mode": mode, "current_noise_std": 0.0, "current_ripple": 0.0})
+        i = rec["motor_current_q"][k0:]
+        spans[mode], means[mode] = np.ptp(i), i.mean()
+        assert np.abs(rec["clamp_force"][k0:] - 6000.0).max() < 300.0
+    assert spans[0] > 1.0
+    assert spans[1] < 0.5 * spans[0]
+    assert means[2] < means[0] - 0.5
+    report(
+        "hold modes",
+        "6 kN hold: current span / mean " + ", ".join(f"mode {m}: {spans[m]:.2f} / {means[m]:.2f} A" for m in spans),
+    )
+
+
+# ------------------------------------------------------------------------------ step rule
+
+
+def test_accumulated_and_multiplied_time_and_variable_steps_agree(params):
+    """2 s of the panic profile: a master with t += h gives bit-identical outputs to one with
+    t = k*h; 1 s of a 3 kN demand in variable steps (alternating 0.1 and 0.3 ms) reaches the
+    0.4 ms grid points bit-identically with 0.2 ms steps."""
+    demand = cosim.profile("panic")
+    n = int(2.0 / H)
+    a = run(n, lambda k: demand[k])
+    t, times = 0.0, []
+    for _ in range(n):
+        times.append((t, H))
+        t += H
+    b = run(n, lambda k: demand[k], times=times)
+    for name in OUTPUTS:
+        assert np.array_equal(a[name], b[name]), name
+    # Variable steps: 0.1 ms then 0.3 ms, demand from the grid sample of each pair's start.
+    steps, t = [], 0.0
+    for k in range(n):
+        h = 1e-4 if k % 2 == 0 else 3e-4
+        steps.append((t, h))
+        t += h
+    m = n // 2
+    fixed = run(m, 3000.0)
+    varying = run(m, 3000.0, times=steps[:m])
+    # After each pair of variable steps (0.4 ms) both runs are on the same grid point.
+    for name in OUTPUTS:
+        assert np.array_equal(varying[name][::2], fixed[name][::2]), name
