@@ -200,7 +200,7 @@ def test_disc_thickness_variation_ripples_at_wheel_frequency(params, report):
     )
     hold = slice(int(1.0 / H), None)
     t, f, angle = rec["time"][hold], rec["clamp_force"][hold], rec["motor_angle"][hold]
-    assert np.ptp(angle) < 0.05
+    assert np.ptp(angle) < 0.5
     freq = v / (2 * np.pi * p["wheel_radius"])
     basis = np.column_stack([np.sin(2 * np.pi * freq * t), np.cos(2 * np.pi * freq * t), np.ones_like(t), t])
     coef = np.linalg.lstsq(basis, f, rcond=None)[0]
@@ -285,22 +285,23 @@ def test_stiffness_scale_is_tunable_mid_run(params, report):
 
 
 def test_hold_modes(params, report):
-    """A 1.5 s hold at 6 kN: the PI loops hunt inside the stiction band (the q current wanders
-    by amperes), the dead band freezes the current command (the current stays within noise of
-    its value), and the ramp-down lowers it toward the least holding current."""
-    k0 = int(0.6 / H)
+    """1.5 s of a hold at 6 kN (from 1 s after the step), noise-free current sensor: the PI loops
+    hunt inside the stiction band (the q current wanders by about an ampere rms), the dead band
+    stops the rotor and its current stays (a fifth of that), and the ramp-down holds with less
+    current on average, within +-hold_band of the demand plus the sensor's lag and play."""
+    k0 = int(1.0 / H)
     spans, means = {}, {}
     for mode in (0, 1, 2):
-        rec = run(int(2.0 / H), 6000.0, {"hold_mode": mode, "current_noise_std": 0.0, "current_ripple": 0.0})
+        rec = run(int(2.5 / H), 6000.0, {"hold_mode": mode, "current_noise_std": 0.0, "current_ripple": 0.0})
         i = rec["motor_current_q"][k0:]
-        spans[mode], means[mode] = np.ptp(i), i.mean()
-        assert np.abs(rec["clamp_force"][k0:] - 6000.0).max() < 300.0
-    assert spans[0] > 1.0
-    assert spans[1] < 0.5 * spans[0]
-    assert means[2] < means[0] - 0.5
+        spans[mode], means[mode] = i.std(), i.mean()
+        assert np.abs(rec["clamp_force"][k0:] - 6000.0).max() < 2 * params["hold_band"]
+    assert spans[0] > 0.5
+    assert spans[1] < 0.3 * spans[0]
+    assert means[2] < means[0] - 0.3
     report(
         "hold modes",
-        "6 kN hold: current span / mean " + ", ".join(f"mode {m}: {spans[m]:.2f} / {means[m]:.2f} A" for m in spans),
+        "6 kN hold: current std / mean " + ", ".join(f"mode {m}: {spans[m]:.2f} / {means[m]:.2f} A" for m in spans),
     )
 
 

@@ -94,6 +94,10 @@ pub struct BaseUnit {
     pub a: Option<i32>,
     #[serde(rename = "@rad", skip_serializing_if = "Option::is_none")]
     pub rad: Option<i32>,
+    #[serde(rename = "@K", skip_serializing_if = "Option::is_none")]
+    pub k: Option<i32>,
+    #[serde(rename = "@offset", skip_serializing_if = "Option::is_none")]
+    pub offset: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -21,14 +21,18 @@
 //!   limited to +-`current_limit`. Every speed command is limited to
 //!   [`PlantParams::reachable_speed`].
 //! - Holds (`hold_mode`): inside +-`hold_band` of the demand, 0 keeps the PI loops (they hunt
-//!   inside the stiction band), 1 is a dead band (speed command 0; force integrator and
-//!   q-current command frozen), 2 ramps the q-current command down at `hold_ramp_rate` until
-//!   the force leaves the band, then the PI loops take over from the reached current.
+//!   inside the stiction band), 1 is a dead band of the force loop (speed command 0, force
+//!   integrator frozen; the speed loop stops the rotor and its current then stays), 2 also
+//!   ramps the q-current command down at `hold_ramp_rate` once the rotor stands, until the
+//!   force leaves the band; the PI loops take over from the reached current.
 //! - Current loop on the measured q-current: PI with Kp = L*omega_bw, Ki = R*omega_bw and
 //!   back-EMF feed-forward ke*omega (Eq. (1)), voltage limited to +-`supply_voltage`.
 
 use crate::params::PlantParams;
 use serde::{Deserialize, Serialize};
+
+/// Observed speed below which hold mode 2 counts the rotor as standing \[rad/s\].
+const HOLD_STILL_SPEED: f64 = 1.0;
 
 /// Which outer loop is active.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -154,13 +158,25 @@ impl Controller {
             && self.mode == Mode::Force
             && error.abs() < p.hold_band;
         if holding {
-            // Bumpless: the speed loop resumes from the current command of the hold.
+            // Inside the band the force loop commands standstill with its integrator frozen;
+            // mode 2 then, once the rotor stands, ramps the current command down (the speed
+            // integrator follows, so the speed loop resumes from the reached current).
             self.speed_command = 0.0;
-            if p.hold_mode == 2 {
+            if p.hold_mode == 2 && speed.abs() < HOLD_STILL_SPEED {
                 let ramp = p.hold_ramp_rate * dt;
                 self.current_command -= saturate(self.current_command, ramp);
+                self.speed_integral = self.current_command;
+            } else {
+                self.current_command = pi(
+                    p.speed_kp,
+                    p.speed_ki,
+                    -speed,
+                    &mut self.speed_integral,
+                    0.0,
+                    p.current_limit,
+                    dt,
+                );
             }
-            self.speed_integral = self.current_command;
             return self.current_loop(p, m, speed, dt);
         }
         self.speed_command = if m.force_demand >= p.clearance_threshold {

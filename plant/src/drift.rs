@@ -163,8 +163,8 @@ impl Drifts {
         let pad = (1.0 - worn) * (1.0 + p.pad_compressibility_temperature * hot_brake).max(0.1);
         let compliance = p.pad_compliance_share * pad + (1.0 - p.pad_compliance_share);
         self.stiffness = t.stiffness_scale / compliance;
-        self.gap =
-            p.air_gap + self.total_wear() + self.apply_offset - p.thermal_expansion * hot_brake;
+        self.gap = p.air_gap + (self.total_wear() - self.zeroed_wear) + self.apply_offset
+            - p.thermal_expansion * hot_brake;
         let magnet = (1.0 + p.km_temperature * hot_motor).max(0.1);
         self.km = p.km * magnet;
         self.ke = p.ke * magnet;

@@ -47,8 +47,13 @@ pub(crate) fn speed_step(
         return (omega + dt * (drive - t_f) / p.inertia, t_f);
     }
     let dir = omega.signum();
-    let stribeck =
-        f.coulomb + (f.stiction - f.coulomb) * libm::exp(-omega.abs() / p.stribeck_speed);
+    let x = omega.abs() / p.stribeck_speed;
+    // Beyond 50 Stribeck speeds the dip, below 2e-22 (Ts - Tc), is lost in the rounding of Tc.
+    let stribeck = if x > 50.0 {
+        f.coulomb
+    } else {
+        f.coulomb + (f.stiction - f.coulomb) * libm::exp(-x)
+    };
     let t_dry = (stribeck + load_coeff(f, dir) * force) * dir;
     let next = (p.inertia * omega + dt * (drive - t_dry)) / (p.inertia + dt * f.viscous);
     if next * omega < 0.0 {

@@ -62,6 +62,33 @@ fn whole_steps(owed: &mut f64, step: f64, dt: f64) -> u64 {
     whole as u64
 }
 
+/// A sinusoid of the rotor angle, `amplitude * sin(periods * theta)`, kept for the last angle:
+/// a held rotor (most of a braking run) costs no sine. Used for the cogging torque (Section
+/// II.C, `cogging_periods` per turn) and the current-sensor ripple of the phase offsets (at the
+/// electrical angle `pole_pairs * theta`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+struct Periodic {
+    theta: f64,
+    value: f64,
+}
+
+impl Periodic {
+    fn new() -> Self {
+        Self {
+            theta: 0.0,
+            value: 0.0,
+        }
+    }
+
+    fn at(&mut self, amplitude: f64, periods: f64, theta: f64) -> f64 {
+        if theta.to_bits() != self.theta.to_bits() {
+            self.theta = theta;
+            self.value = amplitude * libm::sin(periods * theta);
+        }
+        self.value
+    }
+}
+
 /// Inputs, held constant over one [`Plant::advance_by`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Inputs {
@@ -156,6 +183,8 @@ pub struct Plant {
     controller: Controller,
     drifts: Drifts,
     force_sensor: ForceSensor,
+    cogging: Periodic,
+    ripple: Periodic,
     readings: Readings,
     rng: ChaCha8Rng,
     events: ChaCha8Rng,
@@ -189,6 +218,8 @@ impl Plant {
             controller: Controller::new(&params),
             drifts,
             force_sensor,
+            cogging: Periodic::new(),
+            ripple: Periodic::new(),
             params,
             dt,
             step: 0,
@@ -310,7 +341,10 @@ impl Plant {
         let force = self.caliper.force;
         // Eq. (5) with T_l = gamma*F (Eq. (6)) and Eq. (3) T_m = km*i_q; friction (Eq. (7) +
         // load terms) in the step.
-        let drive = d.km * self.current + motor::cogging(p, self.theta) - p.gamma * force;
+        let cogging = self
+            .cogging
+            .at(p.cogging_amplitude, p.cogging_periods, self.theta);
+        let drive = d.km * self.current + cogging - p.gamma * force;
         let (omega, friction) = friction::speed_step(p, &d.friction, self.omega, drive, force, dt);
         self.omega = omega;
         self.friction_torque = friction;
@@ -322,12 +356,13 @@ impl Plant {
         if d.step(p, self.caliper.force, self.current, dt) {
             self.motor = Motor::new(p, d.resistance, dt);
         }
+        let ripple = self.ripple.at(p.current_ripple, p.pole_pairs, self.theta);
         let truth = Truth {
             theta: self.theta,
             current: self.current,
             force: self.caliper.force,
             encoder_offset: d.tunables.encoder_offset,
-            current_offset: d.current_offset,
+            current_offset: d.current_offset + ripple,
         };
         self.readings = sensors::read(p, &mut self.rng, &mut self.force_sensor, &truth);
         self.step += 1;

@@ -41,8 +41,3 @@ impl Motor {
         self.decay * i_q + self.gain * (v_q - ke * omega)
     }
 }
-
-/// Cogging torque, periodic in the rotor angle: A * sin(N * theta).
-pub(crate) fn cogging(p: &PlantParams, theta: f64) -> f64 {
-    p.cogging_amplitude * libm::sin(p.cogging_periods * theta)
-}

@@ -271,9 +271,10 @@ pub struct PlantParams {
     /// about three times the speed-loop crossover.
     pub speed_observer_bandwidth: f64,
     /// Holding strategy inside `hold_band`: 0 = the PI loops as everywhere (they hunt inside
-    /// the stiction band), 1 = dead band (speed command 0, force integrator and q-current
-    /// command frozen), 2 = ramp-down of the q-current command at `hold_ramp_rate` until the
-    /// force leaves the band (the least holding current). Default 0.
+    /// the stiction band), 1 = dead band of the force loop (speed command 0, force integrator
+    /// frozen: the speed loop stops the rotor and the current stays), 2 = the same, then a
+    /// ramp-down of the q-current command at `hold_ramp_rate` until the force leaves the band
+    /// (the least holding current). Default 0.
     pub hold_mode: u32,
     /// Force error inside which the hold modes 1 and 2 act \[N\]. Chosen for this bench: 60 N.
     pub hold_band: f64,

@@ -285,7 +285,7 @@ fn downhill(t: f64) -> (f64, f64) {
     const DRAG: f64 = 1200.0;
     const SLOWDOWN: f64 = 4000.0;
     const PERIOD: f64 = 60.0;
-    if t < 2.0 || t > 238.0 {
+    if !(2.0..=238.0).contains(&t) {
         return (0.0, SPEED);
     }
     // Drag braking holds the speed; a slowdown every PERIOD brakes harder to SLOW, then the

@@ -28,18 +28,12 @@ pub(crate) fn encoder(p: &PlantParams, theta: f64, offset: f64) -> f64 {
     ((theta + offset) / res).floor() * res
 }
 
-/// Current sensor: offset `offset`, the electrical-frequency ripple of the phase offsets and
-/// Gaussian noise, then a symmetric ADC of `current_adc_bits` over +-`current_adc_range`
-/// (rounded to the nearest code, saturating at the rails).
-pub(crate) fn current_sensor(
-    p: &PlantParams,
-    i_q: f64,
-    theta: f64,
-    offset: f64,
-    normal: f64,
-) -> f64 {
-    let ripple = p.current_ripple * libm::sin(p.pole_pairs * theta);
-    let raw = i_q + offset + ripple + p.current_noise_std * normal;
+/// Current sensor: offset `offset` (the drifting offset plus the electrical-frequency ripple of
+/// the phase offsets, [`crate::Periodic`]) and Gaussian noise, then a symmetric ADC of
+/// `current_adc_bits` over +-`current_adc_range` (rounded to the nearest code, saturating at
+/// the rails).
+pub(crate) fn current_sensor(p: &PlantParams, i_q: f64, offset: f64, normal: f64) -> f64 {
+    let raw = i_q + offset + p.current_noise_std * normal;
     let half_codes = f64::from(1u32 << (p.current_adc_bits.clamp(1, 31) - 1));
     let lsb = p.current_adc_range.abs() / half_codes;
     if lsb > 0.0 {
@@ -90,6 +84,7 @@ pub(crate) struct Truth {
     pub(crate) current: f64,
     pub(crate) force: f64,
     pub(crate) encoder_offset: f64,
+    /// Offset of the current sensor at this step, ripple included \[A\].
     pub(crate) current_offset: f64,
 }
 
@@ -104,13 +99,7 @@ pub(crate) fn read(
     let n_force: f64 = rng.sample(StandardNormal);
     Readings {
         angle: encoder(p, truth.theta, truth.encoder_offset),
-        current: current_sensor(
-            p,
-            truth.current,
-            truth.theta,
-            truth.current_offset,
-            n_current,
-        ),
+        current: current_sensor(p, truth.current, truth.current_offset, n_current),
         force: force_sensor.read(p, truth.force, n_force),
     }
 }
@@ -133,16 +122,13 @@ mod tests {
 
     #[test]
     fn current_adc_quantises_and_saturates() {
-        let p = PlantParams {
-            current_ripple: 0.0,
-            ..PlantParams::default()
-        };
+        let p = PlantParams::default();
         let lsb = 40.0 / 2048.0;
-        let q = current_sensor(&p, 5.0, 0.0, 0.02, 0.0);
+        let q = current_sensor(&p, 5.0, 0.02, 0.0);
         assert!(((q / lsb).round() * lsb - q).abs() < 1e-12);
         assert!((q - 5.02).abs() <= 0.5 * lsb + 1e-12);
-        assert_eq!(current_sensor(&p, 1e9, 0.0, 0.0, 0.0), 2047.0 * lsb);
-        assert_eq!(current_sensor(&p, -1e9, 0.0, 0.0, 0.0), -40.0);
+        assert_eq!(current_sensor(&p, 1e9, 0.0, 0.0), 2047.0 * lsb);
+        assert_eq!(current_sensor(&p, -1e9, 0.0, 0.0), -40.0);
     }
 
     #[test]
