@@ -428,3 +428,32 @@ fn degenerate_parameters_do_not_panic() {
         plant.advance(-1.0, &demand(1.0));
     }
 }
+
+/// In a hold the rotor stands, so the phase-offset ripple is a constant offset of the measured
+/// q current: current_ripple * sin(pole_pairs * theta), plus the offset drift with the winding
+/// temperature (noise off; within one ADC code).
+#[test]
+fn current_sensor_ripple_and_drift_follow_the_rotor_angle_and_winding_temperature() {
+    let params = PlantParams {
+        current_noise_std: 0.0,
+        current_ripple: 0.1,
+        ..PlantParams::default()
+    };
+    let lsb = params.current_adc_range / 2048.0;
+    let (ripple, pairs, drift) = (
+        params.current_ripple,
+        params.pole_pairs,
+        params.current_offset_drift,
+    );
+    let mut plant = Plant::new(params);
+    plant.advance(1.0, &demand(6000.0));
+    for k in 1..=500 {
+        plant.advance(1.0 + k as f64 * 1e-4, &demand(6000.0));
+        let x = plant.internals();
+        let error = plant.outputs().motor_current_q - x.current_q;
+        let heat = plant.drift().motor_temperature - 20.0;
+        let expected = ripple * (pairs * x.motor_angle).sin() + drift * heat;
+        assert!((error - expected).abs() <= 0.5 * lsb + 1e-9, "{error} vs {expected}");
+    }
+    assert!(plant.drift().motor_temperature > 20.0);
+}
