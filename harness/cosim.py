@@ -84,13 +84,16 @@ def require(path: Path) -> Path:
 
 def profile_table(name: str) -> np.ndarray:
     """Rows (time, demand [N], vehicle speed [m/s]) of a braking profile at t = k*h (from
-    `virtual-bench profile`)."""
+    `virtual-bench profile`, which writes the speed column only for the profiles that drive;
+    0 for the others)."""
     text = subprocess.run(
         [require(VIRTUAL_BENCH), "profile", name], check=True, capture_output=True, text=True
     ).stdout
     header, *rows = text.splitlines()
-    assert header == "time,force_demand,vehicle_speed", header
+    assert header in ("time,force_demand", "time,force_demand,vehicle_speed"), header
     table = np.array([[float(x) for x in row.split(",")] for row in rows])
+    if table.shape[1] == 2:
+        table = np.column_stack([table, np.zeros(len(table))])
     # The harness computes t = k*h itself; the profile must be sampled on that very grid.
     assert np.array_equal(table[:, 0], np.arange(len(rows)) * H), "virtual-bench profile is not on the k*h grid"
     return table

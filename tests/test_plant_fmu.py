@@ -395,9 +395,9 @@ def linearised_bandwidth(p: dict, level: float) -> float:
 @pytest.mark.parametrize("level", [1000.0, 5000.0, 8000.0])
 def test_small_signal_bandwidth_is_the_linearised_loops(plant_fmu, params, level, report):
     """The -3 dB frequency measured with +-250 N sines against the linearised force loop.
-    Measured at 1, 5, 8 kN: 31.9, 51.8, 44.6 Hz; linearised 35.0, 57.7, 49.6 Hz (the element
+    Measured at 1, 5, 8 kN: 29.0, 46.2, 39.8 Hz; linearised 34.9, 56.6, 49.0 Hz (the element
     slips at 1 kN, sticks at 5 and 8 kN). The Coulomb friction the linear model leaves out
-    costs about 10 %, never adds. Definition check: a sine at the reported frequency itself
+    and the encoder quantisation seen through the speed observer cost 15-20 %, never add. Definition check: a sine at the reported frequency itself
     has -3 dB gain."""
     f3, response = small_signal_bandwidth(level)
     linear = linearised_bandwidth(params, level)
@@ -429,7 +429,7 @@ def test_same_seed_identical_other_seed_differs(plant_fmu, params, report):
     assert noise.std() == pytest.approx(params["force_noise_std"], rel=0.05)
     loaded = demand > 0
     diff = np.abs(a["clamp_force"] - c["clamp_force"])[loaded]
-    # Measured: 1.27 N for seeds 1 vs 2 (seeds 3-7, 42 vs 1: 1.24-2.21 N); documented 1.3 N.
+    # Measured: 5.7 N for seeds 1 vs 2 (the speed loop on the encoder observer); documented 5.7 N.
     assert 0.5 < diff.max() < 8.0, diff.max()
     report(
         "noise",

@@ -6,13 +6,13 @@ bullseye root (glibc 2.31) made with debootstrap, against the run through fmpy.
 The wine prefix and the bullseye root are cached under target/portability/ (delete them to
 start cold); tests/run installs wine, mingw-w64 and debootstrap.
 
-Under wine the closed loop is not bit-identical to linux64: the plant's expm1 (mingw-w64's
-libmingwex, linked into the DLL), exp and sin (msvcrt.dll: wine's own code, Microsoft's on
-Windows) differ from glibc's in the last bit for some arguments, and the plant's ADC and encoder
-quantisation turn such a difference into whole counts (from row 2,502 of the stepwise run). The
-estimator alone is bit-identical: replayed on the linux64 run's plant outputs, it writes that
-run's CSV again byte for byte. With the plant's exp, exp_m1 and sin taken from the `libm` crate, the closed loop
-becomes byte-identical too; set CLOSED_LOOP_BIT_IDENTICAL then.
+Under wine the closed loop is byte-identical to linux64: the plant takes its transcendental
+functions (exp, expm1, sin, cos, tan, atan) from the `libm` crate, the same code on every
+platform. (With the platform's own, mingw-w64's expm1 and msvcrt's exp and sin differed from
+glibc's in the last bit for some arguments, and the plant's ADC and encoder quantisation turned
+that into whole counts from row 2,502 of the stepwise run.) The estimator alone is
+bit-identical too: replayed on the linux64 run's plant outputs, it writes that run's CSV again
+byte for byte.
 """
 
 import filecmp
@@ -42,8 +42,8 @@ OLD_RELEASE = "bullseye"
 """Debian 11, glibc 2.31; buster (2.28) is gone from the machine's mirror (only the archive
 host, unreachable here, has it)."""
 
-CLOSED_LOOP_BIT_IDENTICAL = False
-"""Whether the win64 closed loop under wine must equal linux64's byte for byte (true once the
+CLOSED_LOOP_BIT_IDENTICAL = True
+"""Whether the win64 closed loop under wine must equal linux64's byte for byte (true since the
 plant takes its transcendental functions from the `libm` crate); else it must agree within
 CLOSED_LOOP_TOLERANCE and for the first CLOSED_LOOP_EXACT_ROWS rows."""
 CLOSED_LOOP_EXACT_ROWS = 1000

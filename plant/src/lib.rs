@@ -158,11 +158,10 @@ pub struct Internals {
 /// the angle with the new speed (symplectic Euler); then the caliper at the new angle, and the
 /// sensors are read at t_k+1 (noise drawn once per step).
 ///
-/// Closed-loop performance with the default parameters (measured on the exact force):
-/// 0 -> 5 kN demand step from the released position: 10-90 % rise time 12.6 ms, 90 % reached
-/// 34 ms after the step (about 21 ms of it closing the air gap), overshoot 0.2 %, within 1 %
-/// after 54 ms, steady-state error below 1 N. Small-signal force-loop bandwidth (-3 dB,
-/// +-250 N sine): 32 Hz around 1 kN, 52 Hz around 5 kN, 45 Hz around 8 kN.
+/// Closed-loop performance (measured on the exact force by tests/test_plant_fmu.py through
+/// the FMU, drifts and sensor effects off): on the stepwise run, 10-90 % rise 9-17 ms, at most
+/// 4.6 % overshoot, hold error under 10 N. Small-signal force-loop bandwidth (-3 dB, +-250 N
+/// sine): 29 Hz around 1 kN, 46 Hz around 5 kN, 40 Hz around 8 kN.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Plant {
     params: PlantParams,

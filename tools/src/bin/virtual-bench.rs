@@ -29,7 +29,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Write `time,force_demand,vehicle_speed` of a profile at t = k * 0.2 ms.
+    /// Write `time,force_demand` of a profile at t = k * 0.2 ms, and `vehicle_speed` for the
+    /// profiles that drive (city, downhill).
     Profile {
         /// stepwise, ramp, abs, panic, random, city or downhill.
         name: Profile,
@@ -73,15 +74,17 @@ enum Command {
 }
 
 fn profile(name: Profile, out: &mut dyn Write) -> io::Result<()> {
-    writeln!(out, "time,force_demand,vehicle_speed")?;
+    let drives =
+        (0..name.sample_count()).any(|k| name.vehicle_speed(k as f64 * SAMPLE_INTERVAL) > 0.0);
+    let speed_column = if drives { ",vehicle_speed" } else { "" };
+    writeln!(out, "time,force_demand{speed_column}")?;
     for k in 0..name.sample_count() {
         let t = k as f64 * SAMPLE_INTERVAL;
-        writeln!(
-            out,
-            "{t:?},{:?},{:?}",
-            name.demand(t),
-            name.vehicle_speed(t)
-        )?;
+        write!(out, "{t:?},{:?}", name.demand(t))?;
+        if drives {
+            write!(out, ",{:?}", name.vehicle_speed(t))?;
+        }
+        writeln!(out)?;
     }
     Ok(())
 }
