@@ -453,7 +453,10 @@ fn current_sensor_ripple_and_drift_follow_the_rotor_angle_and_winding_temperatur
         let error = plant.outputs().motor_current_q - x.current_q;
         let heat = plant.drift().motor_temperature - 20.0;
         let expected = ripple * (pairs * x.motor_angle).sin() + drift * heat;
-        assert!((error - expected).abs() <= 0.5 * lsb + 1e-9, "{error} vs {expected}");
+        assert!(
+            (error - expected).abs() <= 0.5 * lsb + 1e-9,
+            "{error} vs {expected}"
+        );
     }
     assert!(plant.drift().motor_temperature > 20.0);
 }
