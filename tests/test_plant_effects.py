@@ -94,6 +94,24 @@ def test_braking_heats_and_wears_the_pads(params, report):
     )
 
 
+def test_copper_losses_heat_the_winding(params, report):
+    """A 3 s hold at 8 kN (noise-free current sensor): the winding temperature rises by the
+    copper losses R(T) i^2, R growing by resistance_temperature per K, over the capacity
+    motor_thermal_tau / motor_thermal_resistance, less the cooling to ambient."""
+    p = params
+    quiet = {"current_noise_std": 0.0, "current_ripple": 0.0, "current_offset_drift": 0.0}
+    rec = run(int(3.0 / H), 8000.0, quiet)
+    i, temp = rec["motor_current_q"], rec["motor_temperature"]
+    resistance = p["resistance"] * (1 + p["resistance_temperature"] * (temp - 20.0))
+    capacity = p["motor_thermal_tau"] / p["motor_thermal_resistance"]
+    cooling = np.sum((temp - p["ambient_temperature"]) * H) / p["motor_thermal_resistance"]
+    expected = (np.sum(resistance * i * i * H) - cooling) / capacity
+    rise = temp[-1] - p["ambient_temperature"]
+    assert rise == pytest.approx(expected, rel=0.03)
+    assert rise > 1.0
+    report("winding heating", f"3 s at 8 kN: +{rise:.2f} K (documented model {expected:.2f} K)")
+
+
 def contact_and_stiffness(rec: dict, p: dict, level: float):
     """(first contact angle, incremental stiffness dF/dtheta at `level`) of a slow apply."""
     angle, force = rec["motor_angle"], rec["clamp_force"]
