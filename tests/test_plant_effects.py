@@ -1,6 +1,6 @@
 """The drifts and effects of a real brake in the plant FMU (EmbPlant), each measured through
 fmpy against its documented magnitude (the start values of the FMU's modelDescription.xml):
-braking heat and pad wear, what temperature and wear do to the caliper, contact-point scatter
+braking heat and pad wear, the winding's copper-loss heating, what temperature and wear do to the caliper, contact-point scatter
 and knock-back, disc thickness variation, the force sensor's lag and placement hysteresis,
 the encoder's zero error, the tunable parameters, the hold modes and the step rule. Runs are
 short (0.5-12 s of plant time each). The measured figures are printed in the terminal summary."""
