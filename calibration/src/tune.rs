@@ -106,53 +106,240 @@ pub fn steady_state_gain(a0: f64, q: f64, r: f64) -> f64 {
 }
 
 /// What the models of the estimator give over a recording, which the filter then fuses: per
-/// sample, `B*u` of Eq. (20) and `z` of Eq. (21), or `None` for a sample the sensor rejects.
+/// sample, `B*u` of Eq. (20) and `z` of Eq. (21), and whether the sensor uses the sample, as
+/// columns.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ModelOutputs {
-    samples: Vec<Option<(f64, f64)>>,
+    input_force: Vec<f64>,
+    torque: Vec<f64>,
+    used: Vec<bool>,
+    /// Every used sample's `B*u` and `z` is finite (the condition of the `a0 = 0` kernel).
+    finite: bool,
 }
 
 impl ModelOutputs {
     /// Runs the estimator's models over the recording's angle and current. Only the model
     /// constants of `p` matter, not Q, R or P0.
     pub fn new(rec: &Recording, p: &EstimatorParams) -> Self {
-        let mut samples = Vec::with_capacity(rec.len());
+        let n = rec.len();
+        let (mut input_force, mut torque, mut used) = (
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+            Vec::with_capacity(n),
+        );
         let angle = rec.motor_angle();
         run_estimator(angle, rec.motor_current_q(), p, |k, e| {
-            let used = matches!(e.status, SampleStatus::Ok | SampleStatus::SingularUpdate);
-            samples.push(used.then(|| (p.stiffness.input_force(angle[k]), e.torque)));
+            let u = matches!(e.status, SampleStatus::Ok | SampleStatus::SingularUpdate);
+            input_force.push(if u {
+                p.stiffness.input_force(angle[k])
+            } else {
+                0.0
+            });
+            torque.push(if u { e.torque } else { 0.0 });
+            used.push(u);
         });
-        ModelOutputs { samples }
+        let finite = input_force.iter().chain(&torque).all(|v| v.is_finite());
+        ModelOutputs {
+            input_force,
+            torque,
+            used,
+            finite,
+        }
     }
 
     /// Number of samples.
     pub fn len(&self) -> usize {
-        self.samples.len()
+        self.used.len()
     }
 
     /// Whether there are no samples.
     pub fn is_empty(&self) -> bool {
-        self.samples.is_empty()
+        self.used.is_empty()
     }
+
+    /// The samples the sensor uses: `Some((B*u, z))`, or `None` for a rejected one.
+    fn samples(&self) -> impl Iterator<Item = Option<(f64, f64)>> + '_ {
+        (0..self.len()).map(|k| self.used[k].then(|| (self.input_force[k], self.torque[k])))
+    }
+}
+
+/// Which implementation of the Kalman recursion the objective runs; both give the same bits.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Kernel {
+    /// Every filter step through [`fuse`], [`LANES`] filters in lock-step (the reference).
+    Fuse,
+    /// [`filter_rmse_batch`]: the gain sequence once per filter, the recursion vectorised
+    /// across filters.
+    #[default]
+    Vector,
 }
 
 /// RMSE against `reference` of the fused estimate x(k|k) that the estimator with the model
 /// constants of `models` and the Q, R, P0 of `p` produces: the filter alone, started as
-/// [`VirtualSensor::new`](emb_force::estimator::VirtualSensor::new) starts it, stepped by
-/// [`fuse`] on every sample the sensor uses; a rejected sample (a NaN input, for one) holds the
-/// estimate. A sample whose reference is NaN is left out of the RMSE.
+/// [`VirtualSensor::new`](emb_force::estimator::VirtualSensor::new) starts it, stepped on every
+/// sample the sensor uses; a rejected sample (a NaN input, for one) holds the estimate. A sample
+/// whose reference is NaN is left out of the RMSE. Bit for bit what stepping the filter by
+/// [`fuse`] gives ([`filter_rmse_batch`]).
 pub fn filter_rmse(models: &ModelOutputs, reference: &[f64], p: &EstimatorParams) -> f64 {
-    filter_rmse_lanes(models, reference, &[*p])[0]
+    filter_rmse_batch(models, reference, std::slice::from_ref(p))[0]
 }
 
-/// Filters run in lock-step by [`filter_rmse_batch`]: enough independent recursions to hide
-/// the latency of one filter step.
+/// Filters [`filter_rmse_fuse_batch`] steps in lock-step: enough independent recursions to
+/// hide the latency of one filter step.
 pub const LANES: usize = 16;
 
-/// [`filter_rmse`] for every parameter set of `params`, [`LANES`] filters at a time in one pass
-/// over the samples. Each filter runs the very operations of [`filter_rmse`], so each RMSE is
-/// bit for bit the one [`filter_rmse`] gives.
+/// Filters of one pass of the vector kernel: one AVX-512 vector of f64, two of AVX2.
+const WIDTH: usize = 8;
+
+/// [`filter_rmse`] for every parameter set of `params`, [`WIDTH`] filters at a time in one pass over the samples.
+///
+/// The gain K(k) and covariance P(k) of Eq. (17)-(19) depend on Q, R, P0 and a0, never on the
+/// data: each lane runs the whole recursion only until its P(k|k) repeats bit for bit (then
+/// every later step repeats it), and from there on the state update alone with the constant
+/// gain. With `a0 = 0` (and finite model outputs) the prediction is `B*u` whatever the last
+/// estimate, `P(k|k-1) = Q` from the first sample, and each sample's estimate is computed on its
+/// own. Every lane performs the IEEE operations of [`fuse`] in its order (no fused multiply-add,
+/// no reassociation), so each RMSE is bit for bit the one [`filter_rmse_fuse_batch`] gives; a
+/// zero may differ in sign only, which no square of an error sees.
 pub fn filter_rmse_batch(
+    models: &ModelOutputs,
+    reference: &[f64],
+    params: &[EstimatorParams],
+) -> Vec<f64> {
+    params
+        .chunks(WIDTH)
+        .flat_map(|chunk| {
+            let lane = |f: fn(&EstimatorParams) -> f64| -> [f64; WIDTH] {
+                std::array::from_fn(|j| f(&chunk[j.min(chunk.len() - 1)]))
+            };
+            let lanes = Lanes {
+                a0: lane(|p| p.stiffness.a0),
+                q: lane(|p| p.process_noise),
+                r: lane(|p| p.measurement_noise),
+                p0: lane(|p| p.initial_covariance),
+            };
+            let decoupled = lanes.a0.iter().all(|&a0| a0 == 0.0)
+                && models.finite
+                && lanes.q.iter().chain(&lanes.p0).all(|v| v.is_finite());
+            let (sse, samples) = if decoupled {
+                sse_decoupled(models, reference, &lanes)
+            } else {
+                sse_recursive(models, reference, &lanes)
+            };
+            sse.into_iter()
+                .take(chunk.len())
+                .map(move |sse| rmse_of_sse(sse, samples))
+        })
+        .collect()
+}
+
+/// The filter constants of [`WIDTH`] lanes.
+struct Lanes {
+    a0: [f64; WIDTH],
+    q: [f64; WIDTH],
+    r: [f64; WIDTH],
+    p0: [f64; WIDTH],
+}
+
+/// Sums of squared errors of the lanes and the number of samples with a reference: the whole
+/// recursion, Eq. (15)-(19) as [`fuse`] runs it, until the covariance of every lane has settled,
+/// then the state update of Eq. (15)-(16) with the settled gains.
+#[multiversion::multiversion(targets = "simd")]
+fn sse_recursive(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; WIDTH], usize) {
+    let a = l.a0;
+    let (mut x, mut p, mut gain) = ([0.0; WIDTH], l.p0, [0.0; WIDTH]);
+    let (mut sse, mut samples) = ([0.0; WIDTH], 0);
+    let mut k = 0;
+    for (used, bu, z, f) in rows(models, reference, 0) {
+        let mut settled = used;
+        if used {
+            for j in 0..WIDTH {
+                let x_prior = a[j] * x[j] + bu;
+                let p_prior = a[j] * p[j] * a[j] + l.q[j];
+                let s = p_prior + l.r[j];
+                // A singular update (s = 0) keeps the prediction, as `fuse` does.
+                gain[j] = if s == 0.0 { 0.0 } else { p_prior * (1.0 / s) };
+                x[j] = x_prior + gain[j] * (z - x_prior);
+                let p_next = (1.0 - gain[j]) * p_prior;
+                settled &= p_next == p[j];
+                p[j] = p_next;
+            }
+        }
+        accumulate(&mut sse, &mut samples, &x, f);
+        k += 1;
+        if settled {
+            break;
+        }
+    }
+    for (used, bu, z, f) in rows(models, reference, k) {
+        if used {
+            for j in 0..WIDTH {
+                let x_prior = a[j] * x[j] + bu;
+                x[j] = x_prior + gain[j] * (z - x_prior);
+            }
+        }
+        accumulate(&mut sse, &mut samples, &x, f);
+    }
+    (sse, samples)
+}
+
+/// [`sse_recursive`] for `a0 = 0`: `x(k|k-1) = B*u` and `K = Q / (Q + R)` from the first
+/// sample, so no estimate depends on the one before (but a rejected sample's, held).
+#[multiversion::multiversion(targets = "simd")]
+fn sse_decoupled(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; WIDTH], usize) {
+    let gain: [f64; WIDTH] = std::array::from_fn(|j| {
+        let s = l.q[j] + l.r[j];
+        if s == 0.0 {
+            0.0
+        } else {
+            l.q[j] * (1.0 / s)
+        }
+    });
+    let (mut x, mut sse, mut samples) = ([0.0; WIDTH], [0.0; WIDTH], 0);
+    for (used, bu, z, f) in rows(models, reference, 0) {
+        if used {
+            let innovation = z - bu;
+            for j in 0..WIDTH {
+                x[j] = bu + gain[j] * innovation;
+            }
+        }
+        accumulate(&mut sse, &mut samples, &x, f);
+    }
+    (sse, samples)
+}
+
+/// `(used, B*u, z, reference)` of every sample from `from` on.
+#[inline(always)]
+fn rows<'a>(
+    models: &'a ModelOutputs,
+    reference: &'a [f64],
+    from: usize,
+) -> impl Iterator<Item = (bool, f64, f64, f64)> + 'a {
+    let n = models.len().min(reference.len());
+    let from = from.min(n);
+    models.used[from..n]
+        .iter()
+        .zip(&models.input_force[from..n])
+        .zip(&models.torque[from..n])
+        .zip(&reference[from..n])
+        .map(|(((&used, &bu), &z), &f)| (used, bu, z, f))
+}
+
+/// Adds the squared errors of the estimates `x` against the reference `f` unless it is NaN.
+#[inline(always)]
+fn accumulate(sse: &mut [f64; WIDTH], samples: &mut usize, x: &[f64; WIDTH], f: f64) {
+    if !f.is_nan() {
+        *samples += 1;
+        for j in 0..WIDTH {
+            let d = x[j] - f;
+            sse[j] += d * d;
+        }
+    }
+}
+
+/// [`filter_rmse`] stepping [`LANES`] filters by [`fuse`] in lock-step: the reference of the
+/// vector kernel ([`Kernel::Fuse`]).
+pub fn filter_rmse_fuse_batch(
     models: &ModelOutputs,
     reference: &[f64],
     params: &[EstimatorParams],
@@ -180,8 +367,8 @@ fn filter_rmse_lanes<const L: usize>(
     });
     let mut sse = [0.0; L];
     let mut samples = 0;
-    for (sample, &f) in models.samples.iter().zip(reference) {
-        if let Some((input_force, torque)) = *sample {
+    for (sample, &f) in models.samples().zip(reference) {
+        if let Some((input_force, torque)) = sample {
             for (filter, p) in filters.iter_mut().zip(p) {
                 fuse(filter, p, input_force, torque);
             }
@@ -213,7 +400,15 @@ pub fn tune(
     on_generation: impl FnMut(&Generation),
 ) -> Result<Tuning, CalibrationError> {
     let models = ModelOutputs::new(rec, params);
-    let ga = run_ga(&models, rec, params, reference, options, on_generation)?;
+    let ga = run_ga(
+        &models,
+        rec,
+        params,
+        reference,
+        options,
+        Kernel::Vector,
+        on_generation,
+    )?;
     let (q, r) = options.decode(&ga.best_genes);
     let with = EstimatorParams {
         process_noise: q,
@@ -238,7 +433,7 @@ pub fn tune(
 }
 
 /// The GA of [`tune`] alone, on the model outputs of `rec` computed beforehand
-/// ([`ModelOutputs::new`] with the model constants of `params`).
+/// ([`ModelOutputs::new`] with the model constants of `params`), its objective run by `kernel`.
 ///
 /// # Errors
 /// As [`tune`].
@@ -248,6 +443,7 @@ pub fn run_ga(
     params: &EstimatorParams,
     reference: Reference,
     options: &TuneOptions,
+    kernel: Kernel,
     on_generation: impl FnMut(&Generation),
 ) -> Result<GaResult, CalibrationError> {
     check_sample_period(rec, params)?;
@@ -266,7 +462,7 @@ pub fn run_ga(
     if options.scale == GeneScale::Log {
         ga_options.initial_range = (lo.log10(), hi.log10());
     }
-    // Each batch of chromosomes is one pass of `LANES` filters; an invalid chromosome is NaN.
+    // A batch of chromosomes is one call of the kernel; an invalid chromosome is NaN.
     let objective = |batch: &[&[f64]]| {
         let candidates: Vec<Option<EstimatorParams>> = batch
             .iter()
@@ -281,15 +477,24 @@ pub fn run_ga(
             })
             .collect();
         let valid: Vec<EstimatorParams> = candidates.iter().flatten().copied().collect();
-        let mut rmse = filter_rmse_batch(models, force, &valid).into_iter();
+        let mut rmse = match kernel {
+            Kernel::Fuse => filter_rmse_fuse_batch(models, force, &valid),
+            Kernel::Vector => filter_rmse_batch(models, force, &valid),
+        }
+        .into_iter();
         candidates
             .iter()
             .map(|p| p.and_then(|_| rmse.next()).unwrap_or(f64::NAN))
             .collect()
     };
+    // A generation's dozen children make two or more batches, one per core.
+    let batch = match kernel {
+        Kernel::Fuse => LANES,
+        Kernel::Vector => WIDTH,
+    };
     Ok(ga::minimise_batched(
         2,
-        LANES,
+        batch,
         objective,
         &ga_options,
         on_generation,
@@ -406,25 +611,35 @@ mod tests {
                 ..p
             },
         );
-        assert_eq!(models.samples.iter().filter(|s| s.is_none()).count(), 5);
+        assert_eq!(models.used.iter().filter(|&&u| !u).count(), 5);
         let sensor: Vec<f64> = estimate(&rec, &p).iter().map(|e| e.clamp_force).collect();
         assert_eq!(
             filter_rmse(&models, exact, &p).to_bits(),
             crate::rmse(&sensor, exact).to_bits()
         );
 
-        // In lock-step, a full batch of LANES and a partial one: each lane gives the same bits.
-        let params: Vec<EstimatorParams> = (0..LANES as u32 + 3)
-            .map(|i| EstimatorParams {
-                process_noise: 1e-4 * f64::from(i + 1),
-                measurement_noise: 0.05 + 0.01 * f64::from(i),
-                ..p
-            })
-            .collect();
-        let batch = filter_rmse_batch(&models, exact, &params);
-        assert_eq!(batch.len(), params.len());
-        for (b, p) in batch.iter().zip(&params) {
-            assert_eq!(b.to_bits(), filter_rmse(&models, exact, p).to_bits());
+        // Fuse in lock-step and the vector kernel, full batches and a partial one, a0 = 0 and
+        // a0 > 0 (the recursive kernel, its transient and its settled gain): the same bits.
+        for a0 in [0.0, 0.6, 0.98] {
+            let params: Vec<EstimatorParams> = (0..LANES as u32 + 3)
+                .map(|i| {
+                    let mut p = EstimatorParams {
+                        process_noise: 1e-4 * f64::from(i + 1) * 10f64.powi(i as i32 % 5),
+                        measurement_noise: 0.05 + 0.01 * f64::from(i),
+                        initial_covariance: f64::from(i % 3) * 40.0,
+                        ..p
+                    };
+                    p.stiffness.a0 = a0;
+                    p
+                })
+                .collect();
+            let fused = filter_rmse_fuse_batch(&models, exact, &params);
+            let vector = filter_rmse_batch(&models, exact, &params);
+            assert_eq!(vector.len(), params.len());
+            for ((f, v), p) in fused.iter().zip(&vector).zip(&params) {
+                assert_eq!(v.to_bits(), f.to_bits(), "a0 {a0}: {v} vs {f}");
+                assert_eq!(filter_rmse(&models, exact, p).to_bits(), f.to_bits());
+            }
         }
     }
 
@@ -460,10 +675,16 @@ mod tests {
         }
         assert_eq!(samples, rec.len() - 30);
         let models = ModelOutputs::new(&rec, &p);
-        assert_eq!(models.samples.iter().filter(|s| s.is_none()).count(), 60);
+        assert_eq!(models.used.iter().filter(|&&u| !u).count(), 60);
         assert_eq!(
             filter_rmse(&models, &exact, &p).to_bits(),
             rmse_of_sse(sse, samples).to_bits()
+        );
+        let mut lagged = p;
+        lagged.stiffness.a0 = 0.9;
+        assert_eq!(
+            filter_rmse(&models, &exact, &lagged).to_bits(),
+            filter_rmse_fuse_batch(&models, &exact, &[lagged])[0].to_bits()
         );
         let tuning = tune(
             &rec,

@@ -11,7 +11,9 @@ use anyhow::{bail, Context};
 use calibration::identify::{identify, Identification};
 use calibration::recording::{Column, LogOptions, Recording};
 use calibration::report::{self, Log, Report, Row, Traces, TuningSummary};
-use calibration::tune::{tune, GeneScale, TuneOptions, Tuning};
+use calibration::tune::{
+    self as tuning, tune, GeneScale, Kernel, ModelOutputs, TuneOptions, Tuning,
+};
 use calibration::virtual_bench::{record, ABS_MODULATION};
 use calibration::{
     bandwidths, base_for_period, calibrate, Calibration, CalibrationError, Reference,
@@ -130,10 +132,13 @@ enum Command {
         plant: PlantArgs,
     },
     /// Time GA runs with the given settings on the 160,000-sample stepwise recording of the
-    /// virtual bench.
+    /// virtual bench, the vector kernel against the `fuse` reference in the same run.
     Bench {
         #[arg(long, default_value_t = 5)]
         runs: usize,
+        /// The a0 of Eq. (14) instead of the identified one (a0 > 0 runs the recursive kernel).
+        #[arg(long)]
+        a0: Option<f64>,
         #[command(flatten)]
         ga: GaArgs,
         #[arg(long, value_enum, default_value_t = ScaleArg::Linear)]
@@ -419,16 +424,18 @@ fn run(command: Command) -> anyhow::Result<()> {
             ga,
             scale,
             plant,
+            a0,
         } => {
             let scale = match scale {
                 ScaleArg::Linear => GeneScale::Linear,
                 ScaleArg::Log => GeneScale::Log,
             };
-            Ok(bench(
+            bench(
                 runs,
                 &ga.options(scale),
                 &plant_params(&plant.set_plant).map_err(anyhow::Error::msg)?,
-            )?)
+                a0,
+            )
         }
     }
 }
@@ -912,43 +919,104 @@ fn write_outputs(out_dir: &Path, report: &Report, figures: &[Figure]) -> anyhow:
     Ok(())
 }
 
-fn bench(runs: usize, options: &TuneOptions, plant: &PlantParams) -> Result<(), CalibrationError> {
+/// Times GA runs on the stepwise recording with either kernel in the same run: the vector kernel
+/// on all threads and on one, and the `fuse` reference on all threads; prints the medians, their
+/// ratios to the reference, and the best Q, R and RMSE of both kernels with their relative
+/// differences.
+fn bench(
+    runs: usize,
+    options: &TuneOptions,
+    plant: &PlantParams,
+    a0: Option<f64>,
+) -> anyhow::Result<()> {
     let base = EstimatorParams::DOCUMENTED;
     let stepwise = record(Profile::Stepwise, plant, &base);
-    let id = identify(
+    let mut params = identify(
         &stepwise,
         &record(Profile::Ramp, plant, &base),
         &base,
         Reference::Sensor,
-    )?;
+    )?
+    .params;
+    if let Some(a0) = a0 {
+        params.stiffness.a0 = a0;
+    }
+    let threads = rayon::current_num_threads();
     println!(
-        "{} samples, {} threads",
+        "{} samples, a0 = {}, {threads} threads",
         stepwise.len(),
-        rayon::current_num_threads()
+        params.stiffness.a0
     );
-    for run in 1..=runs {
+    let one_thread = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let models_start = Instant::now();
+    let models = ModelOutputs::new(&stepwise, &params);
+    let models_time = models_start.elapsed().as_secs_f64();
+    let run_ga = |kernel| {
         let start = Instant::now();
-        let models = calibration::tune::ModelOutputs::new(&stepwise, &id.params);
-        let models_time = start.elapsed().as_secs_f64();
-        let t = Instant::now();
-        let result = calibration::tune::run_ga(
+        let ga = tuning::run_ga(
             &models,
             &stepwise,
-            &id.params,
+            &params,
             Reference::Sensor,
             options,
+            kernel,
             |_| {},
-        )?;
-        let ga = t.elapsed().as_secs_f64();
+        );
+        ga.map(|ga| (start.elapsed().as_secs_f64(), ga))
+    };
+    let (mut vector, mut single, mut fused) = (Vec::new(), Vec::new(), Vec::new());
+    let mut results = None;
+    for run in 1..=runs {
+        let (v, vector_ga) = run_ga(Kernel::Vector)?;
+        let (s, _) = one_thread.install(|| run_ga(Kernel::Vector))?;
+        let (f, fuse_ga) = run_ga(Kernel::Fuse)?;
         println!(
-            "run {run}: models {:.1} ms, GA {:.1} ms for {} evaluations ({:.0} evaluations/s, {:.2} ns/sample), RMSE {:.3} N",
-            1e3 * models_time,
-            1e3 * ga,
-            result.evaluations,
-            result.evaluations as f64 / ga,
-            1e9 * ga / (result.evaluations * stepwise.len()) as f64,
-            result.best_objective
+            "run {run}: vector {:.2} ms, vector on 1 thread {:.2} ms, fuse {:.2} ms",
+            1e3 * v,
+            1e3 * s,
+            1e3 * f
+        );
+        vector.push(v);
+        single.push(s);
+        fused.push(f);
+        results = Some((vector_ga, fuse_ga));
+    }
+    let Some((vector_ga, fuse_ga)) = results else {
+        bail!("--runs: at least one run");
+    };
+    let median = |times: &mut Vec<f64>| {
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
+    };
+    let (v, s, f) = (median(&mut vector), median(&mut single), median(&mut fused));
+    let evaluations = vector_ga.evaluations;
+    let per_sample = |t: f64| 1e9 * t / (evaluations * stepwise.len()) as f64;
+    println!(
+        "models once: {:.2} ms; median of {runs} GA runs, {evaluations} evaluations each:",
+        1e3 * models_time
+    );
+    for (what, t) in [
+        (format!("vector kernel, {threads} threads"), v),
+        ("vector kernel, 1 thread".to_string(), s),
+        (format!("fuse reference, {threads} threads"), f),
+    ] {
+        println!(
+            "  {what:<28} {:8.2} ms  {:.3} ns/sample  {:6.3} x the fuse reference",
+            1e3 * t,
+            per_sample(t),
+            t / f
         );
     }
+    let (q, r) = options.decode(&vector_ga.best_genes);
+    let (q_ref, r_ref) = options.decode(&fuse_ga.best_genes);
+    let relative = |a: f64, b: f64| ((a - b) / b).abs();
+    println!(
+        "best Q {q:e} R {r:e} RMSE {:e} N (vector); Q {q_ref:e} R {r_ref:e} RMSE {:e} N (fuse); relative differences {:e} {:e} {:e}",
+        vector_ga.best_objective,
+        fuse_ga.best_objective,
+        relative(q, q_ref),
+        relative(r, r_ref),
+        relative(vector_ga.best_objective, fuse_ga.best_objective)
+    );
     Ok(())
 }
