@@ -135,6 +135,18 @@ pub fn identify(
 ) -> Result<Identification, CalibrationError> {
     check_sample_period(stiffness, base)?;
     check_sample_period(ramp, base)?;
+    let stiffness_fit = identify_stiffness_on(stiffness, reference)?;
+    identify_with(stiffness_fit, stiffness, ramp, base, reference)
+}
+
+/// The Eq. (14) part of [`identify`], which does not depend on the base parameters.
+///
+/// # Errors
+/// As [`identify_stiffness`], or a missing reference column.
+pub fn identify_stiffness_on(
+    stiffness: &Recording,
+    reference: Reference,
+) -> Result<StiffnessFit, CalibrationError> {
     let force = stiffness.require(reference.column())?;
     // The estimator skips a sample with a NaN current too: its angle counts as NaN.
     let current = stiffness.motor_current_q();
@@ -148,7 +160,23 @@ pub fn identify(
                 .collect(),
         )
     };
-    let stiffness_fit = identify_stiffness(&angle, force, stiffness.origin())?;
+    identify_stiffness(&angle, force, stiffness.origin())
+}
+
+/// [`identify`] with the Eq. (14) fit of `stiffness` made beforehand
+/// ([`identify_stiffness_on`]), which candidates that differ only in their torque balance share.
+///
+/// # Errors
+/// As [`identify`].
+pub fn identify_with(
+    stiffness_fit: StiffnessFit,
+    stiffness: &Recording,
+    ramp: &Recording,
+    base: &EstimatorParams,
+    reference: Reference,
+) -> Result<Identification, CalibrationError> {
+    check_sample_period(stiffness, base)?;
+    check_sample_period(ramp, base)?;
     let friction = identify_friction(
         ramp.motor_angle(),
         ramp.motor_current_q(),

@@ -265,12 +265,16 @@ pub fn calibrate(
     mut on_generation: impl FnMut(usize, &Generation),
 ) -> Result<Calibration, CalibrationError> {
     let force = stiffness.require(reference.column())?;
+    check_sample_period(stiffness, base)?;
+    check_sample_period(ramp, base)?;
+    // Eq. (14) does not depend on what the candidates vary: fitted once.
+    let stiffness_fit = identify::identify_stiffness_on(stiffness, reference)?;
     let mut best: Option<(identify::Identification, tune::Tuning, f64)> = None;
     let mut candidates = Vec::with_capacity(standstill_speeds.len() + bandwidths.len());
     let mut try_candidate = |p: EstimatorParams,
                              best: &mut Option<(identify::Identification, tune::Tuning, f64)>|
      -> Result<(), CalibrationError> {
-        let id = identify::identify(stiffness, ramp, &p, reference)?;
+        let id = identify::identify_with(stiffness_fit.clone(), stiffness, ramp, &p, reference)?;
         let index = candidates.len();
         let start = std::time::Instant::now();
         let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
