@@ -1,13 +1,20 @@
-//! Cost of one estimator update (Eq. 14, 8-10, 15-21 for one 0.2 ms sample) and of one
-//! `fmi2DoStep` of 0.2 ms through the FMI glue; both against the 200 us sample budget.
+//! Cost of one estimator update (Eq. 14, 8-10, 15-21 for one 0.2 ms sample), of one
+//! `fmi2DoStep` of 0.2 ms through the exported C API (alone and after `fmi2SetReal` of both
+//! inputs), and of 32 s of native plant + estimator co-simulation (the virtual bench, no FMI).
+//! Before criterion measures each, a quick median of its own is printed with its ratio to the
+//! native estimator update (or, for the co-simulation, to 32 s of real time), measured in the
+//! same run.
 
 use std::hint::black_box;
+use std::time::Instant;
 
+use calibration::virtual_bench::record;
 use criterion::{criterion_group, criterion_main, Criterion};
-use emb_force::estimator::VirtualSensor;
+use emb_force::estimator::{EstimatorParams, VirtualSensor};
 use estimator_fmu::EstimatorFmu;
 use fmi2::api;
 use fmi2::ffi::{CallbackFunctions, CO_SIMULATION};
+use plant::{PlantParams, Profile};
 
 fn inputs(k: u64) -> (f64, f64) {
     (
@@ -16,10 +23,39 @@ fn inputs(k: u64) -> (f64, f64) {
     )
 }
 
+/// Median over 11 rounds of the time of one call of `f` [s], `calls` calls a round.
+fn median_per_call(calls: u64, mut f: impl FnMut(u64)) -> f64 {
+    let mut rounds: Vec<f64> = (0..11)
+        .map(|round| {
+            let start = Instant::now();
+            for k in 0..calls {
+                f(round * calls + k);
+            }
+            start.elapsed().as_secs_f64() / calls as f64
+        })
+        .collect();
+    rounds.sort_by(f64::total_cmp);
+    rounds[5]
+}
+
+/// The median of one native estimator update [s], the unit of the ratios printed.
+fn native_update() -> f64 {
+    let p = EstimatorParams::DOCUMENTED;
+    let mut s = VirtualSensor::new(&p);
+    median_per_call(200_000, |k| {
+        let (a, i) = inputs(k);
+        black_box(s.update(&p, black_box(a), black_box(i)).clamp_force);
+    })
+}
+
 fn update(c: &mut Criterion) {
-    let p = emb_force::estimator::EstimatorParams::DOCUMENTED;
+    let p = EstimatorParams::DOCUMENTED;
     let mut s = VirtualSensor::new(&p);
     let mut k = 0u64;
+    println!(
+        "estimator update (one sample): median {:.1} ns",
+        1e9 * native_update()
+    );
     c.bench_function("estimator update (one sample)", |b| {
         b.iter(|| {
             k += 1;
@@ -91,19 +127,61 @@ fn do_step(c: &mut Criterion) {
         api::setup_experiment::<EstimatorFmu>(c_, 0, 0.0, 0.0, 0, 0.0);
         api::enter_initialization_mode::<EstimatorFmu>(c_);
         api::exit_initialization_mode::<EstimatorFmu>(c_);
-        let mut k = 0u64;
+        // One communication point after the other, whichever closure steps: a step is fmi2OK
+        // (0) only at the instance's own time.
+        let steps = std::cell::Cell::new(0u64);
+        let step = || {
+            let k = steps.get();
+            steps.set(k + 1);
+            let status = api::do_step::<EstimatorFmu>(c_, k as f64 * 2e-4, 2e-4, 1);
+            assert_eq!(status, 0, "fmi2DoStep at step {k}");
+        };
+        let set_and_step = || {
+            let (a, i) = inputs(steps.get());
+            api::set_real::<EstimatorFmu>(c_, vrs.as_ptr(), 2, [a, i].as_ptr());
+            step();
+        };
+        let native = native_update();
+        let (with_inputs, alone) = (
+            median_per_call(200_000, |_| set_and_step()),
+            median_per_call(200_000, |_| step()),
+        );
+        println!(
+            "fmi2SetReal + fmi2DoStep: median {:.1} ns ({:.2} x one native update); fmi2DoStep alone: {:.1} ns ({:.2} x)",
+            1e9 * with_inputs,
+            with_inputs / native,
+            1e9 * alone,
+            alone / native
+        );
         c.bench_function("fmi2SetReal + fmi2DoStep (0.2 ms)", |b| {
-            b.iter(|| {
-                let (a, i) = inputs(k);
-                api::set_real::<EstimatorFmu>(c_, vrs.as_ptr(), 2, [a, i].as_ptr());
-                let s = api::do_step::<EstimatorFmu>(c_, k as f64 * 2e-4, 2e-4, 1);
-                k += 1;
-                black_box(s)
-            })
+            b.iter(set_and_step)
         });
+        c.bench_function("fmi2DoStep (0.2 ms, inputs held)", |b| b.iter(step));
         api::free_instance::<EstimatorFmu>(c_);
     }
 }
 
-criterion_group!(benches, update, do_step);
+fn co_simulation(c: &mut Criterion) {
+    let (plant, p) = (PlantParams::default(), EstimatorParams::DOCUMENTED);
+    let run = || black_box(record(Profile::Stepwise, &plant, &p));
+    let mut times: Vec<f64> = (0..5)
+        .map(|_| {
+            let start = Instant::now();
+            run();
+            start.elapsed().as_secs_f64()
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    println!(
+        "32 s stepwise, native plant + estimator co-simulation: median {:.3} s ({:.4} x real time)",
+        times[2],
+        times[2] / Profile::Stepwise.duration()
+    );
+    let mut group = c.benchmark_group("co-simulation");
+    group.sample_size(10);
+    group.bench_function("32 s stepwise, plant + estimator, native", |b| b.iter(run));
+    group.finish();
+}
+
+criterion_group!(benches, update, do_step, co_simulation);
 criterion_main!(benches);

@@ -244,7 +244,12 @@ struct Lanes {
 /// Sums of squared errors of the lanes and the number of samples with a reference: the whole
 /// recursion, Eq. (15)-(19) as [`fuse`] runs it, until the covariance of every lane has settled,
 /// then the state update of Eq. (15)-(16) with the settled gains.
-#[multiversion::multiversion(targets = "simd")]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512vl+avx512dq+avx2+fma",
+    "x86_64+avx2+fma",
+    "x86_64+sse4.2",
+    "aarch64+neon"
+))]
 fn sse_recursive(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; WIDTH], usize) {
     let a = l.a0;
     let (mut x, mut p, mut gain) = ([0.0; WIDTH], l.p0, [0.0; WIDTH]);
@@ -285,7 +290,12 @@ fn sse_recursive(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; 
 
 /// [`sse_recursive`] for `a0 = 0`: `x(k|k-1) = B*u` and `K = Q / (Q + R)` from the first
 /// sample, so no estimate depends on the one before (but a rejected sample's, held).
-#[multiversion::multiversion(targets = "simd")]
+#[multiversion::multiversion(targets(
+    "x86_64+avx512f+avx512vl+avx512dq+avx2+fma",
+    "x86_64+avx2+fma",
+    "x86_64+sse4.2",
+    "aarch64+neon"
+))]
 fn sse_decoupled(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; WIDTH], usize) {
     let gain: [f64; WIDTH] = std::array::from_fn(|j| {
         let s = l.q[j] + l.r[j];
