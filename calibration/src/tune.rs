@@ -241,9 +241,16 @@ struct Lanes {
     p0: [f64; WIDTH],
 }
 
+/// Period of the settled gains of [`sse_recursive`]: the covariance of a lane ends in a fixed
+/// point or, through rounding, in a cycle of 2 or 3 values, so every lane's gains repeat with a
+/// period of 6.
+const PERIOD: usize = 6;
+
 /// Sums of squared errors of the lanes and the number of samples with a reference: the whole
-/// recursion, Eq. (15)-(19) as [`fuse`] runs it, until the covariance of every lane has settled,
-/// then the state update of Eq. (15)-(16) with the settled gains.
+/// recursion, Eq. (15)-(19) as [`fuse`] runs it, until the covariance P(k|k) of every lane
+/// repeats one of its last three values bit for bit (from then on its gains repeat with that
+/// period), then the state update of Eq. (15)-(16) with the gains of a table of [`PERIOD`]
+/// steps.
 #[multiversion::multiversion(targets(
     "x86_64+avx512f+avx512vl+avx512dq+avx2+fma",
     "x86_64+avx2+fma",
@@ -252,12 +259,17 @@ struct Lanes {
 ))]
 fn sse_recursive(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; WIDTH], usize) {
     let a = l.a0;
-    let (mut x, mut p, mut gain) = ([0.0; WIDTH], l.p0, [0.0; WIDTH]);
+    let (mut x, mut p) = ([0.0; WIDTH], l.p0);
+    // P(k-2|k-2), P(k-3|k-3), and the gains K(k), K(k-1), K(k-2).
+    let mut older = [[f64::NAN; WIDTH]; 2];
+    let mut gains = [[0.0; WIDTH]; 3];
+    let mut period = [0; WIDTH];
     let (mut sse, mut samples) = ([0.0; WIDTH], 0);
     let mut k = 0;
+    let mut settled = false;
     for (used, bu, z, f) in rows(models, reference, 0) {
-        let mut settled = used;
         if used {
+            let (mut gain, mut p_next) = ([0.0; WIDTH], [0.0; WIDTH]);
             for j in 0..WIDTH {
                 let x_prior = a[j] * x[j] + bu;
                 let p_prior = a[j] * p[j] * a[j] + l.q[j];
@@ -265,10 +277,16 @@ fn sse_recursive(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; 
                 // A singular update (s = 0) keeps the prediction, as `fuse` does.
                 gain[j] = if s == 0.0 { 0.0 } else { p_prior * (1.0 / s) };
                 x[j] = x_prior + gain[j] * (z - x_prior);
-                let p_next = (1.0 - gain[j]) * p_prior;
-                settled &= p_next == p[j];
-                p[j] = p_next;
+                p_next[j] = (1.0 - gain[j]) * p_prior;
             }
+            for j in 0..WIDTH {
+                period[j] = [p[j], older[0][j], older[1][j]]
+                    .iter()
+                    .position(|&old| old == p_next[j])
+                    .map_or(0, |m| m + 1);
+            }
+            settled = period.iter().all(|&m| m > 0);
+            (older, p, gains) = ([p, older[0]], p_next, [gain, gains[0], gains[1]]);
         }
         accumulate(&mut sse, &mut samples, &x, f);
         k += 1;
@@ -276,16 +294,130 @@ fn sse_recursive(models: &ModelOutputs, reference: &[f64], l: &Lanes) -> ([f64; 
             break;
         }
     }
+    if !settled {
+        return (sse, samples);
+    }
+    // K(k + 1 + t) = K(k - m + 1 + t mod m) for a lane of period m.
+    let table: [[f64; WIDTH]; PERIOD] =
+        std::array::from_fn(|t| std::array::from_fn(|j| gains[period[j] - 1 - t % period[j]][j]));
+    let mut phase = 0;
+    let contraction = table
+        .iter()
+        .flat_map(|g| g.iter().zip(&a))
+        .fold(0.0_f64, |c, (g, a)| c.max((a * (1.0 - g)).abs()));
+    if let Some(warm_up) = warm_up(contraction) {
+        let mut xs = vec![[0.0; WIDTH]; BLOCK];
+        while k + BLOCK <= models.len().min(reference.len()) {
+            (x, phase) = settled_block(models, k, &a, &table, (x, phase), warm_up, &mut xs);
+            for (x, &f) in xs.iter().zip(&reference[k..k + BLOCK]) {
+                accumulate(&mut sse, &mut samples, x, f);
+            }
+            k += BLOCK;
+        }
+    }
     for (used, bu, z, f) in rows(models, reference, k) {
         if used {
-            for j in 0..WIDTH {
-                let x_prior = a[j] * x[j] + bu;
-                x[j] = x_prior + gain[j] * (z - x_prior);
-            }
+            settled_step(&mut x, &mut phase, &a, &table, bu, z);
         }
         accumulate(&mut sse, &mut samples, &x, f);
     }
     (sse, samples)
+}
+
+/// Samples of one block of [`settled_block`], and its chains.
+const BLOCK: usize = 8192;
+const CHAINS: usize = 8;
+
+/// Samples a chain of [`settled_block`] runs ahead of its part to forget its start: a
+/// difference shrinks by `contraction` per sample, and by `e^-45` (about 3e-20) over the
+/// warm-up. `None` if that takes more than half a chain's part.
+fn warm_up(contraction: f64) -> Option<usize> {
+    let samples = (45.0 / -contraction.ln()).ceil() + 2.0;
+    (samples <= (BLOCK / CHAINS / 2) as f64).then_some(samples as usize)
+}
+
+/// The settled recursion of Eq. (15)-(16) on one sample the sensor uses, with the gains of
+/// `phase` in the table, and the phase of the next.
+#[inline(always)]
+fn settled_step(
+    x: &mut [f64; WIDTH],
+    phase: &mut usize,
+    a: &[f64; WIDTH],
+    table: &[[f64; WIDTH]; PERIOD],
+    bu: f64,
+    z: f64,
+) {
+    let gain = &table[*phase];
+    for j in 0..WIDTH {
+        let x_prior = a[j] * x[j] + bu;
+        x[j] = x_prior + gain[j] * (z - x_prior);
+    }
+    *phase = if *phase + 1 == PERIOD { 0 } else { *phase + 1 };
+}
+
+/// The estimates of the [`BLOCK`] samples from `from`, the settled recursion started at
+/// `(x, phase)`, into `xs`; returns the state after the block. The block is cut into
+/// [`CHAINS`] parts run side by side (one filter step's latency hides the others'); every part
+/// but the first starts `warm_up` samples early from zero, at the phase that makes its phase
+/// right at its start. A part's estimates are the sequential ones if its state (estimates and
+/// phase) at the end of the warm-up equals, bit for bit, the state the part before ends with (the recursion is
+/// deterministic from there); otherwise the rest of the block is run again sequentially. So the
+/// estimates are always the sequential recursion's, and the caller sums their squared errors in
+/// sample order.
+#[inline(always)]
+fn settled_block(
+    models: &ModelOutputs,
+    from: usize,
+    a: &[f64; WIDTH],
+    table: &[[f64; WIDTH]; PERIOD],
+    (x, phase): ([f64; WIDTH], usize),
+    warm_up: usize,
+    xs: &mut [[f64; WIDTH]],
+) -> ([f64; WIDTH], usize) {
+    let part = BLOCK / CHAINS;
+    let used_in = |start: usize, len: usize| {
+        models.used[start..start + len]
+            .iter()
+            .filter(|&&u| u)
+            .count()
+    };
+    let step = |x: &mut [f64; WIDTH], phase: &mut usize, k: usize| {
+        if models.used[k] {
+            settled_step(x, phase, a, table, models.input_force[k], models.torque[k]);
+        }
+    };
+    let mut chains = [([0.0; WIDTH], phase); CHAINS];
+    chains[0].0 = x;
+    let mut at_start = phase;
+    for (c, (_, phase)) in chains.iter_mut().enumerate().skip(1) {
+        let start = from + c * part;
+        at_start = (at_start + used_in(start - part, part)) % PERIOD;
+        *phase = (at_start + PERIOD - used_in(start - warm_up, warm_up) % PERIOD) % PERIOD;
+    }
+    for i in 0..warm_up {
+        for (c, (x, phase)) in chains.iter_mut().enumerate().skip(1) {
+            step(x, phase, from + c * part - warm_up + i);
+        }
+    }
+    let warmed = chains;
+    for i in 0..part {
+        for (c, (x, phase)) in chains.iter_mut().enumerate() {
+            step(x, phase, from + c * part + i);
+            xs[c * part + i] = *x;
+        }
+    }
+    let bits = |x: &[f64; WIDTH]| x.map(f64::to_bits);
+    for c in 1..CHAINS {
+        if warmed[c].1 != chains[c - 1].1 || bits(&warmed[c].0) != bits(&chains[c - 1].0) {
+            let (mut x, mut phase) = chains[c - 1];
+            for (i, estimate) in xs.iter_mut().enumerate().skip(c * part) {
+                step(&mut x, &mut phase, from + i);
+                *estimate = x;
+            }
+            return (x, phase);
+        }
+    }
+    chains[CHAINS - 1]
 }
 
 /// [`sse_recursive`] for `a0 = 0`: `x(k|k-1) = B*u` and `K = Q / (Q + R)` from the first
@@ -594,6 +726,7 @@ mod tests {
     use super::*;
     use crate::recording::Column;
     use crate::virtual_bench::{estimate, record};
+    use emb_force::stiffness::StiffnessParams;
     use plant::{PlantParams, Profile};
 
     #[test]
@@ -642,6 +775,14 @@ mod tests {
                     p.stiffness.a0 = a0;
                     p
                 })
+                .chain([EstimatorParams {
+                    // With a0 = 0.98 its P(k|k) ends in a cycle of two values.
+                    process_noise: 3.6e-3,
+                    measurement_noise: 0.05,
+                    initial_covariance: 40.0,
+                    stiffness: StiffnessParams { a0, ..p.stiffness },
+                    ..p
+                }])
                 .collect();
             let fused = filter_rmse_fuse_batch(&models, exact, &params);
             let vector = filter_rmse_batch(&models, exact, &params);
@@ -712,6 +853,31 @@ mod tests {
         )
         .unwrap();
         assert!(tuning.rmse.is_finite() && tuning.scan.best_rmse.is_finite());
+    }
+
+    #[test]
+    fn vector_kernel_is_the_fuse_reference_on_mixed_batches_of_a_long_recording() {
+        // Stepwise (160,000 samples, 19 blocks of the split recursion), lanes of a batch with
+        // different Q and R spread over the method's range, so some end in a cycle of P.
+        let mut p = EstimatorParams::DOCUMENTED;
+        let rec = record(Profile::Stepwise, &PlantParams::default(), &p);
+        let sensor = rec.require(Column::ClampForceSensor).unwrap();
+        for a0 in [0.5, 0.98] {
+            p.stiffness.a0 = a0;
+            let models = ModelOutputs::new(&rec, &p);
+            let params: Vec<EstimatorParams> = (0..48u32)
+                .map(|i| EstimatorParams {
+                    process_noise: 1e-4 + 0.1 * f64::from(i * 7_919 % 48) / 48.0,
+                    measurement_noise: 1e-4 + 0.1 * f64::from(i * 104_729 % 47) / 47.0,
+                    ..p
+                })
+                .collect();
+            let vector = filter_rmse_batch(&models, sensor, &params);
+            let fused = filter_rmse_fuse_batch(&models, sensor, &params);
+            for (i, (v, f)) in vector.iter().zip(&fused).enumerate() {
+                assert_eq!(v.to_bits(), f.to_bits(), "a0 {a0}, lane {i}: {v} vs {f}");
+            }
+        }
     }
 
     #[test]

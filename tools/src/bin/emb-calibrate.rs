@@ -1011,9 +1011,11 @@ fn bench(
     let (q_ref, r_ref) = options.decode(&fuse_ga.best_genes);
     let relative = |a: f64, b: f64| ((a - b) / b).abs();
     println!(
-        "best Q {q:e} R {r:e} RMSE {:e} N (vector); Q {q_ref:e} R {r_ref:e} RMSE {:e} N (fuse); relative differences {:e} {:e} {:e}",
+        "best Q {q:e} R {r:e} RMSE {:e} N after {} evaluations (vector); Q {q_ref:e} R {r_ref:e} RMSE {:e} N after {} evaluations (fuse); relative differences {:e} {:e} {:e}",
         vector_ga.best_objective,
+        vector_ga.evaluations,
         fuse_ga.best_objective,
+        fuse_ga.evaluations,
         relative(q, q_ref),
         relative(r, r_ref),
         relative(vector_ga.best_objective, fuse_ga.best_objective)
