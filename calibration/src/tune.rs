@@ -653,7 +653,24 @@ impl TuneOptions {
     }
 }
 
-/// The RMSE over Q/R from 1e-8 to 1e4, four points per decade, at R = sqrt(lo*hi).
+/// A golden-section bracket `(a, b, x1, x2)`, `a < x1 < x2 < b`.
+type Bracket = (f64, f64, f64, f64);
+
+const INV_PHI: f64 = 0.618_033_988_749_894_9;
+
+/// The two brackets one golden-section step of [`scan_ratio`] can lead to, each with the point
+/// it evaluates: the minimum left of `x2` (`f1 <= f2`), or right of `x1`. The very operations of
+/// the step, so the points are the step's bit for bit.
+fn golden_steps((a, b, x1, x2): Bracket) -> [(Bracket, f64); 2] {
+    let left = x2 - INV_PHI * (x2 - a);
+    let right = x1 + INV_PHI * (b - x1);
+    [((a, x2, left, x1), left), ((x1, b, x2, right), right)]
+}
+
+/// The RMSE over Q/R from 1e-8 to 1e4, four points per decade, at R = sqrt(lo*hi). The golden
+/// section evaluates the points of three steps in one batch (the next point and the two and four
+/// the comparisons can lead to), which gives the sequential search's points and values in a
+/// third of the passes over the recording.
 fn scan_ratio(
     models: &ModelOutputs,
     force: &[f64],
@@ -666,7 +683,34 @@ fn scan_ratio(
         measurement_noise: r,
         ..*params
     };
-    let rmse_at = |log_ratio: f64| filter_rmse(models, force, &at(log_ratio));
+    // The RMSE of golden-section points, evaluated a batch ahead (below).
+    let mut known: Vec<(f64, f64)> = Vec::new();
+    let mut rmse_at = |bracket: Bracket, points: &[f64]| -> f64 {
+        let x = points[0];
+        if let Some(&(_, f)) = known.iter().find(|(k, _)| k.to_bits() == x.to_bits()) {
+            return f;
+        }
+        // Whatever the comparisons, the next two steps evaluate two of these six points.
+        let mut ahead = points.to_vec();
+        let mut brackets = vec![bracket];
+        for _ in 0..2 {
+            brackets = brackets
+                .iter()
+                .flat_map(|&b| golden_steps(b))
+                .map(|(b, x)| {
+                    ahead.push(x);
+                    b
+                })
+                .collect();
+        }
+        let rmse = filter_rmse_batch(
+            models,
+            force,
+            &ahead.iter().map(|&x| at(x)).collect::<Vec<_>>(),
+        );
+        known.extend(ahead.into_iter().zip(rmse));
+        known[known.len() - 6 - points.len()].1
+    };
     let grid: Vec<f64> = (-32..=16).map(|i| f64::from(i) / 4.0).collect();
     let rmse: Vec<f64> = grid
         .par_chunks(LANES)
@@ -680,22 +724,24 @@ fn scan_ratio(
         .collect();
     let best = (0..grid.len()).fold(0, |b, i| if rmse[i] < rmse[b] { i } else { b });
     // Golden section between the best grid point's neighbours, on log10(Q/R).
-    const INV_PHI: f64 = 0.618_033_988_749_894_9;
     let (mut a, mut b) = (
         grid[best.saturating_sub(1)],
         grid[(best + 1).min(grid.len() - 1)],
     );
     let (mut x1, mut x2) = (b - INV_PHI * (b - a), a + INV_PHI * (b - a));
-    let (mut f1, mut f2) = (rmse_at(x1), rmse_at(x2));
+    let (mut f1, mut f2) = (
+        rmse_at((a, b, x1, x2), &[x1, x2]),
+        rmse_at((a, b, x1, x2), &[x2]),
+    );
     while b - a > 1e-3 {
         if f1 <= f2 {
             (b, x2, f2) = (x2, x1, f1);
             x1 = b - INV_PHI * (b - a);
-            f1 = rmse_at(x1);
+            f1 = rmse_at((a, b, x1, x2), &[x1]);
         } else {
             (a, x1, f1) = (x1, x2, f2);
             x2 = a + INV_PHI * (b - a);
-            f2 = rmse_at(x2);
+            f2 = rmse_at((a, b, x1, x2), &[x2]);
         }
     }
     let (best_log, best_rmse) =
@@ -878,6 +924,55 @@ mod tests {
                 assert_eq!(v.to_bits(), f.to_bits(), "a0 {a0}, lane {i}: {v} vs {f}");
             }
         }
+    }
+
+    #[test]
+    fn the_batched_golden_section_is_the_sequential_one() {
+        let p = EstimatorParams::DOCUMENTED;
+        let rec = record(Profile::Panic, &PlantParams::default(), &p);
+        let force = rec.require(Column::ClampForceSensor).unwrap();
+        let models = ModelOutputs::new(&rec, &p);
+        let scan = scan_ratio(&models, force, &p, (1e-4, 0.1));
+        // The search one point at a time, from the grid's best point.
+        let r = scan.measurement_noise;
+        let rmse_at = |x: f64| {
+            let q = EstimatorParams {
+                process_noise: r * 10f64.powf(x),
+                measurement_noise: r,
+                ..p
+            };
+            filter_rmse(&models, force, &q)
+        };
+        let best = (0..scan.points.len()).fold(0, |b, i| {
+            if scan.points[i].1 < scan.points[b].1 {
+                i
+            } else {
+                b
+            }
+        });
+        let (mut a, mut b) = (
+            f64::from(best as u32 - 1) / 4.0 - 8.0,
+            f64::from(best as u32 + 1) / 4.0 - 8.0,
+        );
+        let (mut x1, mut x2) = (b - INV_PHI * (b - a), a + INV_PHI * (b - a));
+        let (mut f1, mut f2) = (rmse_at(x1), rmse_at(x2));
+        let mut steps = 0;
+        while b - a > 1e-3 {
+            if f1 <= f2 {
+                (b, x2, f2) = (x2, x1, f1);
+                x1 = b - INV_PHI * (b - a);
+                f1 = rmse_at(x1);
+            } else {
+                (a, x1, f1) = (x1, x2, f2);
+                x2 = a + INV_PHI * (b - a);
+                f2 = rmse_at(x2);
+            }
+            steps += 1;
+        }
+        assert!(steps > 6, "{steps} steps");
+        let (x, f) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
+        assert_eq!(scan.best_rmse.to_bits(), f.to_bits());
+        assert_eq!(scan.best_ratio.to_bits(), 10f64.powf(x).to_bits());
     }
 
     #[test]
