@@ -1,0 +1,113 @@
+"""Sensorless operation: the plant's force loop closed on the estimator's fused clamp_force,
+judged on the exact force against the demand beside the loop closed on the force sensor
+(harness/closed_loop.py defines the metrics), under fmpy (harness order) and under libcosim
+loading the shipped SSP system tests/systems/EmbSensorless.ssd (its own feedback_source
+binding, one step more of loop delay: a Jacobi master).
+
+    python -m tests.test_closed_loop OUT.ssp   # packs the SSP archive (system + the built FMUs)
+"""
+
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import closed_loop, cosim
+
+SYSTEM = Path(__file__).resolve().parent / "systems" / "EmbSensorless.ssd"
+H_NS = 200_000
+assert H_NS * 1e-9 == cosim.H
+RMSE_RATIO = 1.2
+"""Sensorless tracking RMSE at most this times the sensor loop's."""
+PEAK_RATIO = 1.1
+"""Peak exact force at most this times the largest demand."""
+
+
+def pack_ssp(out: Path) -> Path:
+    with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
+        z.write(SYSTEM, "SystemStructure.ssd")
+        z.write(cosim.require(cosim.PLANT_FMU), "resources/EmbPlant.fmu")
+        z.write(cosim.require(cosim.ESTIMATOR_FMU), "resources/EmbForceEstimator.fmu")
+    return out
+
+
+@pytest.fixture(scope="session")
+def loops(estimator_fmu, plant_fmu) -> dict:
+    """{(profile, loop): tracking metrics} of both loops on every profile, under fmpy."""
+    return closed_loop.measure()
+
+
+@pytest.mark.parametrize("profile", closed_loop.PROFILES)
+def test_sensorless_tracks_the_demand_like_the_sensor_loop(loops, profile, report):
+    sensor, sensorless = loops[profile, "force sensor"], loops[profile, "estimate"]
+    if profile == closed_loop.PROFILES[0]:
+        report("closed loop (fmpy, h = 0.2 ms)", closed_loop.table(loops))
+    assert sensorless["rmse"] <= RMSE_RATIO * sensor["rmse"], (sensorless["rmse"], sensor["rmse"])
+    assert sensorless["peak_ratio"] <= PEAK_RATIO, sensorless["peak_ratio"]
+    assert sensor["peak_ratio"] <= PEAK_RATIO, sensor["peak_ratio"]
+
+
+@pytest.mark.parametrize("profile", ["stepwise", "abs", "panic"])
+def test_holds_have_no_limit_cycle(loops, profile):
+    """The rotor never reverses direction in the second half of a hold, on either loop; the
+    sensorless hold error (the estimator's bias) stays within 3 % of the largest demand."""
+    for loop in ("force sensor", "estimate"):
+        assert loops[profile, loop]["hold_reversals"] == 0, (profile, loop)
+    demand = cosim.profile(profile)
+    assert loops[profile, "estimate"]["hold_error"] <= 0.03 * demand.max()
+
+
+def test_libcosim_closes_the_loop_from_the_shipped_ssp(loops, tmp_path, report):
+    from libcosimpy.CosimEnums import CosimExecutionState, CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    with zipfile.ZipFile(pack_ssp(tmp_path / "EmbSensorless.ssp")) as z:
+        z.extractall(tmp_path / "ssp")
+    execution = CosimExecution.from_ssp_file(str(tmp_path / "ssp"), step_size=H_NS)
+    slaves = {info.name.decode(): info.index for info in execution.slave_infos()}
+    plant, estimator = slaves["plant"], slaves["estimator"]
+    vr = {i: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for i in (plant, estimator)}
+    demand = cosim.profile("stepwise")
+    n = len(demand)
+    override = CosimManipulator.create_override()
+    assert execution.add_manipulator(override)
+    series = CosimObserver.create_time_series(buffer_size=n + 1)
+    last = CosimObserver.create_last_value()
+    assert execution.add_observer(series) and execution.add_observer(last)
+    observed = {"clamp_force": (plant, "clamp_force"), "motor_speed": (plant, "motor_speed"), "clamp_force_estimate": (estimator, "clamp_force")}
+    for slave, name in observed.values():
+        assert series.start_time_series(slave, vr[slave][name], CosimVariableType.REAL)
+    changes = [0, *(np.flatnonzero(np.diff(demand)) + 1), n]
+    demand_vr = vr[plant]["force_demand"]
+    assert execution.real_initial_value(plant, demand_vr, float(demand[0]))
+    for k, end in zip(changes[:-1], changes[1:]):
+        assert override.slave_real_values(plant, [demand_vr], [float(demand[k])])
+        assert execution.simulate_until(end * H_NS)
+    status = execution.status()
+    assert status.current_time == n * H_NS and status.state != CosimExecutionState.ERROR.value
+    # The system's own parameter binding switched the plant to the external feedback.
+    assert last.last_integer_values(plant, [vr[plant]["feedback_source"]]) == [1]
+
+    recording = {"force_demand": demand}
+    for key, (slave, name) in observed.items():
+        _times, steps, values = series.time_series_real_samples(slave, vr[slave][name], 0, n + 1)
+        assert len(values) == n, (name, len(values))
+        recording[key] = np.array(values)
+    # Row k of a Jacobi master holds the values after step k: the demand of step k - 1.
+    recording["force_demand"] = np.concatenate([[0.0], demand[:-1]])
+    ours = closed_loop.tracking(recording)
+    sensor = loops["stepwise", "force sensor"]
+    report("closed loop under libcosim (SSP, stepwise)", closed_loop.table({("stepwise", "estimate, libcosim"): ours}))
+    assert ours["rmse"] <= RMSE_RATIO * sensor["rmse"], (ours["rmse"], sensor["rmse"])
+    assert ours["peak_ratio"] <= PEAK_RATIO
+    assert ours["hold_reversals"] == 0
+
+
+if __name__ == "__main__":
+    sys.exit(print(pack_ssp(Path(sys.argv[1]))))
