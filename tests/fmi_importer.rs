@@ -73,7 +73,11 @@ fn fmi_crate_cosimulation_equals_the_native_bench() {
         inst.init();
     }
     let demand = vr(&plant_import, "force_demand", plant_fmu::vr::FORCE_DEMAND);
-    let plant_out = plant_fmu::OUTPUTS.map(|(name, declared)| vr(&plant_import, name, declared));
+    // The sensor outputs and the exact force; the drift outputs that follow are not recorded.
+    let plant_out: [u32; 5] = std::array::from_fn(|i| {
+        let (name, declared) = plant_fmu::OUTPUTS[i];
+        vr(&plant_import, name, declared)
+    });
     use estimator_fmu::vr as e;
     let est_in = [
         ("motor_angle", e::MOTOR_ANGLE),

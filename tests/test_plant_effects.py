@@ -1,9 +1,10 @@
 """The drifts and effects of a real brake in the plant FMU (EmbPlant), each measured through
 fmpy against its documented magnitude (the start values of the FMU's modelDescription.xml):
-braking heat and pad wear, the winding's copper-loss heating, what temperature and wear do to the caliper, contact-point scatter
+braking heat and pad wear, the winding's copper-loss heating, what the winding temperature does to
+the torque constant and the grease friction, what temperature and wear do to the caliper, contact-point scatter
 and knock-back, disc thickness variation, the force sensor's lag and placement hysteresis,
-the encoder's zero error, the tunable parameters, the hold modes and the step rule. Runs are
-short (0.5-12 s of plant time each). The measured figures are printed in the terminal summary."""
+the current sensor's offset drift and ripple, the encoder's zero error, the tunable parameters, the hold modes and the step rule. Runs are
+short (0.3-12 s of plant time each). The measured figures are printed in the terminal summary."""
 
 import numpy as np
 import pytest
@@ -110,6 +111,83 @@ def test_copper_losses_heat_the_winding(params, report):
     assert rise == pytest.approx(expected, rel=0.03)
     assert rise > 1.0
     report("winding heating", f"3 s at 8 kN: +{rise:.2f} K (documented model {expected:.2f} K)")
+
+
+# An exact current sensor (no noise, ripple or offset drift; a 24-bit ADC, LSB 5 uA, in place
+# of the 12-bit one's 19.5 mA) without cogging: the measured q current is then the true one,
+# which the torque balance J dw/dt = km i - gamma F - T_f ties to the outputs.
+EXACT_CURRENT = {
+    "current_noise_std": 0.0,
+    "current_ripple": 0.0,
+    "current_offset_drift": 0.0,
+    "current_adc_bits": 24,
+    "cogging_amplitude": 0.0,
+}
+
+
+def true_current(rec: dict, p: dict) -> np.ndarray:
+    """The q current the torque balance needs without friction (friction_scale = 0) at the
+    nominal km: (gamma F + J dw/dt) / km, dw/dt from the speed output."""
+    return (p["gamma"] * rec["clamp_force"] + p["inertia"] * np.gradient(rec["motor_speed"], H)) / p["km"]
+
+
+def test_hot_winding_needs_more_current_for_the_same_force(params, report):
+    """Held at 6 kN with the friction off (friction_scale = 0: a stuck rotor's current is
+    otherwise anywhere in the stiction band, +-0.7 A, against the 0.3 A effect), exact current
+    sensor, once with the winding at 20 C and once at 80 C (the winding starts at
+    ambient_temperature; the coefficients are referred to 20 C). The held current is then
+    gamma F / km(T), km(T) = km (1 + km_temperature (T - 20 C)): per newton it is larger in the
+    hot run by km(T_cold) / km(T_hot), 1.064 for -0.1 %/K over 60 K. Mean over the last second
+    of a 2 s hold (the current hunts by about 1 A rms without friction; its mean closes the
+    torque balance to 2e-4 of km), so the factor is checked to 0.2 % (3 % of the effect)."""
+    p = params
+    k0 = int(1.0 / H)
+    per_newton, temperature = {}, {}
+    for ambient in (20.0, 80.0):
+        rec = run(int(2.0 / H), 6000.0, {**EXACT_CURRENT, "friction_scale": 0.0, "ambient_temperature": ambient})
+        per_newton[ambient] = rec["motor_current_q"][k0:].mean() / rec["clamp_force"][k0:].mean()
+        temperature[ambient] = rec["motor_temperature"][k0:].mean()
+    km_at = lambda t: 1 + p["km_temperature"] * (t - 20.0)
+    factor = per_newton[80.0] / per_newton[20.0]
+    expected = km_at(temperature[20.0]) / km_at(temperature[80.0])
+    assert expected > 1.05
+    assert factor == pytest.approx(expected, rel=0.002)
+    coeff = (1 / factor - 1) / (temperature[80.0] - temperature[20.0])
+    report(
+        "torque constant vs winding temperature",
+        f"6 kN hold at {temperature[20.0]:.1f} C and {temperature[80.0]:.1f} C: current x{factor:.4f} "
+        f"(documented x{expected:.4f}), i.e. km {coeff * 100:+.4f} %/K (documented {p['km_temperature'] * 100:+.4f} %/K)",
+    )
+
+
+def test_hot_grease_lowers_the_friction(params, report):
+    """Closing a 3 mm air gap (so that ~60 ms run at the capped 995 rad/s, no load) with the
+    winding at 20 C and at 80 C, km_temperature = 0 and an exact current sensor: there the
+    friction is the grease's alone, Coulomb (the Stribeck dip is gone beyond 50 Stribeck
+    speeds) plus viscous, km i = T_c g + B_v g w + J dw/dt, and the grease factor g = 1 +
+    grease_temperature (T - 20 C) is 0.82 at 80 C for -0.3 %/K. Measured: the friction torque
+    over the documented T_c + B_v w, hot over cold, to 0.5 % (3 % of the 18 % effect)."""
+    p = params
+    grease, temperature = {}, {}
+    for ambient in (20.0, 80.0):
+        rec = run(int(0.3 / H), 1000.0, {**EXACT_CURRENT, "km_temperature": 0.0, "air_gap": 3e-3, "ambient_temperature": ambient})
+        free = (rec["time"] > 0.1) & (rec["clamp_force"] == 0.0)
+        w, n = rec["motor_speed"][free], free.sum()
+        assert n > 200 and w.min() > 50 * p["stribeck_speed"] and np.ptp(w) < 2.0
+        friction = p["km"] * rec["motor_current_q"][free].mean() - p["inertia"] * (w[-1] - w[0]) / ((n - 1) * H)
+        grease[ambient] = friction / (p["coulomb_torque"] + p["viscous_coeff"] * w.mean())
+        temperature[ambient] = rec["motor_temperature"][free].mean()
+    factor_at = lambda t: 1 + p["grease_temperature"] * (t - 20.0)
+    ratio = grease[80.0] / grease[20.0]
+    expected = factor_at(temperature[80.0]) / factor_at(temperature[20.0])
+    assert expected < 0.85
+    assert ratio == pytest.approx(expected, rel=0.005)
+    coeff = (ratio - 1) / (temperature[80.0] - temperature[20.0]) * factor_at(temperature[20.0])
+    report(
+        "grease friction vs winding temperature",
+        f"995 rad/s in the gap at {temperature[20.0]:.1f} C and {temperature[80.0]:.1f} C: friction x{ratio:.4f} "
+        f"(documented x{expected:.4f}), i.e. {coeff * 100:+.3f} %/K (documented {p['grease_temperature'] * 100:+.3f} %/K)",
+    )
 
 
 def contact_and_stiffness(rec: dict, p: dict, level: float):
@@ -279,6 +357,67 @@ def test_encoder_offset_shifts_every_angle_and_is_tunable(params, report):
     jump = rec["motor_angle"][k_set + 1] - rec["motor_angle"][k_set]
     assert jump == pytest.approx(0.5, abs=2 * res)
     report("encoder offset", f"1 rad offset: first contact {shifted - base:.3f} rad later; mid-run +0.5 rad: reading +{jump:.3f} rad")
+
+
+def test_current_offset_drifts_with_the_winding_temperature(params, report):
+    """Held at 8 kN with the friction off and km_temperature = 0, so that the true current is
+    the torque balance's (gamma F + J dw/dt) / km; a fast winding node (motor_thermal_tau =
+    1 s, not the 30 s default, to heat it by 25-40 K in 2.5 s). The measured current less the
+    true one is the sensor offset current_offset_drift (T - T_ambient), 1 mA/K: checked per
+    kelvin in two windows (0.5-1 s, 1.5-2.5 s) to 3 %; without the drift the same residual
+    is under 0.15 mA (0.5 % of the 26-39 mA)."""
+    p = params
+    rec = run(
+        int(2.5 / H),
+        8000.0,
+        {**EXACT_CURRENT, "current_offset_drift": p["current_offset_drift"], "friction_scale": 0.0, "km_temperature": 0.0, "motor_thermal_tau": 1.0},
+    )
+    offset = rec["motor_current_q"] - true_current(rec, p)
+    heat = rec["motor_temperature"] - p["ambient_temperature"]
+    per_kelvin = []
+    for a, b in ((0.5, 1.0), (1.5, 2.5)):
+        w = slice(int(a / H), int(b / H))
+        assert heat[w].mean() > 20.0
+        per_kelvin.append(offset[w].mean() / heat[w].mean())
+        assert per_kelvin[-1] == pytest.approx(p["current_offset_drift"], rel=0.03)
+    report(
+        "current offset drift",
+        f"8 kN hold, winding +{heat[int(0.5 / H):int(1.0 / H)].mean():.1f} K and +{heat[int(1.5 / H):].mean():.1f} K: "
+        f"offset {per_kelvin[0] * 1e3:.3f} and {per_kelvin[1] * 1e3:.3f} mA/K (documented {p['current_offset_drift'] * 1e3:.3f} mA/K)",
+    )
+
+
+def test_current_ripple_at_the_electrical_frequency(params, report):
+    """Closing a 1 mm air gap at a constant 60 rad/s (speed_limit = 60) with the friction off,
+    km_temperature = 0 and the sensor otherwise exact: the true current is the torque balance's
+    J dw/dt / km (no load), so the measured current less it is the sensor's error, which is
+    current_ripple sin(pole_pairs theta), 0.03 A at the electrical angle. Fitted on the encoder
+    angle (+ half a count) over the ~47 rad (15 electrical periods) of constant speed: the
+    amplitude to 2 % (without ripple the same fit gives under 0.1 mA, 0.3 %), and nothing at
+    the mechanical angle (under 5 % of it). The raw current alone would not do: the loops move
+    the true current too (the raw reading's fit is ~4 % high here)."""
+    p = params
+    rec = run(
+        int(1.0 / H),
+        1000.0,
+        {**EXACT_CURRENT, "current_ripple": p["current_ripple"], "friction_scale": 0.0, "km_temperature": 0.0, "speed_limit": 60.0, "air_gap": 1e-3},
+    )
+    w = rec["motor_speed"]
+    free = (rec["time"] > 0.1) & (rec["clamp_force"] == 0.0)
+    assert np.all(np.abs(w[free] - 60.0) < 1.0)
+    theta = rec["motor_angle"][free] + np.pi / p["encoder_counts"]
+    e = p["pole_pairs"] * theta
+    basis = np.column_stack([np.sin(e), np.cos(e), np.sin(theta), np.cos(theta), np.ones_like(theta)])
+    error = (rec["motor_current_q"] - true_current(rec, p))[free]
+    coef = np.linalg.lstsq(basis, error, rcond=None)[0]
+    amplitude, mechanical = np.hypot(coef[0], coef[1]), np.hypot(coef[2], coef[3])
+    assert amplitude == pytest.approx(p["current_ripple"], rel=0.02)
+    assert mechanical < 0.05 * p["current_ripple"]
+    report(
+        "current ripple",
+        f"{p['pole_pairs'] * 60.0 / (2 * np.pi):.1f} Hz electrical at 60 rad/s: {amplitude * 1e3:.2f} mA "
+        f"(documented {p['current_ripple'] * 1e3:.2f} mA), at the mechanical angle {mechanical * 1e3:.2f} mA",
+    )
 
 
 # ------------------------------------------------------------------------------ tunables and holds
