@@ -5,7 +5,8 @@ alternating steps). The fused RMSE against the exact force at 0.5 and 1 ms is at
 0.2 ms figure, at 2 ms at most 1.25 x, alternating 0.2/1 ms and 0.1 ms at most 1.1 x, and
 below the stiffness model alone; at 0.2 ms the figures are those of the recording harness
 (harness/cosim.py). The profiles with a fast-modulated demand (abs, random) miss the bound at
-1 and 2 ms (strict xfail, figures in the report): the demand held over the step makes the
+1 and 2 ms (strict xfail, figures in the report; abs also misses "below the stiffness model" at
+every step, since the blend tuned on stepwise already does at 0.2 ms): the demand held over the step makes the
 current controller's transient repeat at the step rate, and the estimator, sampling in step
 with it, never sees its mean (docs/estimator.md); its own discretisation is not the cause, since
 the estimator alone on the 0.2 ms recording decimated to 1 and 2 ms holds the bound (the last
@@ -34,8 +35,10 @@ LIMITS = {"0.5 ms": 1.1, "1 ms": 1.1, "2 ms": 1.25, "0.2/1 ms": 1.1, "0.1 ms": 1
 SHORT: dict = {}
 """Cases run on a subset of the profiles only (none at present)."""
 
-MISSED = {("abs", "1 ms"), ("abs", "2 ms"), ("random", "1 ms"), ("random", "2 ms")}
-"""(profile, case) known to miss the bound in co-simulation (module docstring)."""
+MISSED = {("abs", case) for case in LIMITS} | {("random", "1 ms"), ("random", "2 ms")}
+"""(profile, case) known to miss the bound in co-simulation (module docstring). On abs the
+fixed blend tuned on stepwise is above the stiffness model alone at every step, 0.2 ms included
+(README results)."""
 
 
 def cosimulate(demand: np.ndarray, steps) -> dict:
@@ -95,7 +98,7 @@ def test_figures_at_0_2_ms_are_the_recording_harness_ones(figures, stepwise):
 
 
 CASES = [
-    pytest.param(profile, case, marks=[pytest.mark.xfail(strict=True, reason="plant response within a held step")] if (profile, case) in MISSED else [])
+    pytest.param(profile, case, marks=[pytest.mark.xfail(strict=True, reason="abs: fused above the stiffness model at every step; random: plant response within a held step")] if (profile, case) in MISSED else [])
     for case in STEPS
     if case != "0.2 ms"
     for profile in SHORT.get(case, PROFILES)

@@ -20,7 +20,8 @@ after initialization), bit for bit, and its RMSE against the exact force is the 
 delayed series: a numpy computation on the fmpy run predicts it exactly. By the triangle
 inequality of the RMS norm, the RMSE of the delayed series differs from the fmpy RMSE by at
 most the RMS of (delayed - undelayed), that is of the estimate's one-sample increments: the
-bound asserted below, whatever the estimator's tuning.
+bound asserted below, whatever the estimator's tuning. (fmpy's SSP runner alone feeds the
+estimator a different first sample, its connectors' start values: see its test.)
 
     python -m tests.test_masters OUT.ssp   # packs the SSP archive (system + the built FMUs)
 """
@@ -160,7 +161,8 @@ def test_libcosim_runs_the_bench_within_its_one_step_delay(stepwise, delayed, es
 def test_fmu_container_built_from_the_shipped_ssp_matches_fmpy(stepwise, delayed, bench_ssp, venv_bin, record_property):
     """fmucontainer turns the SSP archive into one FMU (default mode: the embedded FMUs step
     together, connections carry the previous step's values); fmpy then runs the container
-    step by step with the demand on its force_demand input."""
+    step by step with the demand on its force_demand input and the profile's vehicle speed
+    on its vehicle_speed input (0 throughout stepwise), as the fmpy harness sets them."""
     work = bench_ssp.parent
     run = subprocess.run(
         [venv_bin / "fmucontainer", "-container", f"{bench_ssp.name}:{cosim.H}"], cwd=work, capture_output=True, text=True
@@ -172,17 +174,18 @@ def test_fmu_container_built_from_the_shipped_ssp_matches_fmpy(stepwise, delayed
     container = work / "EmbBench.fmu"
     assert container.exists(), output
 
-    demand = cosim.profile("stepwise")
+    table = cosim.profile_table("stepwise")
+    demand, speed = table[:, 1], table[:, 2]
     n = len(demand)
     names = ["clamp_force_exact", "motor_angle", "motor_current_q", *ESTIMATES]
     log = []
     rows = np.empty((n + 1, len(names)))
     with cosim.Slave(container, "bench", logger=lambda *entry: log.append(entry)) as bench:
-        inputs = bench.reals(["force_demand", "force_feedback"])
+        inputs = bench.reals(["force_demand", "force_feedback", "vehicle_speed"])
         outputs = bench.reals(names)
         rows[0] = outputs.get()
         for k in range(n):
-            inputs.set(demand[k], 0.0)
+            inputs.set(demand[k], 0.0, speed[k])
             assert bench.do_step(k * cosim.H, cosim.H) == 0
             rows[k + 1] = outputs.get()
     columns = dict(zip(names, rows.T))
@@ -198,32 +201,86 @@ SSP_RUNNER_SECONDS = 32.0
 t += h, which drifts from k*h by ~1e-10 s over the 32 s; the plant's grid tolerance (1e-3 of
 its internal step) absorbs that, so the run stays on the same internal steps as fmpy's."""
 
+SSP_RUNNER_RECONVERGED = 1_000
+"""The sample by which the SSP runner's estimates must equal the delayed fmpy run bit for bit
+again (measured: from sample 461, 92 ms; see the test)."""
 
-def test_fmpy_ssp_runner_on_the_shipped_ssp_matches_fmpy(stepwise, delayed, bench_ssp, record_property):
+
+@pytest.fixture(scope="session")
+def fed_start_values(stepwise, estimator_fmu) -> dict:
+    """The estimator FMU alone (`cosim.run_estimator`, the harness's calls) on the fmpy run's
+    input samples, the first replaced by (0.0, 0.0), fmpy's SSP runner's connector start values.
+    Fed the unchanged samples, the same call gives the fmpy run's estimates bit for bit."""
+    angle, current = stepwise["motor_angle"].copy(), stepwise["motor_current_q"].copy()
+    angle[0] = current[0] = 0.0
+    return cosim.run_estimator(estimator_fmu, angle, current, cosim.H)
+
+
+def test_fmpy_ssp_runner_on_the_shipped_ssp_matches_fmpy(stepwise, delayed, initial_estimates, fed_start_values, bench_ssp, report, record_property):
     """fmpy's SSP runner on the same archive (after reading it against the SSP 1.0 schema).
-    It applies every connection after the step, the one from the system input force_demand
-    too, so the demand of step k must be on the input at step k - 1: the input function looks
-    one step ahead (the demand at t = 0 is 0, the connectors' start value). Its row at t_k
-    holds the values after the step: plant outputs at t_k+1, estimates from the inputs at t_k."""
+    It applies every connection after the step, the ones from the system inputs force_demand
+    and vehicle_speed too, so the values of step k must be on the inputs at step k - 1: the
+    input functions look one step ahead (at t = 0 both are 0, the connectors' start value).
+    Its row at t_k holds the values after the step: plant outputs at t_k+1, estimates from the
+    estimator's inputs of step k.
+
+    Those inputs are the plant's outputs at t_k, the fmpy run's samples, for every k >= 1 (the
+    connection carries the plant's outputs after step k - 1), but at k = 0 they are the
+    connectors' start values, 0.0 and 0.0 (the runner sets every connector to 0.0 before the
+    first step). The plant, whose q-current reads -0.01953125 A at t = 0 (one LSB of its 12-bit
+    +-40 A ADC; the angle reads 0.0), differs there. The estimator's differentiator starts at
+    rest on its first sample, so the current low-pass starts 0.0195 A off and the torque and
+    fused estimates differ until that transient has decayed below rounding: measured, they equal
+    the delayed fmpy run bit for bit again from sample 461 (92 ms) on, the largest difference
+    before being 22.4 N (torque) and 3.92 N (fused); the stiffness estimate, a function of the
+    angle alone, never differs. (The differentiator's interpolation between samples plays no
+    part: with w_c = 600 rad/s it takes one substep at h = Ts.)
+
+    Checked, exactly: the runner's estimator inputs at steps 1..n-1 are the fmpy run's samples
+    bit for bit; its estimates are, bit for bit over all samples, the estimator FMU's outputs fed
+    those samples after (0.0, 0.0), delayed by one sample (`check_against_fmpy` with that
+    series, its RMSE predicted exactly and within the triangle bound of the fmpy RMSE); and from
+    a sample no later than SSP_RUNNER_RECONVERGED on they are the delayed fmpy run's bit for bit."""
     from fmpy.ssp.simulation import simulate_ssp
     from fmpy.ssp.ssd import read_ssd
 
     ssd = read_ssd(str(bench_ssp))  # validates against the schema
     assert [c.name for c in ssd.system.elements] == ["plant", "estimator"]
-    demand = cosim.profile("stepwise")
+    table = cosim.profile_table("stepwise")
+    demand, speed = table[:, 1], table[:, 2]
     n = int(round(SSP_RUNNER_SECONDS / cosim.H))
-    assert demand[0] == 0.0
+    assert demand[0] == 0.0 and speed[0] == 0.0
 
-    def ahead(t: float) -> float:
-        return float(demand[min(int(round(t / cosim.H)) + 1, n - 1)])
+    def ahead(series):
+        return lambda t: float(series[min(int(round(t / cosim.H)) + 1, n - 1)])
 
-    result = simulate_ssp(str(bench_ssp), stop_time=n * cosim.H, step_size=cosim.H, input={"force_demand": ahead})
+    result = simulate_ssp(
+        str(bench_ssp), stop_time=n * cosim.H, step_size=cosim.H, input={"force_demand": ahead(demand), "vehicle_speed": ahead(speed)}
+    )
     assert len(result) >= n - 1  # its time accumulates h: the last row may be one more
+    for name in ("motor_angle", "motor_current_q"):
+        # After step k (row k) the connection holds the estimator's input of step k + 1.
+        mismatch = np.flatnonzero(bits(result[f"estimator.{name}"][: n - 1]) != bits(stepwise[name][1:n]))
+        assert mismatch.size == 0, f"fmpy SSP estimator.{name}: not the fmpy run's sample {mismatch[0] + 1}"
+    assert (stepwise["motor_angle"][0], stepwise["motor_current_q"][0]) == (0.0, -0.01953125)
+
     recording = {name: np.concatenate([[stepwise[name][0]], result[name][: n - 1]]) for name in ("motor_angle", "motor_current_q")}
     recording["clamp_force"] = np.concatenate([[stepwise["clamp_force"][0]], result["clamp_force_exact"][: n - 1]])
     for name in ESTIMATES:
         recording[name] = np.concatenate([[delayed[name][0]], result[name][: n - 1]])
-    outcome = check_against_fmpy(recording, stepwise, delayed, "fmpy SSP", n)
+    delayed_fed = {name: np.concatenate([[initial_estimates[name]], fed_start_values[var][:-1]]) for name, var in ESTIMATES.items()}
+    outcome = check_against_fmpy(recording, stepwise, delayed_fed, "fmpy SSP", n)
+
+    lines, first_equal = [], {}
+    for name in ESTIMATES:
+        ours, theirs = recording[name], delayed[name][:n]
+        mismatch = np.flatnonzero(bits(ours) != bits(theirs))
+        first_equal[name] = 0 if mismatch.size == 0 else int(mismatch[-1]) + 1
+        assert first_equal[name] <= SSP_RUNNER_RECONVERGED, (name, first_equal[name])
+        largest = float(np.max(np.abs(ours - theirs)))
+        lines.append(f"{name:<22} = delayed fmpy run bit for bit from sample {first_equal[name]} on; largest difference before {largest:.3g} N")
+    assert first_equal["clamp_force_stiffness"] == 0  # the angle alone, 0.0 at t = 0 in both
+    report("fmpy SSP runner, first sample (0, 0) instead of the plant's outputs at t = 0", "\n".join(lines))
     record_property("rmse", outcome)
 
 

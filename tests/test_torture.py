@@ -53,11 +53,12 @@ MODELS = {
     ),
     "plant": dict(
         fmu=cosim.PLANT_FMU,
-        inputs=("force_demand", "force_feedback"),
-        outputs=cosim.PLANT_OUTPUTS,
+        inputs=("force_demand", "force_feedback", "vehicle_speed"),
+        outputs=cosim.PLANT_OUTPUTS
+        + ("brake_temperature", "motor_temperature", "total_pad_wear", "contact_angle", "effective_stiffness_scale"),
         integer="feedback_source",
         fixed="k1",
-        tunable=None,  # every plant parameter is fixed
+        tunable="stiffness_scale",
         bounded=("dt", 1.0),  # max 1e-4
         driver_inputs=("8000", "0"),
     ),
@@ -224,7 +225,7 @@ class Instance:
         )
         n_out = len(lib.outputs)
         self._out = (C.c_double * n_out)()
-        self._in = (C.c_double * 2)()
+        self._in = (C.c_double * len(lib.config["inputs"]))()
 
     def __bool__(self):
         return bool(self.c)
@@ -268,17 +269,17 @@ class Instance:
         return status
 
     def run(self, inputs: np.ndarray, k0: int = 0) -> tuple[np.ndarray, np.ndarray]:
-        """One step of h per row of `inputs` (n x 2), starting at sample k0: (doStep statuses,
+        """One step of h per row of `inputs` (n x number of inputs), starting at sample k0: (doStep statuses,
         outputs n x len(outputs)). The time is k*h, as every master computes it."""
         lib, c = self.lib, self.c
         n = len(inputs)
         out = np.empty((n, len(lib.outputs)))
         statuses = np.empty(n, dtype=int)
         do_step, set_real, get_real = lib.fmi2DoStep, lib.fmi2SetReal, lib.fmi2GetReal
-        n_out = len(lib.outputs)
+        n_out, n_in = len(lib.outputs), len(self._in)
         for j in range(n):
-            self._in[0], self._in[1] = inputs[j]
-            set_real(c, lib.inputs, 2, self._in)
+            self._in[:] = inputs[j]
+            set_real(c, lib.inputs, n_in, self._in)
             statuses[j] = do_step(c, (k0 + j) * H, H, 1)
             get_real(c, lib.outputs, n_out, self._out)
             out[j] = self._out
@@ -332,9 +333,10 @@ def same(a, b) -> bool:
 
 
 def series(name: str, n: int, k0: int = 0, scale: float = 1.0) -> np.ndarray:
-    """Good inputs (n x 2) for sample k0.. of a model: for the estimator an apply/release
-    encoder angle past the contact point (whole counts) and a q-current; for the plant a
-    staircase force demand and no external feedback."""
+    """Good inputs (n x number of inputs) for sample k0.. of a model: for the estimator an
+    apply/release encoder angle past the contact point (whole counts) and a q-current; for the
+    plant a staircase force demand, no external feedback and a vehicle slowing down from
+    20 m/s by 5 m/s^2 (never constant, so that a held speed differs from the one it replaces)."""
     k = np.arange(k0, k0 + n)
     t = k * H
     if name == "estimator":
@@ -343,7 +345,7 @@ def series(name: str, n: int, k0: int = 0, scale: float = 1.0) -> np.ndarray:
         current = 2.0 + 6.0 * np.abs(np.sin(3.0 * t)) + 0.05 * ((k * 7919) % 13)
         return np.column_stack([angle, current])
     demand = scale * np.select([t < 0.05, t < 0.4, t < 0.8], [0.0, 8000.0, 14000.0], 5000.0)
-    return np.column_stack([demand, np.zeros(n)])
+    return np.column_stack([demand, np.zeros(n), 20.0 - 5.0 * t])
 
 
 # --------------------------------------------------------------------------------------------
@@ -680,14 +682,15 @@ def test_value_access_misuse_gives_exact_statuses(lib):
         assert j.set_real([bounded_vr], [math.nan]) == ERROR and "refused: must be finite" in j.last()[2]
         assert same(j.get_real([bounded_vr])[1], [start])
         j.free()
-    # Tunable parameters in stepComplete: accepted and in effect at once (estimator); the
-    # plant has none, so every parameter refuses.
+    # Tunable parameters in stepComplete: accepted and read back at once (both models); their
+    # bounds hold there too.
     j = lib.ready()
-    if cfg["tunable"] is None:
-        assert all(v.variability == "fixed" for v in lib.variables.values() if v.causality == "parameter")
-    else:
-        vr = lib.vr(cfg["tunable"])
-        assert j.set_real([vr], [0.5]) == OK and j.get_real([vr]) == (OK, [0.5])
+    vr = lib.vr(cfg["tunable"])
+    assert lib.variables[cfg["tunable"]].variability == "tunable"
+    assert j.set_real([vr], [0.5]) == OK and j.get_real([vr]) == (OK, [0.5])
+    assert j.set_real([vr], [math.nan]) == ERROR and "refused: must be finite" in j.last()[2]
+    assert j.get_real([vr]) == (OK, [0.5])
+    assert F.fmi2Reset(j.c) == OK and j.init() == OK
     # Setting any parameter after terminate: illegal call sequence, and not applied.
     assert F.fmi2Terminate(j.c) == OK
     before = j.values()
@@ -863,47 +866,120 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
     print(f"estimator: clamp_force within {RECOVERY_TOLERANCE[lib.name]} N of the clean run {worst} samples after the bad inputs")
 
 
+PLANT_MEMORY_OFF = (
+    ("hysteresis_fraction", 0.0),
+    ("hysteresis_constant", 0.0),
+    ("force_sensor_hysteresis", 0.0),
+    ("km_temperature", 0.0),
+    ("resistance_temperature", 0.0),
+    ("grease_temperature", 0.0),
+    ("current_offset_drift", 0.0),
+    ("pad_compressibility_temperature", 0.0),
+    ("thermal_expansion", 0.0),
+    ("contact_scatter", 0.0),
+    ("knock_back_probability", 0.0),
+    ("disc_thickness_variation", 0.0),
+    ("wear_rate", 0.0),
+)
+"""The plant's lasting memories of a path, off: caliper and force-sensor hysteresis (a huge
+demand leaves the clamp on another branch), the temperature effects (a
+saturated 0.1 s heats winding and disc), the per-apply contact scatter and knock-back (a
+release draws them), the disc thickness variation (a speed taken as 0 stops the wheel: its
+phase stays behind for good) and the wear (friction work). With them off, what remains is the controller's recovery from
+saturation, the property RECOVERY_BOUND bounds. Measured on series("plant"): with the
+defaults clamp_force is still 19 N (+) / 12 N (-) off the clean run over the last 0.4 s after a
+huge demand (62 N with a huge negative speed as well); with these off it is back within 10 N
+after 1,147 (+) / 1,127 (-) samples."""
+
+
 def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_property):
-    """The plant: a NaN or infinite force_demand / force_feedback is refused (fmi2Warning, the
-    last finite value held: the run equals the run with that value held, bit for bit); a huge
-    finite demand saturates the controller without a NaN, and after it the plant is back
-    within RECOVERY_TOLERANCE of the clean run in at most RECOVERY_BOUND samples."""
+    """The plant: a NaN or infinite force_demand / force_feedback / vehicle_speed is refused
+    (fmi2Warning, the last finite value held: the run equals the run with that value held, bit
+    for bit); a huge finite force_feedback is unused (feedback_source = 0: the clean run bit for
+    bit); a huge negative vehicle_speed is taken as 0 (the run with 0 there, bit for bit); a huge
+    finite demand saturates the controller without a NaN, and after it the plant, its memories
+    of the path off (PLANT_MEMORY_OFF), is back within RECOVERY_TOLERANCE of the clean run in
+    at most RECOVERY_BOUND samples; with the defaults it stays finite. (A huge positive
+    vehicle_speed: test_huge_positive_vehicle_speed_keeps_the_plant_finite.)"""
     lib = libraries["plant"]
     n, bad_at = 16_000, 2_500
     x = series("plant", n)
-    clean = lib.ready()
-    _, reference = clean.run(x)
-    clean.free()
+    assert len(set(x[bad_at - 1 : bad_at + BAD_WINDOW, 2])) == BAD_WINDOW + 1  # a held speed differs
+    references = {}
+    for label, parameters in (("defaults", ()), ("memory off", PLANT_MEMORY_OFF)):
+        clean = lib.ready(parameters=parameters)
+        statuses, references[label] = clean.run(x)
+        clean.free()
+        assert set(statuses) == {OK}
     force = lib.config["outputs"].index("clamp_force")
-    worst, measured = 0, {}
-    for column in ([0], [1], [0, 1]):
+    worst, measured, lasting = 0, {}, {}
+    for column in ([0], [1], [2], [0, 1, 2]):
         for value in BAD_VALUES:
+            if math.isfinite(value) and value > 0 and 2 in column:
+                continue  # the separate test below
+            dirty_x = x.copy()
+            dirty_x[bad_at : bad_at + BAD_WINDOW, column] = value
+            runs = [("defaults", ())]
+            if math.isfinite(value) and 0 in column:
+                runs.append(("memory off", PLANT_MEMORY_OFF))
+            for label, parameters in runs:
+                reference = references[label]
+                i = lib.ready(parameters=parameters)
+                statuses, y = i.run(dirty_x)
+                i.free()
+                assert np.isfinite(y).all(), (column, value, label)
+                if not math.isfinite(value):
+                    assert set(statuses[bad_at : bad_at + BAD_WINDOW]) == {WARNING}
+                    held = x.copy()
+                    held[bad_at : bad_at + BAD_WINDOW, column] = x[bad_at - 1, column]
+                    j = lib.ready()
+                    _, expected = j.run(held)
+                    j.free()
+                    assert same(y, expected), (column, value)
+                elif column == [1]:
+                    # A huge force_feedback is accepted but unused (feedback_source = 0).
+                    assert set(statuses) == {OK} and same(y, reference)
+                elif column == [2]:
+                    # A negative speed is taken as 0.
+                    assert set(statuses) == {OK}
+                    zero = x.copy()
+                    zero[bad_at : bad_at + BAD_WINDOW, 2] = 0.0
+                    j = lib.ready()
+                    _, expected = j.run(zero)
+                    j.free()
+                    assert same(y, expected), (column, value)
+                else:
+                    assert set(statuses) == {OK}
+                    tail = float(np.max(np.abs(y[-2000:, force] - reference[-2000:, force])))
+                    if label == "defaults":
+                        lasting[(tuple(column), value)] = round(tail, 1)
+                        continue
+                    samples = _recovery(y[:, force], reference[:, force], bad_at + BAD_WINDOW, RECOVERY_TOLERANCE[lib.name])
+                    worst = max(worst, samples)
+                    measured[(tuple(column), value)] = samples
+                    assert samples <= RECOVERY_BOUND["plant"], (column, value, samples)
+    record_property("recovery_samples", worst)
+    print(f"plant, memories off: recovery [samples] by (input columns, value): {measured}")
+    print(f"plant, memories off: clamp_force within {RECOVERY_TOLERANCE[lib.name]} N of the clean run {worst} samples after a huge demand")
+    print(f"plant, defaults: |clamp_force - clean| [N] over the last 0.4 s after a huge demand: {lasting}")
+
+
+def test_huge_positive_vehicle_speed_keeps_the_plant_finite(libraries):
+    """A huge finite vehicle_speed (1e300, DBL_MAX) for BAD_WINDOW samples, alone and with a
+    huge demand and feedback: every output stays finite (as for every other input; the drifts
+    bound the speed to 100 m/s)."""
+    lib = libraries["plant"]
+    n, bad_at = 16_000, 2_500
+    x = series("plant", n)
+    for column in ([2], [0, 1, 2]):
+        for value in (1e300, sys.float_info.max):
             dirty_x = x.copy()
             dirty_x[bad_at : bad_at + BAD_WINDOW, column] = value
             i = lib.ready()
             statuses, y = i.run(dirty_x)
             i.free()
+            assert set(statuses) <= {OK, WARNING}
             assert np.isfinite(y).all(), (column, value)
-            if math.isfinite(value) and 0 not in column:
-                # A huge force_feedback is accepted but unused (feedback_source = 0).
-                assert same(y, reference)
-            elif not math.isfinite(value):
-                assert set(statuses[bad_at : bad_at + BAD_WINDOW]) == {WARNING}
-                held = x.copy()
-                held[bad_at : bad_at + BAD_WINDOW] = x[bad_at - 1]
-                j = lib.ready()
-                _, expected = j.run(held)
-                j.free()
-                assert same(y, expected), (column, value)
-            else:
-                assert set(statuses) == {OK}
-                samples = _recovery(y[:, force], reference[:, force], bad_at + BAD_WINDOW, RECOVERY_TOLERANCE[lib.name])
-                worst = max(worst, samples)
-                measured[(tuple(column), value)] = samples
-                assert samples <= RECOVERY_BOUND["plant"], (column, value, samples)
-    record_property("recovery_samples", worst)
-    print(f"plant recovery [samples] by (input columns, value): {measured}")
-    print(f"plant: clamp_force within {RECOVERY_TOLERANCE[lib.name]} N of the clean run {worst} samples after a huge demand")
 
 
 # --------------------------------------------------------------------------------------------

@@ -187,7 +187,7 @@ impl Model for PlantFmu {
             vr: vr::VEHICLE_SPEED,
             name: "vehicle_speed",
             unit: "m/s",
-            description: "Vehicle speed (0 on a bench): braking power, disc thickness variation, knock-back",
+            description: "Vehicle speed (0 on a bench; taken as at most 100 m/s): braking power, disc thickness variation, knock-back",
             field: vehicle_speed,
         },
         fmi2::real_output! {

@@ -15,6 +15,10 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+/// Largest vehicle speed the drifts take \[m/s\] (360 km/h): a larger input counts as this,
+/// so that no finite input overflows the braking power.
+pub const MAX_VEHICLE_SPEED: f64 = 100.0;
+
 /// Temperature at which every temperature coefficient is referred \[C\].
 pub const REFERENCE_TEMPERATURE: f64 = 20.0;
 /// Update period of the thermal and wear states \[s\].
@@ -181,9 +185,10 @@ impl Drifts {
             + p.current_offset_drift * (self.motor_temperature - t.ambient_temperature);
     }
 
-    /// Set the wheel speed for the coming steps (`vehicle_speed` \[m/s\]).
+    /// Set the wheel speed for the coming steps (`vehicle_speed` \[m/s\], bounded to
+    /// \[0, [`MAX_VEHICLE_SPEED`]\]).
     pub(crate) fn set_vehicle_speed(&mut self, p: &PlantParams, speed: f64, dt: f64) {
-        let speed = speed.max(0.0);
+        let speed = speed.clamp(0.0, MAX_VEHICLE_SPEED);
         if speed != self.wheel_speed {
             self.wheel_speed = speed;
             let step = speed * dt / p.wheel_radius;
