@@ -16,9 +16,11 @@ use fmi2::api;
 use fmi2::ffi::{CallbackFunctions, CO_SIMULATION};
 use plant::{PlantParams, Profile};
 
+/// Encoder angle and current at sample `k`: a continuous apply/release motion (a jump in the
+/// angle would make the torque model's acceleration, and the fused estimate, diverge).
 fn inputs(k: u64) -> (f64, f64) {
     (
-        16.0 + 10.0 * ((k % 5000) as f64 * 2e-4).sin().abs(),
+        16.0 + 10.0 * (k as f64 * 2e-4).sin().abs(),
         2.0 + (k % 7) as f64 * 0.1,
     )
 }
@@ -136,8 +138,13 @@ fn do_step(c: &mut Criterion) {
             let status = api::do_step::<EstimatorFmu>(c_, k as f64 * 2e-4, 2e-4, 1);
             assert_eq!(status, 0, "fmi2DoStep at step {k}");
         };
+        // The inputs advance with the calls that set them, so that the held-input steps in
+        // between pause the motion instead of making it jump.
+        let sets = std::cell::Cell::new(0u64);
         let set_and_step = || {
-            let (a, i) = inputs(steps.get());
+            let j = sets.get();
+            sets.set(j + 1);
+            let (a, i) = inputs(j);
             api::set_real::<EstimatorFmu>(c_, vrs.as_ptr(), 2, [a, i].as_ptr());
             step();
         };
