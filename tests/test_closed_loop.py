@@ -15,10 +15,9 @@ import numpy as np
 import pytest
 
 from harness import closed_loop, cosim
+from tests.test_masters import H_NS, simulate_demand
 
 SYSTEM = Path(__file__).resolve().parent / "systems" / "EmbSensorless.ssd"
-H_NS = 200_000
-assert H_NS * 1e-9 == cosim.H
 RMSE_RATIO = 1.2
 """Sensorless tracking RMSE at most this times the sensor loop's."""
 PEAK_RATIO = 1.1
@@ -76,7 +75,7 @@ def test_the_estimate_adds_no_limit_cycle_in_holds(loops, profile):
 def libcosim_run(tmp_path_factory):
     """The stepwise run of the shipped SSP system under libcosim: (tracking metrics, the
     plant's feedback_source after the run)."""
-    from libcosimpy.CosimEnums import CosimExecutionState, CosimVariableType
+    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimManipulator import CosimManipulator
@@ -100,14 +99,7 @@ def libcosim_run(tmp_path_factory):
     observed = {"clamp_force": (plant, "clamp_force"), "motor_speed": (plant, "motor_speed"), "clamp_force_estimate": (estimator, "clamp_force")}
     for slave, name in observed.values():
         assert series.start_time_series(slave, vr[slave][name], CosimVariableType.REAL)
-    changes = [0, *(np.flatnonzero(np.diff(demand)) + 1), n]
-    demand_vr = vr[plant]["force_demand"]
-    assert execution.real_initial_value(plant, demand_vr, float(demand[0]))
-    for k, end in zip(changes[:-1], changes[1:]):
-        assert override.slave_real_values(plant, [demand_vr], [float(demand[k])])
-        assert execution.simulate_until(end * H_NS)
-    status = execution.status()
-    assert status.current_time == n * H_NS and status.state != CosimExecutionState.ERROR.value
+    simulate_demand(execution, override, plant, vr[plant]["force_demand"], demand)
     feedback_source = last.last_integer_values(plant, [vr[plant]["feedback_source"]])
     recording = {"force_demand": demand}
     for key, (slave, name) in observed.items():

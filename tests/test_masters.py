@@ -83,6 +83,21 @@ def bench_ssp(tmp_path_factory) -> Path:
     return pack_ssp(tmp_path_factory.mktemp("ssp") / "EmbBench.ssp")
 
 
+def simulate_demand(execution, override, plant: int, demand_vr: int, demand) -> None:
+    """libcosim over the whole piecewise-constant `demand` (one value per step of H_NS): the
+    plant's input overridden at each change, simulated to the next; ends at len(demand) steps."""
+    from libcosimpy.CosimEnums import CosimExecutionState
+
+    n = len(demand)
+    changes = [0, *(np.flatnonzero(np.diff(demand)) + 1), n]
+    assert execution.real_initial_value(plant, demand_vr, float(demand[0]))
+    for k, end in zip(changes[:-1], changes[1:]):
+        assert override.slave_real_values(plant, [demand_vr], [float(demand[k])])
+        assert execution.simulate_until(end * H_NS)
+    status = execution.status()
+    assert status.current_time == n * H_NS and status.state != CosimExecutionState.ERROR.value
+
+
 def check_against_fmpy(recording: dict, stepwise: dict, delayed: dict, master: str, n: int | None = None) -> dict:
     """A master's recording ({signal: array over steps 0..n-1}, the plant's exact force as
     `clamp_force`) against the first n samples of the fmpy run (all by default): plant bit
@@ -111,7 +126,7 @@ def check_against_fmpy(recording: dict, stepwise: dict, delayed: dict, master: s
 
 
 def test_libcosim_runs_the_bench_within_its_one_step_delay(stepwise, delayed, estimator_fmu, plant_fmu, record_property):
-    from libcosimpy.CosimEnums import CosimExecutionState, CosimVariableType
+    from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimManipulator import CosimManipulator
@@ -135,15 +150,7 @@ def test_libcosim_runs_the_bench_within_its_one_step_delay(stepwise, delayed, es
     for slave, name in observed:
         assert observer.start_time_series(slave, vr[slave][name], CosimVariableType.REAL)
 
-    # The demand is piecewise constant: override it at each change, simulate to the next.
-    changes = [0, *(np.flatnonzero(np.diff(demand)) + 1), n]
-    demand_vr = vr[plant]["force_demand"]
-    assert execution.real_initial_value(plant, demand_vr, float(demand[0]))
-    for k, end in zip(changes[:-1], changes[1:]):
-        assert override.slave_real_values(plant, [demand_vr], [float(demand[k])])
-        assert execution.simulate_until(end * H_NS)
-    status = execution.status()
-    assert status.current_time == n * H_NS and status.state != CosimExecutionState.ERROR.value
+    simulate_demand(execution, override, plant, vr[plant]["force_demand"], demand)
 
     recording = {}
     for slave, name in observed:
