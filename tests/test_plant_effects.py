@@ -491,3 +491,49 @@ def test_accumulated_and_multiplied_time_and_variable_steps_agree(params):
     # After each pair of variable steps (0.4 ms) both runs are on the same grid point.
     for name in OUTPUTS:
         assert np.array_equal(varying[name][::2], fixed[name][::2]), name
+
+
+# ------------------------------------------------------------------------------ guide pins
+
+
+def test_guide_pin_friction_adds_a_constant_part_to_the_hysteresis(params, report):
+    """An apply to 1 kN, then the rotor held (the fed-back force set to the demand, so the force
+    loop commands zero speed and stiction holds the rotor) for 4 s, five times the slow
+    viscoelastic time constant: what remains above the static curve F_e(theta) is the hysteresis
+    element's force. With the documented hysteresis_constant h0 against h0 = 0 (nothing else
+    changed), the two residuals differ by h0 to within 3 N (one encoder count is about 1.3 N of
+    F_e here, the relaxed branches under 1 N)."""
+    p = params
+    n, k_step, level = int(4.2 / H), int(0.1 / H), 1000.0
+    h0 = p["hysteresis_constant"]
+    assert h0 > 0
+
+    def held_residual(constant: float) -> float:
+        hold = {}
+
+        def feedback(k, row):
+            if "k" not in hold and row[5] < level - 300:
+                return row[5]
+            hold.setdefault("k", k)
+            return level
+
+        rec = run(
+            n,
+            lambda k: level if k >= k_step else 0.0,
+            {"feedback_source": 1, "contact_scatter": 0.0, "hysteresis_constant": constant},
+            feedback=feedback,
+        )
+        k0 = hold["k"] + int(0.025 / H)
+        assert np.ptp(rec["motor_angle"][k0:]) == 0.0, "the rotor should be held still"
+        angle = rec["motor_angle"][-1] + np.pi / p["encoder_counts"]  # mid-count
+        # The static curve at the plant's own contact angle and stiffness scale (drift outputs).
+        delta = max(p["gamma"] * (angle - rec["contact_angle"][-1]), 0.0)
+        elastic = rec["effective_stiffness_scale"][-1] * (p["k1"] + p["k3"] * delta**2) * delta
+        return rec["clamp_force"][-1] - elastic
+
+    with_pins, without = held_residual(h0), held_residual(0.0)
+    report(
+        "guide-pin hysteresis, held at 1 kN",
+        f"F - F_e: {with_pins:.2f} N with h0 = {h0:g} N, {without:.2f} N with h0 = 0",
+    )
+    assert with_pins - without == pytest.approx(h0, abs=3.0)
