@@ -42,15 +42,6 @@ OLD_RELEASE = "bullseye"
 """Debian 11, glibc 2.31; buster (2.28) is gone from the machine's mirror (only the archive
 host, unreachable here, has it)."""
 
-CLOSED_LOOP_BIT_IDENTICAL = True
-"""Whether the win64 closed loop under wine must equal linux64's byte for byte (true since the
-plant takes its transcendental functions from the `libm` crate); else it must agree within
-CLOSED_LOOP_TOLERANCE and for the first CLOSED_LOOP_EXACT_ROWS rows."""
-CLOSED_LOOP_EXACT_ROWS = 1000
-CLOSED_LOOP_TOLERANCE = {"clamp_force_peak": 5e-3, "rmse": 5e-3}
-"""Largest clamp-force difference as a fraction of the peak force, and of each estimate's RMSE
-against the exact force as a fraction of linux64's (measured: 8.4e-4 and 1.6e-4)."""
-
 SYSTEM_DLLS = re.compile(
     r"(kernel32|kernelbase|ntdll|msvcrt|ucrtbase|advapi32|bcrypt|bcryptprimitives|userenv|ws2_32|"
     r"user32|gdi32|shell32|ole32|oleaut32|secur32|crypt32|ncrypt|dbghelp|psapi|synchronization|"
@@ -258,21 +249,8 @@ def test_win64_master_under_wine_cosimulates_like_linux64(work, wine, linux_run,
         (f"wineboot -i {boot:.1f} s (cold prefix)\n" if boot is not None else "wineboot: prefix cached\n")
         + f"C master, 3 runs of 32 s: {seconds:.1f} s",
     )
-    if CLOSED_LOOP_BIT_IDENTICAL:
-        assert filecmp.cmp(work / "win64.csv", linux_run["csv"], shallow=False)
-        return
-    linux, win = cosim.read_csv(linux_run["csv"]), cosim.read_csv(work / "win64.csv")
-    for name in ("time", "force_demand", "kalman_gain", "error_covariance", "estimator_status"):
-        assert np.array_equal(linux[name], win[name]), name
-    differ = np.flatnonzero(np.any(np.column_stack([linux[n] != win[n] for n in cosim.COLUMNS]), axis=1))
-    first = int(differ[0]) if len(differ) else len(linux["time"])
-    assert first >= CLOSED_LOOP_EXACT_ROWS, f"win64 leaves linux64 at row {first}"
-    peak = np.abs(linux["clamp_force"]).max()
-    force = np.abs(win["clamp_force"] - linux["clamp_force"]).max() / peak
-    assert force <= CLOSED_LOOP_TOLERANCE["clamp_force_peak"], force
-    rmse_linux, rmse_win = cosim.rmse(linux), cosim.rmse(win)
-    rmse = {n: abs(rmse_win[n] / rmse_linux[n] - 1) for n in cosim.ESTIMATES}
-    assert max(rmse.values()) <= CLOSED_LOOP_TOLERANCE["rmse"], rmse
+    # The plant takes its transcendental functions from the libm crate: byte-identical.
+    assert filecmp.cmp(work / "win64.csv", linux_run["csv"], shallow=False)
     report(
         "win64 closed loop against linux64 (libm: expm1, exp, sin)",
         f"identical rows 0..{first - 1}, then {len(differ)} rows differ\n"
