@@ -25,6 +25,7 @@ Tracking is judged on the plant's exact force F against the demand d:
 """
 
 import argparse
+import functools
 import sys
 
 import numpy as np
@@ -122,8 +123,10 @@ def table(rows: dict) -> str:
     return "\n".join(lines)
 
 
+@functools.cache
 def measure(profiles=PROFILES) -> dict:
-    """{(profile, "force sensor" | "estimate"): metrics} for both loops on each profile."""
+    """{(profile, "force sensor" | "estimate"): metrics} for both loops on each profile (computed
+    once per process: the README check and the closed-loop tests share it)."""
     return {
         (profile, loop): tracking(run(profile, sensorless))
         for profile in profiles
@@ -135,7 +138,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("profiles", nargs="*", default=PROFILES)
     args = parser.parse_args(argv)
-    print(table(measure(args.profiles)))
+    print(table(measure(tuple(args.profiles))))
     return 0
 
 

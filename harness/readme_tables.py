@@ -2,12 +2,17 @@
 builds:
 
 - the variable tables, from the packaged modelDescription.xml (itself generated from the Rust
-  variable tables): EmbForceEstimator's in README.md, EmbPlant's in docs/plant.md, each between
-  `<!-- variables NAME -->` and `<!-- end variables NAME -->`;
+  variable tables): EmbForceEstimator's inputs and outputs in README.md (`<!-- variables
+  EmbForceEstimator -->` ... `<!-- end variables EmbForceEstimator -->`), its parameters in
+  docs/estimator.md (`<!-- parameters EmbForceEstimator -->` ...), all of EmbPlant's in
+  docs/plant.md (`<!-- variables EmbPlant -->` ...);
 - the results table, from target/fmu/report/report.json (the calibration report of
   `emb-calibrate all`) and, for its preset rows, target/fmu/report/presets/NAME/report.json
   (the same on the plant preset NAME, calibrated on its own), in README.md between
-  `<!-- results -->` and `<!-- end results -->`.
+  `<!-- results -->` and `<!-- end results -->`;
+- the closed-loop table, from the fmpy co-simulations of `harness.closed_loop` (the force loop
+  on the force sensor and on the estimate), in README.md between `<!-- closed-loop -->` and
+  `<!-- end closed-loop -->`.
 
     python -m harness.readme_tables            prints every block
     python -m harness.readme_tables --check    exit status 1 and the stale names if a file lacks its current block
@@ -25,13 +30,17 @@ from pathlib import Path
 
 from fmpy import read_model_description
 
-from harness import cosim
+from harness import closed_loop, cosim
 
 ROOT = cosim.ROOT
 FMUS = {"EmbForceEstimator": cosim.ESTIMATOR_FMU, "EmbPlant": cosim.PLANT_FMU}
 REPORT_JSON = cosim.FMU_DIR / "report" / "report.json"
 RESULTS = "results"
 """Name of the results block."""
+CLOSED_LOOP = "closed-loop"
+"""Name of the closed-loop block."""
+ESTIMATOR_PARAMETERS = "parameters EmbForceEstimator"
+"""Name of the block of the estimator's parameters."""
 PRESETS = ("method-like", "hot", "worn")
 """The plant presets whose stepwise rows the results table gains (./build-fmu calibrates them)."""
 
@@ -41,8 +50,10 @@ def preset_report_json(name: str) -> Path:
 
 DOCS = {
     "EmbForceEstimator": ROOT / "README.md",
+    ESTIMATOR_PARAMETERS: ROOT / "docs" / "estimator.md",
     "EmbPlant": ROOT / "docs" / "plant.md",
     RESULTS: ROOT / "README.md",
+    CLOSED_LOOP: ROOT / "README.md",
 }
 """Which file holds which block."""
 
@@ -52,14 +63,16 @@ ORDER = {"input": 0, "output": 1, "parameter": 2}
 # ------------------------------------------------------------------------ variable tables
 
 
-def table(fmu: Path) -> str:
-    """One Markdown row per variable: inputs, outputs, then parameters, each by value reference."""
+def table(fmu: Path, causalities=tuple(ORDER)) -> str:
+    """One Markdown row per variable of `causalities`: inputs, outputs, then parameters, each by
+    value reference."""
     md = read_model_description(str(fmu))
     rows = [
         "| name | vr | causality | variability | type | unit | start | description |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for v in sorted(md.modelVariables, key=lambda v: (ORDER[v.causality], v.valueReference)):
+    chosen = (v for v in md.modelVariables if v.causality in causalities)
+    for v in sorted(chosen, key=lambda v: (ORDER[v.causality], v.valueReference)):
         start = "" if v.start is None else v.start
         description = (v.description or "").replace("|", "\\|")
         rows.append(
@@ -155,18 +168,28 @@ def results(rep: dict, presets: dict | None = None) -> str:
 # ------------------------------------------------------------------------ blocks
 
 
+def _marker(name: str) -> str:
+    return name if name in (RESULTS, CLOSED_LOOP, ESTIMATOR_PARAMETERS) else f"variables {name}"
+
+
 def begin(name: str) -> str:
-    return "<!-- results -->" if name == RESULTS else f"<!-- variables {name} -->"
+    return f"<!-- {_marker(name)} -->"
 
 
 def end(name: str) -> str:
-    return "<!-- end results -->" if name == RESULTS else f"<!-- end variables {name} -->"
+    return f"<!-- end {_marker(name)} -->"
 
 
 def content(name: str) -> str:
     """The current text of block `name`, freshly generated from the build's artefacts."""
     if name == RESULTS:
         return results(report(), {p: report(preset_report_json(p)) for p in PRESETS})
+    if name == CLOSED_LOOP:
+        return closed_loop.table(closed_loop.measure())
+    if name == ESTIMATOR_PARAMETERS:
+        return table(cosim.require(cosim.ESTIMATOR_FMU), ("parameter",))
+    if name == "EmbForceEstimator":
+        return table(cosim.require(FMUS[name]), ("input", "output"))
     return table(cosim.require(FMUS[name]))
 
 
