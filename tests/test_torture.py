@@ -895,7 +895,7 @@ after 1,147 (+) / 1,127 (-) samples."""
 def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_property):
     """The plant: a NaN or infinite force_demand / force_feedback / vehicle_speed is refused
     (fmi2Warning, the last finite value held: the run equals the run with that value held, bit
-    for bit); a huge finite force_feedback is unused (feedback_source = 0: the clean run bit for
+    for bit; one warning per input and episode, not per step); a huge finite force_feedback is unused (feedback_source = 0: the clean run bit for
     bit); a huge negative vehicle_speed is taken as 0 (the run with 0 there, bit for bit); a huge
     finite demand saturates the controller without a NaN, and after it the plant, its memories
     of the path off (PLANT_MEMORY_OFF), is back within RECOVERY_TOLERANCE of the clean run in
@@ -930,6 +930,10 @@ def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_pr
                 assert np.isfinite(y).all(), (column, value, label)
                 if not math.isfinite(value):
                     assert set(statuses[bad_at : bad_at + BAD_WINDOW]) == {WARNING}
+                    # One warning per refused input for the whole episode, one line when it ends.
+                    episode = [(status, message) for status, _, message, _ in i.log if "refused" in message or "finite again" in message]
+                    assert [status for status, _ in episode] == [WARNING] * len(column) + [OK] * len(column), episode
+                    assert all(f"after {BAD_WINDOW} refused steps" in m for _, m in episode[len(column) :]), episode
                     held = x.copy()
                     held[bad_at : bad_at + BAD_WINDOW, column] = x[bad_at - 1, column]
                     j = lib.ready()

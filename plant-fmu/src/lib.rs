@@ -23,7 +23,7 @@ Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt
 <li>Sensors: encoder of <code>encoder_counts</code> per turn with a zero error <code>encoder_offset</code>; current sensor with noise, drifting offset, electrical-frequency ripple and ADC quantisation; force sensor with a first-order lag, placement hysteresis and noise.</li>
 <li><code>stiffness_scale</code>, <code>pad_wear</code>, <code>encoder_offset</code>, <code>ambient_temperature</code> are tunable: a master may set them between steps.</li>
 </ul>
-<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning.</p>
+<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning; one warning is logged per episode of such steps, not per step.</p>
 "#;
 
 /// Parameters, inputs and the plant state of one instance.
@@ -37,6 +37,9 @@ pub struct PlantFmu {
     vehicle_speed: f64,
     /// The last finite inputs, held over refused ones.
     held: Inputs,
+    /// Per input (`force_demand`, `force_feedback`, `vehicle_speed`): the steps of the episode
+    /// of refused values under way, 0 when none is.
+    refusing: [u64; 3],
     plant: Plant,
 }
 
@@ -51,6 +54,7 @@ impl Default for PlantFmu {
             force_feedback: 0.0,
             vehicle_speed: 0.0,
             held: Inputs::default(),
+            refusing: [0; 3],
         }
     }
 }
@@ -164,7 +168,7 @@ impl Model for PlantFmu {
         model_identifier: "EmbPlant",
         description: "EMB virtual test bench: PMSM, planetary gear and ball screw, caliper with air gap, viscoelasticity and hysteresis, cascaded PI control, encoder, current and force sensors",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 2,
+        state_version: 3,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -1015,10 +1019,12 @@ impl Model for PlantFmu {
     }
 
     /// Advances the plant over the step with the inputs held; a NaN or infinite input is
-    /// refused and its last finite value held.
+    /// refused and its last finite value held (fmi2Warning). The first refused step of an
+    /// episode logs one warning, the first finite value after it one line saying how long it
+    /// lasted.
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
         let mut status = Status::Ok;
-        for (name, value, held) in [
+        for ((name, value, held), refusing) in [
             (
                 "force_demand",
                 self.force_demand,
@@ -1034,17 +1040,32 @@ impl Model for PlantFmu {
                 self.vehicle_speed,
                 &mut self.held.vehicle_speed,
             ),
-        ] {
+        ]
+        .into_iter()
+        .zip(&mut self.refusing)
+        {
             if value.is_finite() {
                 *held = value;
+                if *refusing > 0 {
+                    log.log(
+                        Status::Ok,
+                        format_args!(
+                            "fmi2DoStep: at t = {time} s {name} is finite again, after {refusing} refused steps"
+                        ),
+                    );
+                    *refusing = 0;
+                }
             } else {
                 status = Status::Warning;
-                log.log(
-                    Status::Warning,
-                    format_args!(
-                        "fmi2DoStep: {name} = {value} at t = {time} s refused; holding {held}"
-                    ),
-                );
+                if *refusing == 0 {
+                    log.log(
+                        Status::Warning,
+                        format_args!(
+                            "fmi2DoStep: {name} = {value} at t = {time} s refused; holding {held}; logged once until it is finite again"
+                        ),
+                    );
+                }
+                *refusing += 1;
             }
         }
         self.held.use_external_feedback = self.feedback_source == 1;
