@@ -7,6 +7,7 @@ use nalgebra::{Matrix1, Vector1, U1};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::adaptive::{Adaptation, AdaptiveParams};
 use crate::kalman::KalmanFilter;
 use crate::stiffness::StiffnessParams;
 use crate::torque_balance::{Differentiator, TorqueBalanceParams};
@@ -95,6 +96,9 @@ pub struct EstimatorParams {
     /// diverged filter, restarted from the stiffness model ([`SampleStatus::Diverged`]).
     #[serde(default = "default_force_limit")]
     pub force_limit: f64,
+    /// `estimator_mode` and the constants of the adaptive mode ([`crate::adaptive`]).
+    #[serde(default)]
+    pub adaptive: AdaptiveParams,
 }
 
 fn default_force_limit() -> f64 {
@@ -154,6 +158,7 @@ impl EstimatorParams {
         angle_limit: 1.0e4,
         current_limit: 200.0,
         force_limit: 1.0e5,
+        adaptive: AdaptiveParams::DOCUMENTED,
     };
 
     /// Every parameter by its FMU variable name, with its value and its bounds.
@@ -229,6 +234,7 @@ impl EstimatorParams {
                 });
             }
         }
+        self.adaptive.validate()?;
         let above = |parameter, value: f64, other, other_value: f64| {
             if value > other_value {
                 Ok(())
@@ -508,6 +514,8 @@ pub struct VirtualSensor {
     filter: KalmanFilter<U1>,
     differentiator: Differentiator,
     last: Estimate,
+    /// The adaptive mode's curve (untouched in the method's mode).
+    adaptation: Adaptation,
 }
 
 impl VirtualSensor {
@@ -522,6 +530,7 @@ impl VirtualSensor {
             filter,
             differentiator: Differentiator::default(),
             last,
+            adaptation: Adaptation::default(),
         }
     }
 
@@ -561,12 +570,38 @@ impl VirtualSensor {
                 value: self.filter.p[0],
             });
         }
-        Ok(())
+        self.adaptation.check().map_err(|e| StateError {
+            quantity: e.quantity,
+            value: e.value,
+        })
     }
 
     /// The outputs of the last sample (held over rejected samples, with their status).
     pub fn estimate(&self) -> &Estimate {
         &self.last
+    }
+
+    /// The adaptive mode's state.
+    pub fn adaptation(&self) -> &Adaptation {
+        &self.adaptation
+    }
+
+    /// The adaptive mode's curve of Eq. (14) for the step of `d` (that of the last sample).
+    pub fn adapted_curve(&self, d: &Discretisation) -> StiffnessParams {
+        self.adaptation.curve(&d.stiffness)
+    }
+
+    /// The contact angle [rad] and stiffness scale [1] of the curve Eq. (14) runs on: the
+    /// adaptive mode's estimates, in the method's mode the calibrated `contact_angle` and 1.
+    pub fn curve_estimate(&self, p: &EstimatorParams) -> (f64, f64) {
+        if p.adaptive.adaptive() {
+            (
+                self.adaptation.contact_angle(&p.stiffness),
+                self.adaptation.scale(),
+            )
+        } else {
+            (p.stiffness.contact_angle, 1.0)
+        }
     }
 
     /// Processes one sample of encoder angle [rad] and q-axis current [A] taken one reference
@@ -592,7 +627,6 @@ impl VirtualSensor {
             self.last.status = SampleStatus::OutOfRange;
             return &self.last;
         }
-        let stiffness = d.stiffness.force(motor_angle, self.last.stiffness);
         let motion = self.differentiator.update(
             motor_angle,
             current_q,
@@ -603,15 +637,37 @@ impl VirtualSensor {
         let torque = p
             .torque_balance
             .force(motion.current, motion.speed, motion.acceleration);
-
-        let (gain, innovation, mut status) = fuse_with(
-            &mut self.filter,
-            d.stiffness.a0,
-            p.process_noise * d.process_scale,
-            p.measurement_noise * d.measurement_scale,
-            d.stiffness.input_force(motor_angle),
-            torque,
-        );
+        let (stiffness, (gain, innovation, mut status)) = if p.adaptive.adaptive() {
+            let standstill_speed = p.torque_balance.standstill_speed;
+            self.adaptation.observe(
+                &p.adaptive,
+                &d.stiffness,
+                standstill_speed,
+                motion.angle,
+                motion.speed,
+                torque,
+                d.step,
+            );
+            let curve = self.adaptation.curve(&d.stiffness);
+            let (q, r) = adaptive_noise(p, d, motion.speed);
+            let bu = curve.input_force(motor_angle);
+            (
+                bu + curve.a0 * self.last.stiffness,
+                fuse_with(&mut self.filter, curve.a0, q, r, bu, torque),
+            )
+        } else {
+            (
+                d.stiffness.force(motor_angle, self.last.stiffness),
+                fuse_with(
+                    &mut self.filter,
+                    d.stiffness.a0,
+                    p.process_noise * d.process_scale,
+                    p.measurement_noise * d.measurement_scale,
+                    d.stiffness.input_force(motor_angle),
+                    torque,
+                ),
+            )
+        };
         if !(self.filter.x[0].abs() <= p.force_limit && self.filter.p[0].is_finite()) {
             let restart = stiffness.clamp(-p.force_limit, p.force_limit);
             self.filter =
@@ -629,6 +685,20 @@ impl VirtualSensor {
         };
         &self.last
     }
+}
+
+/// Q and R of the adaptive mode's filter for a sample of motor speed `speed` over the step of
+/// `d` (the GA's objective calls it too, for the same bits).
+#[inline]
+pub fn adaptive_noise(p: &EstimatorParams, d: &Discretisation, speed: f64) -> (f64, f64) {
+    (
+        p.adaptive.adaptive_process_noise * d.process_scale,
+        p.adaptive.measurement_noise(
+            speed,
+            p.torque_balance.standstill_speed,
+            d.measurement_scale,
+        ),
+    )
 }
 
 /// One step of the Kalman filter that fuses the two models, Eq. (15)-(21), at the reference

@@ -6,6 +6,7 @@
 //! Algorithm and Kalman Filter Approach to Estimate the Clamping Force of Electro-Mechanical
 //! Brake").
 
+pub mod adaptive;
 pub mod estimator;
 pub mod kalman;
 pub mod stiffness;

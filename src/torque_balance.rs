@@ -79,6 +79,8 @@ impl LowPass {
 /// The motion and current that Eq. (8) is evaluated on, all through the same low-pass.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Motion {
+    /// Filtered motor angle [rad]: the encoder through the low-pass, delayed as the other terms.
+    pub angle: f64,
     /// Motor speed `th'` [rad/s].
     pub speed: f64,
     /// Motor acceleration `th''` [rad/s^2].
@@ -127,6 +129,7 @@ impl Differentiator {
         self.current.update(current, bandwidth, dt);
         self.previous = Some((angle, current));
         Motion {
+            angle: self.angle.value(),
             speed: motion.0,
             acceleration: motion.1,
             current: self.current.value(),

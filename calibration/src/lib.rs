@@ -16,6 +16,7 @@
 //! objective runs the sensor's models once and then only its filter step,
 //! [`fuse`](emb_force::estimator::fuse), per evaluation.
 
+pub mod adaptive;
 pub mod identify;
 pub mod recording;
 pub mod report;

@@ -21,6 +21,17 @@ pub const ABS_MODULATION: (f64, f64) = (1.0, 9.0);
 /// estimator listening. Every [`Column`] is recorded; the origin is `bench:<profile>` (the
 /// recording name of the report's rows).
 pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams) -> Recording {
+    record_with(profile, plant, estimator, |_, _| {})
+}
+
+/// [`record`] with `event(t, plant)` called before each sample, for a master changing the
+/// plant's tunables mid-run ([`Plant::set_tunables`]).
+pub fn record_with(
+    profile: Profile,
+    plant: &PlantParams,
+    estimator: &EstimatorParams,
+    mut event: impl FnMut(f64, &mut Plant),
+) -> Recording {
     let n = (profile.duration() / SAMPLE_INTERVAL).round() as usize;
     // The plant's columns (a log's, in the order of `row` below), then one per estimator output.
     let mut columns: Vec<(Column, Vec<f64>)> = Column::LOG
@@ -32,6 +43,7 @@ pub fn record(profile: Profile, plant: &PlantParams, estimator: &EstimatorParams
     let mut sensor = VirtualSensor::new(estimator);
     for k in 0..n {
         let t = k as f64 * SAMPLE_INTERVAL;
+        event(t, &mut rig);
         let inputs = Inputs {
             force_demand: profile.demand(t),
             vehicle_speed: profile.vehicle_speed(t),

@@ -10,6 +10,7 @@ use std::path::Path;
 use fmi2::{DefaultExperiment, InitError, Logger, Model, ModelInfo, Status, Variable};
 use serde::{Deserialize, Serialize};
 
+use emb_force::adaptive::bounds as adaptive_limits;
 use emb_force::estimator::{
     bounds as limits, Discretisation, Estimate, EstimatorParams, SampleStatus, VirtualSensor,
 };
@@ -112,6 +113,8 @@ pub mod vr {
     pub const ERROR_COVARIANCE: u32 = 14;
     pub const INNOVATION: u32 = 15;
     pub const ESTIMATOR_STATUS: u32 = 16;
+    pub const CONTACT_ANGLE_ESTIMATE: u32 = 17;
+    pub const STIFFNESS_SCALE_ESTIMATE: u32 = 18;
     pub const STIFFNESS_A3: u32 = 100;
     pub const STIFFNESS_A2: u32 = 101;
     pub const STIFFNESS_A1: u32 = 102;
@@ -131,14 +134,28 @@ pub mod vr {
     pub const ANGLE_LIMIT: u32 = 124;
     pub const CURRENT_LIMIT: u32 = 125;
     pub const FORCE_LIMIT: u32 = 126;
+    pub const ESTIMATOR_MODE: u32 = 130;
+    pub const ADAPTIVE_PROCESS_NOISE: u32 = 131;
+    pub const ADAPTIVE_MEASUREMENT_NOISE: u32 = 132;
+    pub const STANDSTILL_NOISE_RATIO: u32 = 133;
+    pub const ADAPTATION_TIME_CONSTANT: u32 = 134;
+    pub const TORQUE_CURVE_B3: u32 = 135;
+    pub const TORQUE_CURVE_B2: u32 = 136;
+    pub const TORQUE_CURVE_B1: u32 = 137;
+    pub const TORQUE_CURVE_B0: u32 = 138;
+    pub const ADAPTATION_PRIOR: u32 = 139;
 }
 
-/// The outputs in table order: the six Reals of [`Estimate::reals`] in its order, then
-/// `estimator_status`.
-pub const OUTPUTS: [(&str, u32); 7] = fmi2::table::outputs::<EstimatorFmu, 7>();
+/// The outputs in table order: the six Reals of [`Estimate::reals`] in its order,
+/// `estimator_status`, then the adapted curve's `contact_angle_estimate` and
+/// `stiffness_scale_estimate`.
+pub const OUTPUTS: [(&str, u32); 9] = fmi2::table::outputs::<EstimatorFmu, 9>();
 
-/// The value references of the Real outputs, in the order of [`Estimate::reals`].
-pub const REAL_OUTPUTS: [u32; 6] = fmi2::table::real_outputs::<EstimatorFmu, 6>();
+/// The value references of the Real outputs of [`Estimate::reals`], in its order.
+pub const REAL_OUTPUTS: [u32; 6] = {
+    let all = fmi2::table::real_outputs::<EstimatorFmu, 8>();
+    [all[0], all[1], all[2], all[3], all[4], all[5]]
+};
 
 impl Model for EstimatorFmu {
     const INFO: ModelInfo = ModelInfo {
@@ -146,7 +163,7 @@ impl Model for EstimatorFmu {
         model_identifier: "EmbForceEstimator",
         description: "Virtual clamping-force sensor of an electro-mechanical brake: dynamic stiffness and torque balance models fused by a Kalman filter",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 2,
+        state_version: 3,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -212,6 +229,20 @@ impl Model for EstimatorFmu {
             name: "estimator_status",
             description: "0 = last sample used; 1 = an input was NaN/Inf, 2 = an input beyond angle_limit/current_limit (sample skipped, estimate held); 3 = singular update; 4 = filter diverged, restarted from the stiffness model",
             get: |m| m.out().status as i32,
+        },
+        fmi2::real_output! {
+            vr: vr::CONTACT_ANGLE_ESTIMATE,
+            name: "contact_angle_estimate",
+            unit: "rad",
+            description: "Contact angle of the curve Eq. (14) runs on: tracked in the adaptive mode, contact_angle in the method's",
+            get: |m| m.sensor.curve_estimate(&m.params).0,
+        },
+        fmi2::real_output! {
+            vr: vr::STIFFNESS_SCALE_ESTIMATE,
+            name: "stiffness_scale_estimate",
+            unit: "",
+            description: "Scale of the stiffness curve Eq. (14) runs on: tracked in the adaptive mode, 1 in the method's [1]",
+            get: |m| m.sensor.curve_estimate(&m.params).1,
         },
         fmi2::real_parameter! {
             vr: vr::STIFFNESS_A3,
@@ -384,6 +415,96 @@ impl Model for EstimatorFmu {
             description: "Largest plausible |clamp_force|; a fused estimate beyond it restarts the filter from the stiffness model (estimator_status 4)",
             field: params.force_limit,
         },
+        fmi2::integer_parameter! {
+            vr: vr::ESTIMATOR_MODE,
+            name: "estimator_mode",
+            variability: Fixed,
+            min: adaptive_limits::MODE.0,
+            max: adaptive_limits::MODE.1,
+            description: "0 = the method (Eq. 14 on the calibrated curve); 1 = adaptive: contact angle and stiffness scale tracked online from the torque model's apply/release average, torque model weighted less at standstill",
+            field: params.adaptive.estimator_mode,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ADAPTIVE_PROCESS_NOISE,
+            name: "adaptive_process_noise",
+            unit: "N2",
+            variability: Fixed,
+            bounds: adaptive_limits::PROCESS_NOISE,
+            description: "Adaptive mode: Q of Eq. (18) at sample_period",
+            field: params.adaptive.adaptive_process_noise,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ADAPTIVE_MEASUREMENT_NOISE,
+            name: "adaptive_measurement_noise",
+            unit: "N2",
+            variability: Fixed,
+            bounds: adaptive_limits::MEASUREMENT_NOISE,
+            description: "Adaptive mode: R of Eq. (17) in motion at sample_period",
+            field: params.adaptive.adaptive_measurement_noise,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STANDSTILL_NOISE_RATIO,
+            name: "standstill_noise_ratio",
+            unit: "",
+            variability: Fixed,
+            bounds: adaptive_limits::STANDSTILL_NOISE_RATIO,
+            description: "Adaptive mode: R at standstill over R in motion, faded in below standstill_speed [1]",
+            field: params.adaptive.standstill_noise_ratio,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ADAPTATION_TIME_CONSTANT,
+            name: "adaptation_time_constant",
+            unit: "s",
+            variability: Fixed,
+            bounds: adaptive_limits::TIME_CONSTANT,
+            description: "Adaptive mode: forgetting time constant of the apply/release angle bins",
+            field: params.adaptive.adaptation_time_constant,
+        },
+        fmi2::real_parameter! {
+            vr: vr::TORQUE_CURVE_B3,
+            name: "torque_curve_b3",
+            unit: "N/rad3",
+            variability: Fixed,
+            bounds: adaptive_limits::CURVE_B3,
+            description: "Adaptive mode: cubic coefficient of the torque model's apply/release mean over the angle past contact_angle on the calibration recording, which the adaptation fits b0 + s g(angle - c) to",
+            field: params.adaptive.torque_curve_b3,
+        },
+        fmi2::real_parameter! {
+            vr: vr::TORQUE_CURVE_B2,
+            name: "torque_curve_b2",
+            unit: "N/rad2",
+            variability: Fixed,
+            bounds: adaptive_limits::CURVE_B2,
+            description: "Adaptive mode: quadratic coefficient of the torque model's apply/release mean over the angle past contact_angle on the calibration recording, which the adaptation fits b0 + s g(angle - c) to",
+            field: params.adaptive.torque_curve_b2,
+        },
+        fmi2::real_parameter! {
+            vr: vr::TORQUE_CURVE_B1,
+            name: "torque_curve_b1",
+            unit: "N/rad",
+            variability: Fixed,
+            bounds: adaptive_limits::CURVE_B1,
+            description: "Adaptive mode: linear coefficient of the torque model's apply/release mean over the angle past contact_angle on the calibration recording, which the adaptation fits b0 + s g(angle - c) to",
+            field: params.adaptive.torque_curve_b1,
+        },
+        fmi2::real_parameter! {
+            vr: vr::TORQUE_CURVE_B0,
+            name: "torque_curve_b0",
+            unit: "N",
+            variability: Fixed,
+            bounds: adaptive_limits::CURVE_B0,
+            description: "Adaptive mode: offset (everywhere, the air gap included) of the torque model's apply/release mean over the angle past contact_angle on the calibration recording, which the adaptation fits b0 + s g(angle - c) to",
+            field: params.adaptive.torque_curve_b0,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ADAPTATION_PRIOR,
+            name: "adaptation_prior",
+            unit: "s",
+            variability: Fixed,
+            bounds: adaptive_limits::PRIOR,
+            description: "Adaptive mode: weight of the calibrated curve (scale 1, contact_angle) in the fit, in seconds of bin time of a point of 5 kN and 1 kN/rad",
+            field: params.adaptive.adaptation_prior,
+        },
     ];
 
     const READS_RESOURCES: bool = true;
@@ -492,5 +613,6 @@ mod tests {
         fmi2::table::validate::<EstimatorFmu>().unwrap();
         assert_eq!(REAL_OUTPUTS, [10, 11, 12, 13, 14, 15]);
         assert_eq!(OUTPUTS[6], ("estimator_status", vr::ESTIMATOR_STATUS));
+        assert_eq!(OUTPUTS[8], ("stiffness_scale_estimate", 18));
     }
 }

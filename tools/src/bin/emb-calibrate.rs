@@ -8,6 +8,9 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
+use calibration::adaptive::{
+    judge, markdown, stiffness_step_tracking, tune_adaptive, variants, Variant,
+};
 use calibration::identify::{identify, Identification};
 use calibration::recording::{Column, LogOptions, Recording};
 use calibration::report::{self, Log, Report, Row, Traces, TuningSummary};
@@ -143,6 +146,30 @@ enum Command {
         ga: GaArgs,
         #[arg(long, value_enum, default_value_t = ScaleArg::Linear)]
         scale: ScaleArg,
+        #[command(flatten)]
+        plant: PlantArgs,
+    },
+    /// The adaptive mode (estimator_mode 1): GA-tune its noise on the virtual bench's stepwise
+    /// recording with the model constants of a parameter file, then judge both modes and both
+    /// single models on the plant variants the tuning never saw; prints the Markdown table of
+    /// docs/adaptive.md.
+    Adaptive {
+        /// Parameter file with the calibrated constants (params.json of `all`).
+        #[arg(long)]
+        params: PathBuf,
+        /// Profiles to judge on, comma-separated.
+        #[arg(long, default_value = "stepwise,abs,panic,random")]
+        profiles: String,
+        /// Also the presets hot and worn on stepwise and the nominal city and downhill profiles
+        /// (minutes of plant time).
+        #[arg(long)]
+        long: bool,
+        /// adaptation_time_constant [s] (default: the parameter file's).
+        #[arg(long)]
+        time_constant: Option<f64>,
+        /// adaptation_prior [s] (default: the parameter file's).
+        #[arg(long)]
+        prior: Option<f64>,
         #[command(flatten)]
         plant: PlantArgs,
     },
@@ -438,7 +465,86 @@ fn run(command: Command) -> anyhow::Result<()> {
                 a0,
             )
         }
+        Command::Adaptive {
+            params,
+            profiles,
+            long,
+            time_constant,
+            prior,
+            plant,
+        } => adaptive_command(
+            &params,
+            &profiles,
+            long,
+            (time_constant, prior),
+            &plant.set_plant,
+        ),
     }
+}
+
+/// `emb-calibrate adaptive`.
+fn adaptive_command(
+    params: &Path,
+    profiles: &str,
+    long: bool,
+    (time_constant, prior): (Option<f64>, Option<f64>),
+    set_plant: &[String],
+) -> anyhow::Result<()> {
+    let mut method = parameters::read(params)?;
+    if let Some(tau) = time_constant {
+        method.adaptive.adaptation_time_constant = tau;
+    }
+    if let Some(prior) = prior {
+        method.adaptive.adaptation_prior = prior;
+    }
+    let plant = plant_params(set_plant).map_err(anyhow::Error::msg)?;
+    let profiles = profiles
+        .split(',')
+        .map(|p| p.trim().parse::<Profile>())
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| anyhow::anyhow!("--profiles: unknown profile {:?}", e.0))?;
+    let stepwise = record(Profile::Stepwise, &plant, &method);
+    let tuned = tune_adaptive(&stepwise, &method, Reference::Sensor, &GaOptions::default())?;
+    let a = &tuned.params.adaptive;
+    println!(
+        "adaptive tuning on {} ({} samples): {:.3} s, {} evaluations; adaptive_process_noise {:e}, adaptive_measurement_noise {:e}, standstill_noise_ratio {:e}; RMSE {:.3} N against the sensor",
+        stepwise.origin(),
+        stepwise.len(),
+        tuned.seconds,
+        tuned.ga.evaluations,
+        a.adaptive_process_noise,
+        a.adaptive_measurement_noise,
+        a.standstill_noise_ratio,
+        tuned.rmse
+    );
+    let mut cases = variants(&plant);
+    let mut rows = judge(&cases, &profiles, &method, &tuned.params);
+    if long {
+        cases = ["hot", "worn"]
+            .iter()
+            .map(|preset| {
+                let mut set = set_plant.to_vec();
+                set.push(format!("@{preset}"));
+                plant_params(&set)
+                    .map(|p| Variant::new(&format!("{preset} preset"), p))
+                    .map_err(anyhow::Error::msg)
+            })
+            .collect::<anyhow::Result<_>>()?;
+        rows.extend(judge(&cases, &[Profile::Stepwise], &method, &tuned.params));
+        rows.extend(judge(
+            &[Variant::new("nominal", plant.clone())],
+            &[Profile::City, Profile::Downhill],
+            &method,
+            &tuned.params,
+        ));
+    }
+    print!("{}", markdown(&rows));
+    let step = stiffness_step_tracking(&plant, &tuned.params, Profile::Stepwise, 16.0, 1.2);
+    println!(
+        "stiffness_scale 1 -> 1.2 at 16 s of stepwise: 90 % of the step tracked after {}",
+        step.map_or("never".to_owned(), |t| format!("{t:.3} s"))
+    );
+    Ok(())
 }
 
 /// Reads a log that must hold the reference `r`, and prints what the reader did to it.
@@ -749,7 +855,20 @@ fn all_on_bench(out_dir: &Path, options: &TuneOptions, set_plant: &[String]) -> 
     let base = EstimatorParams::DOCUMENTED;
     let ramp = record(Profile::Ramp, &plant, &base);
     let stepwise = record(Profile::Stepwise, &plant, &base);
-    let calibrated = calibrate_and_compare(&stepwise, &ramp, &base, Reference::Sensor, options)?;
+    let mut calibrated =
+        calibrate_and_compare(&stepwise, &ramp, &base, Reference::Sensor, options)?;
+    let adaptive = tune_adaptive(
+        &stepwise,
+        &calibrated.calibration.tuning.params,
+        Reference::Sensor,
+        &options.ga,
+    )?;
+    println!(
+        "adaptive mode: noise GA-tuned in {:.3} s ({} evaluations), RMSE {:.3} N against the sensor; estimator_mode stays 0",
+        adaptive.seconds, adaptive.ga.evaluations, adaptive.rmse
+    );
+    calibrated.calibration.tuning.params.adaptive = adaptive.params.adaptive;
+    calibrated.calibration.tuning.params.adaptive.estimator_mode = 0;
     let tuned = calibrated.calibration.tuning.params;
 
     // Fresh recordings with the tuned estimator listening, as the co-simulation of the FMUs.
@@ -1010,6 +1129,25 @@ fn bench(
             t / f
         );
     }
+    let mut adaptive = Vec::new();
+    for _ in 0..runs {
+        adaptive.push(tune_adaptive(
+            &stepwise,
+            &params,
+            Reference::Sensor,
+            &options.ga,
+        )?);
+    }
+    adaptive.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
+    let a = &adaptive[adaptive.len() / 2];
+    println!(
+        "adaptive mode, 3 genes, models once and GA: median {:.1} ms of {runs} runs, {} evaluations, {:.3} ns/sample, {:.2} x the method's vector kernel; RMSE {:.3} N",
+        1e3 * a.seconds,
+        a.ga.evaluations,
+        1e9 * a.seconds / (a.ga.evaluations * stepwise.len()) as f64,
+        a.seconds / v,
+        a.rmse
+    );
     let (q, r) = options.decode(&vector_ga.best_genes);
     let (q_ref, r_ref) = options.decode(&fuse_ga.best_genes);
     let relative = |a: f64, b: f64| ((a - b) / b).abs();

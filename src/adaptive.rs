@@ -1,0 +1,514 @@
+//! The adaptive mode (`estimator_mode = 1`, beyond the method): the contact point and a scale of
+//! the stiffness curve tracked online, so that Eq. (14) follows encoder zero errors, pad wear and
+//! the caliper's temperature, and a torque model weighted less at standstill.
+//!
+//! # Observation: the apply/release principle over a cycle
+//! The brake's force curve is taken as the calibrated curve `f` of Eq. (14) scaled and shifted,
+//! `F = s f(th - c)`. The torque balance model (Eq. 8-10) measures the force with a friction
+//! error of the sign of the motion: `z = F + e` applying, `z = F - e` releasing (the part of the
+//! apply/release band the calibrated friction term misses). In motion (`|w| >=
+//! standstill_speed`), each sample adds its time `h` to one of [`BINS`] bins of the motor angle
+//! ([`BIN_WIDTH`] wide, the first [`BINS_BELOW_CONTACT`] below the calibrated contact), one set of
+//! sums per direction: time, time x angle, time x force. The angle is the differentiator's
+//! low-pass of the encoder, which delays it as the torque model is delayed. A bin seen in both
+//! directions gives the point `(th_b, z_b)`, the mean of its apply mean and its release mean:
+//! their friction errors cancel with equal weight, whatever the time spent in either direction
+//! (Eq. 10 per bin). The sums forget exponentially with the time constant
+//! `adaptation_time_constant`.
+//!
+//! # Estimation
+//! Every `adaptation_period`, once at least [`MIN_POINTS`] bins hold both directions for at
+//! least `adaptation_min_dwell` each, (s, c) is fitted to the points by Gauss-Newton (three
+//! iterations from the last estimate, weights `2 w_a w_r / (w_a + w_r)`), and clamped to
+//! `[stiffness_scale_min, stiffness_scale_max]` and `contact_angle +- contact_shift_limit`.
+//! Until the first fit (the first apply/release cycles), the calibrated curve (s = 1, c =
+//! contact_angle).
+//!
+//! # Fusion
+//! The method's filter (Eq. 15-21) on the adapted curve, `B u = s (a3 x^3 + a2 x^2 + a1 x)`,
+//! `x = max(th - c, 0)`, with its own Q and R (`adaptive_process_noise`,
+//! `adaptive_measurement_noise`, discretised for the step as the method's,
+//! [`Discretisation`](crate::estimator::Discretisation)), and R multiplied by
+//! `1 + (standstill_noise_ratio - 1)(1 - |sigma|)`, `sigma = clamp(w / standstill_speed, -1, 1)`:
+//! at standstill the torque model reports the middle of the stiction band, which says nothing
+//! about where in the band the resting screw is.
+//!
+//! Per step: one bin update, and every `adaptation_period` a decay of the bins and a fit of
+//! [`BINS`] points, fixed-size nalgebra only, no allocation.
+
+use nalgebra::{Matrix2, Vector2};
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::estimator::{Bound, Num, ParamError};
+use crate::stiffness::StiffnessParams;
+
+/// Number of angle bins.
+pub const BINS: usize = 32;
+/// Width of a bin [rad of motor angle].
+pub const BIN_WIDTH: f64 = 0.75;
+/// Bins below the calibrated contact angle: the first bin starts `BINS_BELOW_CONTACT *
+/// BIN_WIDTH` (4.5 rad) below it, the last ends 19.5 rad above it.
+pub const BINS_BELOW_CONTACT: f64 = 6.0;
+/// Bins seen in both directions a fit needs.
+pub const MIN_POINTS: usize = 4;
+/// Gauss-Newton iterations per fit.
+const ITERATIONS: usize = 3;
+/// Time a bin must have seen each direction to give a point [s].
+pub const MIN_DWELL: f64 = 2e-3;
+/// Time between two fits [s].
+pub const PERIOD: f64 = 0.01;
+/// Largest |c - contact_angle| [rad].
+pub const SHIFT_LIMIT: f64 = 3.0;
+/// The sensitivities of the prior's point, `d z / d s` [N] and `d z / d c` [N/rad]: a mid-range
+/// force and stiffness.
+pub const PRIOR_FORCE: f64 = 5000.0;
+pub const PRIOR_SLOPE: f64 = 1000.0;
+/// Range of the stiffness scale s.
+pub const SCALE_RANGE: (f64, f64) = (0.5, 2.0);
+
+/// The bounds `(min, max)` of the adaptive parameters (see [`crate::estimator::bounds`]).
+pub mod bounds {
+    use crate::estimator::bounds::Bounds;
+
+    const POSITIVE: Option<f64> = Some(f64::MIN_POSITIVE);
+
+    /// `estimator_mode`: 0 = the method, 1 = adaptive.
+    pub const MODE: (i32, i32) = (0, 1);
+    /// Q and R of the adaptive fusion [N^2].
+    pub const PROCESS_NOISE: Bounds = (Some(0.0), None);
+    pub const MEASUREMENT_NOISE: Bounds = (POSITIVE, None);
+    /// [1]: at standstill R is at least R in motion.
+    pub const STANDSTILL_NOISE_RATIO: Bounds = (Some(1.0), Some(1e9));
+    /// [s].
+    pub const TIME_CONSTANT: Bounds = (Some(1e-3), Some(1e5));
+    /// The torque curve: the ranges of Eq. (14)'s constants, and an offset [N].
+    pub const CURVE_B3: Bounds = crate::estimator::bounds::STIFFNESS_A3;
+    pub const CURVE_B2: Bounds = crate::estimator::bounds::STIFFNESS_A2;
+    pub const CURVE_B1: Bounds = crate::estimator::bounds::STIFFNESS_A1;
+    pub const CURVE_B0: Bounds = (Some(-1e5), Some(1e5));
+    /// [s].
+    pub const PRIOR: Bounds = (Some(0.0), Some(1e3));
+}
+
+/// The constants of the adaptive mode; field names are the FMU's parameter names.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptiveParams {
+    /// `estimator_mode`: 0 = the method, 1 = adaptive.
+    pub estimator_mode: u32,
+    /// Q of the adaptive fusion at the reference period [N^2].
+    pub adaptive_process_noise: f64,
+    /// R of the adaptive fusion in motion at the reference period [N^2].
+    pub adaptive_measurement_noise: f64,
+    /// R at standstill over R in motion [1].
+    pub standstill_noise_ratio: f64,
+    /// Forgetting time constant of the bins [s].
+    pub adaptation_time_constant: f64,
+    /// The torque model's apply/release mean over the angle past the calibrated contact on the
+    /// calibration recording, `b0 + g(x)`, `g(x) = b3 x^3 + b2 x^2 + b1 x` for `x > 0` (0
+    /// below): what the adaptation fits `z = b0 + s g(th - c)` to ([N/rad^3], [N/rad^2],
+    /// [N/rad], [N]).
+    pub torque_curve_b3: f64,
+    pub torque_curve_b2: f64,
+    pub torque_curve_b1: f64,
+    pub torque_curve_b0: f64,
+    /// Weight of the calibrated curve (s = 1, c = contact_angle) in the fit, as seconds of bin
+    /// time of a point of [`PRIOR_FORCE`] and [`PRIOR_SLOPE`] [s].
+    pub adaptation_prior: f64,
+}
+
+impl AdaptiveParams {
+    /// The documented defaults: the method's mode, an untuned adaptive filter, the torque
+    /// curve the documented stiffness curve.
+    pub const DOCUMENTED: AdaptiveParams = AdaptiveParams {
+        estimator_mode: 0,
+        adaptive_process_noise: 1.0,
+        adaptive_measurement_noise: 1.0,
+        standstill_noise_ratio: 1.0,
+        adaptation_time_constant: 20.0,
+        torque_curve_b3: 1.27,
+        torque_curve_b2: 1.36,
+        torque_curve_b1: 147.8,
+        torque_curve_b0: 0.0,
+        adaptation_prior: 0.1,
+    };
+
+    /// Whether the adaptive mode is selected.
+    pub fn adaptive(&self) -> bool {
+        self.estimator_mode == 1
+    }
+
+    /// Every real parameter by its FMU variable name, with its value and its bounds.
+    pub fn table(&self) -> [(&'static str, f64, crate::estimator::bounds::Bounds); 9] {
+        [
+            (
+                "adaptive_process_noise",
+                self.adaptive_process_noise,
+                bounds::PROCESS_NOISE,
+            ),
+            (
+                "adaptive_measurement_noise",
+                self.adaptive_measurement_noise,
+                bounds::MEASUREMENT_NOISE,
+            ),
+            (
+                "standstill_noise_ratio",
+                self.standstill_noise_ratio,
+                bounds::STANDSTILL_NOISE_RATIO,
+            ),
+            (
+                "adaptation_time_constant",
+                self.adaptation_time_constant,
+                bounds::TIME_CONSTANT,
+            ),
+            ("torque_curve_b3", self.torque_curve_b3, bounds::CURVE_B3),
+            ("torque_curve_b2", self.torque_curve_b2, bounds::CURVE_B2),
+            ("torque_curve_b1", self.torque_curve_b1, bounds::CURVE_B1),
+            ("torque_curve_b0", self.torque_curve_b0, bounds::CURVE_B0),
+            ("adaptation_prior", self.adaptation_prior, bounds::PRIOR),
+        ]
+    }
+
+    /// `g(x)` and `g'(x)` of the torque curve without `b0` (0 for `x <= 0`).
+    #[inline]
+    pub fn torque_curve(&self, x: f64) -> (f64, f64) {
+        if x > 0.0 {
+            let (b3, b2, b1) = (
+                self.torque_curve_b3,
+                self.torque_curve_b2,
+                self.torque_curve_b1,
+            );
+            (
+                ((b3 * x + b2) * x + b1) * x,
+                (3.0 * b3 * x + 2.0 * b2) * x + b1,
+            )
+        } else {
+            (0.0, 0.0)
+        }
+    }
+
+    /// Checks the mode and every parameter against its [`bounds`].
+    ///
+    /// # Errors
+    /// The first violated bound, named as [`crate::estimator::EstimatorParams::validate`] names it.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let (lo, hi) = bounds::MODE;
+        if self.estimator_mode > hi as u32 {
+            return Err(ParamError::OutOfBounds {
+                parameter: "estimator_mode",
+                value: f64::from(self.estimator_mode),
+                bound: Bound(Some(f64::from(lo)), Some(f64::from(hi))),
+            });
+        }
+        for (parameter, value, (min, max)) in self.table() {
+            if !value.is_finite() {
+                return Err(ParamError::NotFinite { parameter, value });
+            }
+            if min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m) {
+                return Err(ParamError::OutOfBounds {
+                    parameter,
+                    value,
+                    bound: Bound(min, max),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The measurement noise of a sample of speed `speed` over the model's `standstill_speed`,
+    /// for a step whose method R factor is `measurement_scale`.
+    #[inline]
+    pub fn measurement_noise(
+        &self,
+        speed: f64,
+        standstill_speed: f64,
+        measurement_scale: f64,
+    ) -> f64 {
+        let standstill = 1.0 - (speed / standstill_speed).clamp(-1.0, 1.0).abs();
+        self.adaptive_measurement_noise
+            * (1.0 + (self.standstill_noise_ratio - 1.0) * standstill)
+            * measurement_scale
+    }
+}
+
+impl Default for AdaptiveParams {
+    fn default() -> Self {
+        AdaptiveParams::DOCUMENTED
+    }
+}
+
+/// One bin: per direction (apply, release) the sums of time, time x angle, time x force.
+type Bin = [f64; 6];
+
+/// The state of the adaptation: the bins and the current estimate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Adaptation {
+    bins: [Bin; BINS],
+    /// Time since the last fit [s].
+    since_fit: f64,
+    /// The stiffness scale s [1].
+    scale: f64,
+    /// The contact shift c - contact_angle [rad].
+    shift: f64,
+}
+
+impl Default for Adaptation {
+    fn default() -> Self {
+        Adaptation {
+            bins: [[0.0; 6]; BINS],
+            since_fit: 0.0,
+            scale: 1.0,
+            shift: 0.0,
+        }
+    }
+}
+
+/// Why [`Adaptation::check`] refused a state.
+#[derive(Clone, Debug, PartialEq, Error)]
+#[error("adaptation state {quantity} = {} is not finite or out of its range", Num(*.value))]
+pub struct AdaptationError {
+    pub quantity: &'static str,
+    pub value: f64,
+}
+
+impl Adaptation {
+    /// The stiffness scale s [1].
+    pub fn scale(&self) -> f64 {
+        self.scale
+    }
+
+    /// The contact angle c of the adapted curve [rad].
+    pub fn contact_angle(&self, calibrated: &StiffnessParams) -> f64 {
+        calibrated.contact_angle + self.shift
+    }
+
+    /// Eq. (14) on the adapted curve: `calibrated` (for the step) scaled and shifted.
+    pub fn curve(&self, calibrated: &StiffnessParams) -> StiffnessParams {
+        StiffnessParams {
+            a3: self.scale * calibrated.a3,
+            a2: self.scale * calibrated.a2,
+            a1: self.scale * calibrated.a1,
+            a0: calibrated.a0,
+            contact_angle: calibrated.contact_angle + self.shift,
+        }
+    }
+
+    /// Adds one sample of `step` seconds: the differentiator's filtered angle and speed, and the
+    /// torque model's force; then fits if an `adaptation_period` has passed.
+    #[allow(clippy::too_many_arguments)]
+    pub fn observe(
+        &mut self,
+        p: &AdaptiveParams,
+        calibrated: &StiffnessParams,
+        standstill_speed: f64,
+        angle: f64,
+        speed: f64,
+        force: f64,
+        step: f64,
+    ) {
+        if speed.abs() >= standstill_speed {
+            let first = calibrated.contact_angle - BINS_BELOW_CONTACT * BIN_WIDTH;
+            let b = ((angle - first) / BIN_WIDTH).floor();
+            if (0.0..BINS as f64).contains(&b) {
+                let d = if speed > 0.0 { 0 } else { 3 };
+                let bin = &mut self.bins[b as usize];
+                bin[d] += step;
+                bin[d + 1] += step * angle;
+                bin[d + 2] += step * force;
+            }
+        }
+        self.since_fit += step;
+        if self.since_fit >= PERIOD {
+            let decay = (-self.since_fit / p.adaptation_time_constant).exp();
+            for v in self.bins.iter_mut().flatten() {
+                *v *= decay;
+            }
+            self.since_fit = 0.0;
+            self.fit(p, calibrated);
+        }
+    }
+
+    /// The points of the bins seen in both directions for `adaptation_min_dwell` each:
+    /// `(angle, force, weight)`, the apply/release mean of angle and force, and `2 W_a W_r / (W_a
+    /// + W_r)`; returns their number.
+    pub fn points(&self, points: &mut [(f64, f64, f64); BINS]) -> usize {
+        let mut n = 0;
+        for bin in &self.bins {
+            let (wa, wr) = (bin[0], bin[3]);
+            if wa >= MIN_DWELL && wr >= MIN_DWELL && wa > 0.0 && wr > 0.0 {
+                let angle = 0.5 * (bin[1] / wa + bin[4] / wr);
+                let force = 0.5 * (bin[2] / wa + bin[5] / wr);
+                points[n] = (angle, force, 2.0 * wa * wr / (wa + wr));
+                n += 1;
+            }
+        }
+        n
+    }
+
+    /// Gauss-Newton on the bins seen in both directions, from the current estimate.
+    fn fit(&mut self, p: &AdaptiveParams, calibrated: &StiffnessParams) {
+        let mut points = [(0.0, 0.0, 0.0); BINS];
+        let n = self.points(&mut points);
+        if n < MIN_POINTS {
+            return;
+        }
+        let c0 = calibrated.contact_angle;
+        let (mut s, mut c) = (self.scale, c0 + self.shift);
+        for _ in 0..ITERATIONS {
+            let (w0, ws, wc) = (
+                p.adaptation_prior,
+                PRIOR_FORCE * PRIOR_FORCE,
+                PRIOR_SLOPE * PRIOR_SLOPE,
+            );
+            let mut a = Matrix2::new(w0 * ws, 0.0, 0.0, w0 * wc);
+            let mut g = Vector2::new(w0 * ws * (1.0 - s), w0 * wc * (c0 - c));
+            for &(angle, force, w) in &points[..n] {
+                let (f, slope) = p.torque_curve(angle - c);
+                let j = Vector2::new(f, -s * slope);
+                a += w * j * j.transpose();
+                g += w * (force - p.torque_curve_b0 - s * f) * j;
+            }
+            let Some(delta) = a.try_inverse().map(|inv| inv * g) else {
+                break;
+            };
+            if !(delta[0].is_finite() && delta[1].is_finite()) {
+                break;
+            }
+            s = (s + delta[0]).clamp(SCALE_RANGE.0, SCALE_RANGE.1);
+            c = (c + delta[1]).clamp(c0 - SHIFT_LIMIT, c0 + SHIFT_LIMIT);
+        }
+        self.scale = s;
+        self.shift = c - c0;
+    }
+
+    /// Whether this state could have come from [`Adaptation::observe`].
+    ///
+    /// # Errors
+    /// The first quantity that could not, named.
+    pub fn check(&self) -> Result<(), AdaptationError> {
+        let bad = |quantity, value| Err(AdaptationError { quantity, value });
+        if let Some(&v) = self.bins.iter().flatten().find(|v| !v.is_finite()) {
+            return bad("bins", v);
+        }
+        if !(self.since_fit >= 0.0 && self.since_fit.is_finite()) {
+            return bad("since_fit", self.since_fit);
+        }
+        if !(SCALE_RANGE.0.min(1.0)..=SCALE_RANGE.1.max(1.0)).contains(&self.scale) {
+            return bad("stiffness_scale", self.scale);
+        }
+        if !(self.shift.abs() <= SHIFT_LIMIT) {
+            return bad("contact_shift", self.shift);
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CURVE: StiffnessParams = StiffnessParams {
+        a3: 4.9,
+        a2: -62.7,
+        a1: 558.0,
+        a0: 0.0,
+        contact_angle: 18.8,
+    };
+
+    /// The torque curve the curve itself.
+    fn params() -> AdaptiveParams {
+        AdaptiveParams {
+            torque_curve_b3: CURVE.a3,
+            torque_curve_b2: CURVE.a2,
+            torque_curve_b1: CURVE.a1,
+            adaptation_time_constant: 2.0,
+            adaptation_prior: 0.0,
+            ..AdaptiveParams::DOCUMENTED
+        }
+    }
+
+    /// Triangle cycles over the whole curve of a brake `s f(th - c)`, the torque model's friction
+    /// error `+- e` with the sign of the motion and more time spent releasing than applying.
+    fn cycles(adaptation: &mut Adaptation, p: &AdaptiveParams, s: f64, c: f64, e: f64, t: f64) {
+        let h = 2e-4;
+        let truth = StiffnessParams {
+            a3: s * CURVE.a3,
+            a2: s * CURVE.a2,
+            a1: s * CURVE.a1,
+            a0: 0.0,
+            contact_angle: c,
+        };
+        let (lo, hi) = (CURVE.contact_angle - 3.0, CURVE.contact_angle + 14.0);
+        let (apply, release) = (1.0, 1.7);
+        for k in 0..(t / h) as usize {
+            let phase = (k as f64 * h) % (apply + release);
+            let (angle, speed) = if phase < apply {
+                (lo + (hi - lo) * phase / apply, (hi - lo) / apply)
+            } else {
+                (
+                    hi - (hi - lo) * (phase - apply) / release,
+                    -(hi - lo) / release,
+                )
+            };
+            let force = truth.input_force(angle) + e * speed.signum();
+            adaptation.observe(p, &CURVE, 5.0, angle, speed, force, h);
+        }
+    }
+
+    #[test]
+    fn a_scaled_and_shifted_curve_is_found_and_the_friction_cancels() {
+        let p = params();
+        let mut a = Adaptation::default();
+        assert_eq!(a.curve(&CURVE), CURVE);
+        cycles(&mut a, &p, 1.2, CURVE.contact_angle - 1.5, 300.0, 20.0);
+        assert!((a.scale() - 1.2).abs() < 5e-3, "{}", a.scale());
+        assert!((a.contact_angle(&CURVE) - (CURVE.contact_angle - 1.5)).abs() < 0.02);
+        a.check().unwrap();
+        // Clamped to the documented ranges.
+        cycles(&mut a, &p, 3.0, CURVE.contact_angle + 1.0, 0.0, 20.0);
+        assert_eq!(a.scale(), SCALE_RANGE.1);
+    }
+
+    #[test]
+    fn without_both_directions_the_calibrated_curve_stays() {
+        let p = params();
+        let mut a = Adaptation::default();
+        for k in 0..50_000 {
+            let angle = CURVE.contact_angle + 1e-4 * f64::from(k);
+            a.observe(
+                &p,
+                &CURVE,
+                5.0,
+                angle,
+                30.0,
+                2.0 * CURVE.input_force(angle),
+                2e-4,
+            );
+        }
+        assert_eq!(
+            (a.scale(), a.contact_angle(&CURVE)),
+            (1.0, CURVE.contact_angle)
+        );
+    }
+
+    #[test]
+    fn bad_parameters_are_named() {
+        let p = AdaptiveParams {
+            estimator_mode: 2,
+            ..AdaptiveParams::DOCUMENTED
+        };
+        assert_eq!(
+            p.validate().unwrap_err().to_string(),
+            "estimator_mode = 2 must be in [0, 1]"
+        );
+        let p = AdaptiveParams {
+            standstill_noise_ratio: 0.5,
+            ..AdaptiveParams::DOCUMENTED
+        };
+        assert_eq!(
+            p.validate().unwrap_err().to_string(),
+            "standstill_noise_ratio = 0.5 must be in [1, 1e9]"
+        );
+    }
+}
