@@ -324,7 +324,8 @@ fn random_valid_parameter_sets_never_give_an_implausible_fused_estimate() {
         // Each parameter drawn within its bounds or left at its default, set through the FMU's
         // own setter of that name.
         let mut fmu = estimator_fmu::EstimatorFmu::default();
-        for (name, default, bounds) in EstimatorParams::DOCUMENTED.table() {
+        let d = EstimatorParams::DOCUMENTED;
+        for (name, default, bounds) in d.table().into_iter().chain(d.adaptive.table()) {
             let value = if rng.random_bool(0.5) {
                 within(&mut rng, bounds)
             } else {
@@ -339,7 +340,8 @@ fn random_valid_parameter_sets_never_give_an_implausible_fused_estimate() {
             };
             set(&mut fmu, value);
         }
-        let p = *fmu.params();
+        let mut p = *fmu.params();
+        p.adaptive.estimator_mode = rng.random_range(0..=1);
         if p.validate().is_err() {
             continue;
         }

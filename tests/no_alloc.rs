@@ -262,3 +262,28 @@ fn do_step_and_per_step_get_set_never_allocate() {
     assert_eq!(worst, 1);
     assert_eq!(n, 0, "plant allocated {n} times in 5,000 steps");
 }
+
+#[test]
+fn the_adaptive_step_never_allocates() {
+    use emb_force::estimator::{EstimatorParams, VirtualSensor};
+    let mut p = EstimatorParams::DOCUMENTED;
+    p.adaptive.estimator_mode = 1;
+    p.torque_balance.standstill_speed = 5.0;
+    let mut sensor = VirtualSensor::new(&p);
+    let d = p.at_step(p.sample_period);
+    let contact = p.stiffness.contact_angle;
+    // Triangles over the curve, 0.4 s each: the adaptation sees both directions and fits.
+    let n = allocations_during(|| {
+        for k in 0..20_000 {
+            let phase = (k % 2_000) as f64 / 1_000.0;
+            let angle = contact - 3.0 + 15.0 * if phase < 1.0 { phase } else { 2.0 - phase };
+            let current = 0.5 + 0.3 * (angle - contact).max(0.0);
+            std::hint::black_box(sensor.step(&p, &d, angle, current));
+        }
+    });
+    assert_eq!(
+        n, 0,
+        "the adaptive mode allocated {n} times in 20,000 steps"
+    );
+    assert_ne!(sensor.curve_estimate(&p), (contact, 1.0), "no fit ran");
+}
