@@ -391,13 +391,13 @@ impl Adaptation {
         if let Some(&v) = self.bins.iter().flatten().find(|v| !v.is_finite()) {
             return bad("bins", v);
         }
-        if !(self.since_fit >= 0.0 && self.since_fit.is_finite()) {
+        if !(0.0..=PERIOD).contains(&self.since_fit) {
             return bad("since_fit", self.since_fit);
         }
-        if !(SCALE_RANGE.0.min(1.0)..=SCALE_RANGE.1.max(1.0)).contains(&self.scale) {
+        if !(SCALE_RANGE.0..=SCALE_RANGE.1).contains(&self.scale) {
             return bad("stiffness_scale", self.scale);
         }
-        if !(self.shift.abs() <= SHIFT_LIMIT) {
+        if !(-SHIFT_LIMIT..=SHIFT_LIMIT).contains(&self.shift) {
             return bad("contact_shift", self.shift);
         }
         Ok(())
