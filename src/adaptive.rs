@@ -7,7 +7,7 @@
 //! `F = s f(th - c)`. The torque balance model (Eq. 8-10) measures the force with a friction
 //! error of the sign of the motion: `z = F + e` applying, `z = F - e` releasing (the part of the
 //! apply/release band the calibrated friction term misses). In motion (`|w| >=
-//! standstill_speed`), each sample adds its time `h` to one of [`BINS`] bins of the motor angle
+//! MOTION_SPEED`), each sample adds its time `h` to one of [`BINS`] bins of the motor angle
 //! ([`BIN_WIDTH`] wide, the first [`BINS_BELOW_CONTACT`] below the calibrated contact), one set of
 //! sums per direction: time, time x angle, time x force. The angle is the differentiator's
 //! low-pass of the encoder, which delays it as the torque model is delayed. A bin seen in both
@@ -54,6 +54,9 @@ pub const BINS_BELOW_CONTACT: f64 = 6.0;
 pub const MIN_POINTS: usize = 4;
 /// Gauss-Newton iterations per fit.
 const ITERATIONS: usize = 3;
+/// Speed from which a sample counts as motion for the bins [rad/s] (the torque model's own
+/// `standstill_speed` may span the whole speed range).
+pub const MOTION_SPEED: f64 = 5.0;
 /// Time a bin must have seen each direction to give a point [s].
 pub const MIN_DWELL: f64 = 2e-3;
 /// Time between two fits [s].
@@ -295,19 +298,17 @@ impl Adaptation {
     }
 
     /// Adds one sample of `step` seconds: the differentiator's filtered angle and speed, and the
-    /// torque model's force; then fits if an `adaptation_period` has passed.
-    #[allow(clippy::too_many_arguments)]
+    /// torque model's force; then fits if a [`PERIOD`] has passed.
     pub fn observe(
         &mut self,
         p: &AdaptiveParams,
         calibrated: &StiffnessParams,
-        standstill_speed: f64,
         angle: f64,
         speed: f64,
         force: f64,
         step: f64,
     ) {
-        if speed.abs() >= standstill_speed {
+        if speed.abs() >= MOTION_SPEED {
             let first = calibrated.contact_angle - BINS_BELOW_CONTACT * BIN_WIDTH;
             let b = ((angle - first) / BIN_WIDTH).floor();
             if (0.0..BINS as f64).contains(&b) {
@@ -452,7 +453,7 @@ mod tests {
                 )
             };
             let force = truth.input_force(angle) + e * speed.signum();
-            adaptation.observe(p, &CURVE, 5.0, angle, speed, force, h);
+            adaptation.observe(p, &CURVE, angle, speed, force, h);
         }
     }
 

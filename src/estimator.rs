@@ -638,11 +638,9 @@ impl VirtualSensor {
             .torque_balance
             .force(motion.current, motion.speed, motion.acceleration);
         let (stiffness, (gain, innovation, mut status)) = if p.adaptive.adaptive() {
-            let standstill_speed = p.torque_balance.standstill_speed;
             self.adaptation.observe(
                 &p.adaptive,
                 &d.stiffness,
-                standstill_speed,
                 motion.angle,
                 motion.speed,
                 torque,
