@@ -480,7 +480,6 @@ mod tests {
             a.observe(
                 &p,
                 &CURVE,
-                5.0,
                 angle,
                 30.0,
                 2.0 * CURVE.input_force(angle),
