@@ -42,6 +42,10 @@ are those of the reference period <code>Ts = sample_period</code>, the period th
 the state is untouched, the outputs hold, <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.
 A fused estimate that is not finite or beyond <code>force_limit</code> restarts the filter from the stiffness model
 (<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps, not per step.</p>
+<p><code>estimator_mode = 1</code> (beyond the method): Eq. (14) runs on the curve <code>s*f(th - c)</code>, the stiffness scale
+<code>s</code> and contact angle <code>c</code> fitted every 10 ms to the torque model's apply/release mean per 0.75 rad angle bin
+(friction cancels over a cycle), forgetting with <code>adaptation_time_constant</code>; R is multiplied by
+<code>1 + (standstill_noise_ratio - 1)(1 - |s|)</code> at standstill; outputs <code>contact_angle_estimate</code>, <code>stiffness_scale_estimate</code>.</p>
 <h2>Parameter file</h2>
 <p>The parameters' start values are read at <code>fmi2Instantiate</code> from <code>resources/parameters.json</code>,
 a flat JSON object of the parameter names below to numbers (a name left out keeps its documented default);
