@@ -45,7 +45,7 @@ A fused estimate that is not finite or beyond <code>force_limit</code> restarts 
 <p><code>estimator_mode = 1</code> (beyond the method): Eq. (14) runs on the curve <code>s*f(th - c)</code>, the stiffness scale
 <code>s</code> and contact angle <code>c</code> fitted every 10 ms to the torque model's apply/release mean per 0.75 rad angle bin
 (friction cancels over a cycle), forgetting with <code>adaptation_time_constant</code>; R is multiplied by
-<code>1 + (standstill_noise_ratio - 1)(1 - |s|)</code> at standstill; outputs <code>contact_angle_estimate</code>, <code>stiffness_scale_estimate</code>.</p>
+<code>1 + (standstill_noise_ratio - 1)(1 - |sigma|)</code>, <code>sigma = clamp(w/standstill_speed, -1, 1)</code>; outputs <code>contact_angle_estimate</code>, <code>stiffness_scale_estimate</code>.</p>
 <h2>Parameter file</h2>
 <p>The parameters' start values are read at <code>fmi2Instantiate</code> from <code>resources/parameters.json</code>,
 a flat JSON object of the parameter names below to numbers (a name left out keeps its documented default);
