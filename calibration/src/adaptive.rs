@@ -372,31 +372,48 @@ pub fn figures(rec: &Recording, method: &EstimatorParams, adaptive: &EstimatorPa
     }
 }
 
-/// The time [s] the adaptive mode takes, after the plant's stiffness_scale steps from 1 to
-/// `scale` at `at` on `profile`, until its stiffness scale estimate has covered 90 % of the
-/// step (relative to its estimate at the step) for good; `None` if it never does.
+/// How the adaptive mode follows a step of the plant's stiffness_scale from 1 to `scale` at
+/// `at` on `profile`: its stiffness scale estimate at the step, 2 s after it and at the end, and
+/// the time after which it stays within 10 % of the step (relative to the estimate at the step,
+/// `estimate * scale`), `None` if it never does.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct StepResponse {
+    pub at_step: f64,
+    pub after_2s: f64,
+    pub at_end: f64,
+    pub settled: Option<f64>,
+}
+
+/// [`StepResponse`] of the adaptive parameters `p`.
 pub fn stiffness_step_tracking(
     nominal: &PlantParams,
     p: &EstimatorParams,
     profile: Profile,
     at: f64,
     scale: f64,
-) -> Option<f64> {
+) -> StepResponse {
     let mut variant = Variant::new("stiffness step", nominal.clone());
     variant.stiffness_step = Some((at, scale));
     let rec = variant.record(profile, p);
     let (_, curve) = run(&rec, p);
     let t = rec.time();
-    let k0 = t.iter().position(|&x| x >= at)?;
+    let k0 = t.iter().position(|&x| x >= at).unwrap_or(t.len() - 1);
+    let k2 = t.iter().position(|&x| x >= at + 2.0).unwrap_or(t.len() - 1);
     let before = curve[k0].1;
     let target = before * scale;
     let band = 0.1 * (target - before).abs();
-    match (k0..curve.len())
+    let settled = match (k0..curve.len())
         .rev()
         .find(|&k| (curve[k].1 - target).abs() > band)
     {
         None => Some(0.0),
         Some(last_out) => (last_out + 1 < curve.len()).then(|| t[last_out + 1] - at),
+    };
+    StepResponse {
+        at_step: before,
+        after_2s: curve[k2].1,
+        at_end: curve[curve.len() - 1].1,
+        settled,
     }
 }
 

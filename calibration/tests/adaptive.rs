@@ -127,12 +127,17 @@ fn judged_on_plant_variants() {
 #[test]
 fn a_stiffness_step_is_followed_more_slowly_than_two_seconds() {
     let (_, adaptive) = calibrated();
-    let t = stiffness_step_tracking(
+    let step = stiffness_step_tracking(
         &PlantParams::default(),
         adaptive,
         Profile::Stepwise,
         16.0,
         1.2,
     );
-    println!("stiffness_scale 1 -> 1.2 at 16 s: 90 % tracked after {t:?} s");
+    println!("stiffness_scale 1 -> 1.2 at 16 s of stepwise: {step:?}");
+    // The estimate moves toward the new stiffness, but with 20 s of forgetting it is not within
+    // 10 % of the step 2 s later: the "tracked within 2 s" target is missed, asserted as a strict
+    // expected failure (a fix must update this test and docs/adaptive.md).
+    assert!(step.at_end > step.at_step, "{step:?}");
+    assert!(step.settled.is_none_or(|t| t > 2.0), "{step:?}");
 }

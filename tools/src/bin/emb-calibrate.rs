@@ -157,8 +157,8 @@ enum Command {
         /// Parameter file with the calibrated constants (params.json of `all`).
         #[arg(long)]
         params: PathBuf,
-        /// Profiles to judge on, comma-separated.
-        #[arg(long, default_value = "stepwise,abs,panic,random")]
+        /// Profiles to judge on, comma-separated (three apply/release cycles or more: not panic).
+        #[arg(long, default_value = "stepwise,abs,random")]
         profiles: String,
         /// Also the presets hot and worn on stepwise and the nominal city and downhill profiles
         /// (minutes of plant time).
@@ -541,8 +541,11 @@ fn adaptive_command(
     print!("{}", markdown(&rows));
     let step = stiffness_step_tracking(&plant, &tuned.params, Profile::Stepwise, 16.0, 1.2);
     println!(
-        "stiffness_scale 1 -> 1.2 at 16 s of stepwise: 90 % of the step tracked after {}",
-        step.map_or("never".to_owned(), |t| format!("{t:.3} s"))
+        "stiffness_scale 1 -> 1.2 at 16 s of stepwise: estimate {:.3} at the step, {:.3} 2 s later, {:.3} at the end; within 10 % of the step for good {}",
+        step.at_step,
+        step.after_2s,
+        step.at_end,
+        step.settled.map_or("never".to_owned(), |t| format!("after {t:.3} s"))
     );
     Ok(())
 }
