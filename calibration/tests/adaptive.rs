@@ -141,3 +141,42 @@ fn a_stiffness_step_is_followed_more_slowly_than_two_seconds() {
     assert!(step.at_end > step.at_step, "{step:?}");
     assert!(step.settled.is_none_or(|t| t > 2.0), "{step:?}");
 }
+
+#[test]
+fn the_adaptive_mode_serves_longer_communication_steps() {
+    use emb_force::estimator::VirtualSensor;
+    let (method, adaptive) = calibrated();
+    let mut plant = PlantParams::default();
+    plant.encoder_offset = 2.0;
+    let rec =
+        calibration::adaptive::Variant::new("offset", plant).record(Profile::Stepwise, method);
+    let (angle, current) = (rec.motor_angle(), rec.motor_current_q());
+    let exact = rec.require(Column::ClampForce).unwrap();
+    let from = calibration::adaptive::after_three_cycles(rec.require(Column::ForceDemand).unwrap());
+    // Every `every`-th sample, one step of `every` sample periods.
+    let at = |every: usize| {
+        let d = adaptive.at_step(every as f64 * adaptive.sample_period);
+        let mut sensor = VirtualSensor::new(adaptive);
+        let (mut estimate, mut reference) = (Vec::new(), Vec::new());
+        for k in (0..rec.len()).step_by(every) {
+            let e = sensor.step(adaptive, &d, angle[k], current[k]);
+            if k >= from {
+                estimate.push(e.clamp_force);
+                reference.push(exact[k]);
+            }
+        }
+        (rmse(&estimate, &reference), sensor.curve_estimate(adaptive))
+    };
+    let (fine, curve) = at(1);
+    for every in [5, 10] {
+        let (coarse, coarse_curve) = at(every);
+        println!(
+            "encoder_offset +2 rad, stepwise at {} ms: {coarse:.1} N (0.2 ms: {fine:.1} N), curve {coarse_curve:?} ({curve:?})",
+            0.2 * every as f64
+        );
+        assert!(
+            coarse <= 1.25 * fine,
+            "{coarse} vs {fine} at {every} x 0.2 ms"
+        );
+    }
+}
