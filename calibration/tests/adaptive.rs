@@ -146,8 +146,10 @@ fn a_stiffness_step_is_followed_more_slowly_than_two_seconds() {
 fn the_adaptive_mode_serves_longer_communication_steps() {
     use emb_force::estimator::VirtualSensor;
     let (method, adaptive) = calibrated();
-    let mut plant = PlantParams::default();
-    plant.encoder_offset = 2.0;
+    let plant = PlantParams {
+        encoder_offset: 2.0,
+        ..PlantParams::default()
+    };
     let rec =
         calibration::adaptive::Variant::new("offset", plant).record(Profile::Stepwise, method);
     let (angle, current) = (rec.motor_angle(), rec.motor_current_q());
