@@ -1,4 +1,5 @@
-//! Cost of one estimator update (Eq. 14, 8-10, 15-21 for one 0.2 ms sample), of one
+//! Cost of one estimator update (Eq. 14, 8-10, 15-21 for one 0.2 ms sample; also in the
+//! adaptive mode), of one
 //! `fmi2DoStep` of 0.2 ms through the exported C API (alone and after `fmi2SetReal` of both
 //! inputs), and of 32 s of native plant + estimator co-simulation (the virtual bench, no FMI).
 //! Before criterion measures each, a quick median of its own is printed with its ratio to the
@@ -59,6 +60,30 @@ fn update(c: &mut Criterion) {
         1e9 * native_update()
     );
     c.bench_function("estimator update (one sample)", |b| {
+        b.iter(|| {
+            k += 1;
+            let (a, i) = inputs(k);
+            black_box(s.update(&p, black_box(a), black_box(i)).clamp_force)
+        })
+    });
+}
+
+fn update_adaptive(c: &mut Criterion) {
+    let mut p = EstimatorParams::DOCUMENTED;
+    p.adaptive.estimator_mode = 1;
+    let mut s = VirtualSensor::new(&p);
+    let method = native_update();
+    let adaptive = median_per_call(200_000, |k| {
+        let (a, i) = inputs(k);
+        black_box(s.update(&p, black_box(a), black_box(i)).clamp_force);
+    });
+    println!(
+        "estimator update, adaptive mode (one sample, a fit every 50): median {:.1} ns, {:.2} x the method's mode",
+        1e9 * adaptive,
+        adaptive / method
+    );
+    let mut k = 0u64;
+    c.bench_function("estimator update, adaptive mode (one sample)", |b| {
         b.iter(|| {
             k += 1;
             let (a, i) = inputs(k);
@@ -190,5 +215,5 @@ fn co_simulation(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, update, do_step, co_simulation);
+criterion_group!(benches, update, update_adaptive, do_step, co_simulation);
 criterion_main!(benches);
