@@ -224,7 +224,24 @@ fn all_writes_the_parameter_file_the_tables_and_the_plots() {
     expected.sort();
     assert_eq!(files(&out), expected);
     let params = parameters::read(&out.join("params.json")).unwrap();
-    assert_eq!(params, calibrated().params);
+    // The method's calibration, and the adaptive mode's torque curve and noise tuned on the same
+    // stepwise recording (estimator_mode stays 0).
+    let stepwise = record(
+        Profile::Stepwise,
+        &PlantParams::default(),
+        &EstimatorParams::DOCUMENTED,
+    );
+    let adaptive = calibration::adaptive::tune_adaptive(
+        &stepwise,
+        &calibrated().params,
+        Reference::Sensor,
+        &options().ga,
+    )
+    .unwrap();
+    let mut expected = calibrated().params;
+    expected.adaptive = adaptive.params.adaptive;
+    expected.adaptive.estimator_mode = 0;
+    assert_eq!(params, expected);
     let report = report_json(&out);
     let rows = report["rows"].as_array().unwrap();
     assert_eq!(rows.len(), Profile::ALL.len());
