@@ -6,23 +6,25 @@
 //! The brake's force curve is taken as the calibrated curve `f` of Eq. (14) scaled and shifted,
 //! `F = s f(th - c)`. The torque balance model (Eq. 8-10) measures the force with a friction
 //! error of the sign of the motion: `z = F + e` applying, `z = F - e` releasing (the part of the
-//! apply/release band the calibrated friction term misses). In motion (`|w| >=
-//! MOTION_SPEED`), each sample adds its time `h` to one of [`BINS`] bins of the motor angle
+//! apply/release band the calibrated friction term misses). In motion (`|w| >=`
+//! [`MOTION_SPEED`]), each sample adds its time `h` to one of [`BINS`] bins of the motor angle
 //! ([`BIN_WIDTH`] wide, the first [`BINS_BELOW_CONTACT`] below the calibrated contact), one set of
 //! sums per direction: time, time x angle, time x force. The angle is the differentiator's
 //! low-pass of the encoder, which delays it as the torque model is delayed. A bin seen in both
-//! directions gives the point `(th_b, z_b)`, the mean of its apply mean and its release mean:
-//! their friction errors cancel with equal weight, whatever the time spent in either direction
-//! (Eq. 10 per bin). The sums forget exponentially with the time constant
+//! directions for [`MIN_DWELL`] each gives the point `(th_b, z_b)`, the mean of its apply mean
+//! and its release mean: their friction errors cancel with equal weight, whatever the time spent
+//! in either direction (Eq. 10 per bin). The sums forget exponentially with the time constant
 //! `adaptation_time_constant`.
 //!
 //! # Estimation
-//! Every `adaptation_period`, once at least [`MIN_POINTS`] bins hold both directions for at
-//! least `adaptation_min_dwell` each, (s, c) is fitted to the points by Gauss-Newton (three
-//! iterations from the last estimate, weights `2 w_a w_r / (w_a + w_r)`), and clamped to
-//! `[stiffness_scale_min, stiffness_scale_max]` and `contact_angle +- contact_shift_limit`.
-//! Until the first fit (the first apply/release cycles), the calibrated curve (s = 1, c =
-//! contact_angle).
+//! The torque model does not see `f` itself (viscous friction in the fast gap closing, load
+//! effects): the calibration identifies its own view of the nominal curve, `b0 + g(x)`
+//! (`torque_curve_b*`), and every [`PERIOD`], once at least [`MIN_POINTS`] points exist, (s, c)
+//! of `z = b0 + s g(th - c)` are fitted by Gauss-Newton (three iterations from the last
+//! estimate, weights `2 w_a w_r / (w_a + w_r)`, a prior of weight `adaptation_prior` toward s =
+//! 1, c = contact_angle), and clamped to [`SCALE_RANGE`] and `contact_angle +-`
+//! [`SHIFT_LIMIT`]. Until the first fit (the first apply/release cycles), the calibrated curve
+//! (s = 1, c = contact_angle).
 //!
 //! # Fusion
 //! The method's filter (Eq. 15-21) on the adapted curve, `B u = s (a3 x^3 + a2 x^2 + a1 x)`,
@@ -33,7 +35,7 @@
 //! at standstill the torque model reports the middle of the stiction band, which says nothing
 //! about where in the band the resting screw is.
 //!
-//! Per step: one bin update, and every `adaptation_period` a decay of the bins and a fit of
+//! Per step: one bin update, and every [`PERIOD`] a decay of the bins and a fit of at most
 //! [`BINS`] points, fixed-size nalgebra only, no allocation.
 
 use nalgebra::{Matrix2, Vector2};
@@ -330,7 +332,7 @@ impl Adaptation {
         }
     }
 
-    /// The points of the bins seen in both directions for `adaptation_min_dwell` each:
+    /// The points of the bins seen in both directions for [`MIN_DWELL`] each:
     /// `(angle, force, weight)`, the apply/release mean of angle and force, and `2 W_a W_r / (W_a
     /// + W_r)`; returns their number.
     pub fn points(&self, points: &mut [(f64, f64, f64); BINS]) -> usize {
