@@ -105,21 +105,44 @@ def tracking(recording: dict) -> dict:
     return result
 
 
+COLUMNS = (
+    ("tracking RMSE [N]", "rmse", 1, "{:.1f}"),
+    ("peak / max demand", "peak_ratio", 1, "{:.3f}"),
+    ("overshoot [%]", "overshoot", 100, "{:.1f}"),
+    ("settling [ms]", "settling", 1e3, "{:.0f}"),
+    ("hold error [N]", "hold_error", 1, "{:.1f}"),
+    ("hold drift [N]", "hold_drift", 1, "{:.1f}"),
+    ("hold reversals", "hold_reversals", 1, "{:.0f}"),
+)
+"""(heading, metric, scale, format) of the table columns."""
+
+
+def _cell(m: dict, metric: str, scale: float, fmt: str) -> str:
+    value = m[metric]
+    return "-" if np.isnan(value) else fmt.format(scale * value)
+
+
 def table(rows: dict) -> str:
-    """Markdown table of {(profile, loop): metrics}."""
+    """Markdown table of {(profile, loop): metrics}, one row each."""
     lines = [
-        "| profile | force loop on | tracking RMSE [N] | peak / max demand | overshoot [%] | settling [ms] | hold error [N] | hold drift [N] | hold reversals |",
-        "| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| profile | force loop on | " + " | ".join(c[0] for c in COLUMNS) + " |",
+        "| --- | --- |" + " ---: |" * len(COLUMNS),
     ]
     for (profile, loop), m in rows.items():
+        lines.append(f"| {profile} | {loop} | " + " | ".join(_cell(m, *c[1:]) for c in COLUMNS) + " |")
+    return "\n".join(lines)
 
-        def cell(value, fmt):
-            return "-" if np.isnan(value) else fmt.format(value)
 
-        lines.append(
-            f"| {profile} | {loop} | {m['rmse']:.1f} | {m['peak_ratio']:.3f} | {cell(100 * m['overshoot'], '{:.1f}')} | "
-            f"{cell(1e3 * m['settling'], '{:.0f}')} | {cell(m['hold_error'], '{:.1f}')} | {cell(m['hold_drift'], '{:.1f}')} | {cell(m['hold_reversals'], '{:.0f}')} |"
-        )
+def paired_table(rows: dict) -> str:
+    """Markdown table of `measure()`'s rows, one row per profile, each cell `force sensor / estimate`."""
+    lines = [
+        "| profile | " + " | ".join(c[0] for c in COLUMNS) + " |",
+        "| --- |" + " ---: |" * len(COLUMNS),
+    ]
+    for profile in dict.fromkeys(p for p, _ in rows):
+        sensor, estimate = rows[profile, "force sensor"], rows[profile, "estimate"]
+        cells = (f"{_cell(sensor, *c[1:])} / {_cell(estimate, *c[1:])}" for c in COLUMNS)
+        lines.append(f"| {profile} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

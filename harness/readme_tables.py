@@ -10,6 +10,9 @@ builds:
   `emb-calibrate all`) and, for its preset rows, target/fmu/report/presets/NAME/report.json
   (the same on the plant preset NAME, calibrated on its own), in README.md between
   `<!-- results -->` and `<!-- end results -->`;
+- the adaptive mode on the plant variants, from target/fmu/report/adaptive.md (`emb-calibrate
+  adaptive --long`, run by `./build-fmu`): the whole table in docs/adaptive.md (`<!-- adaptive
+  variants -->` ...), a selection of its rows in README.md (`<!-- adaptive -->` ...);
 - the closed-loop table, from the fmpy co-simulations of `harness.closed_loop` (the force loop
   on the force sensor and on the estimate), in README.md between `<!-- closed-loop -->` and
   `<!-- end closed-loop -->`.
@@ -41,6 +44,24 @@ CLOSED_LOOP = "closed-loop"
 """Name of the closed-loop block."""
 ESTIMATOR_PARAMETERS = "parameters EmbForceEstimator"
 """Name of the block of the estimator's parameters."""
+ADAPTIVE_VARIANTS = "adaptive variants"
+ADAPTIVE = "adaptive"
+"""Names of the adaptive mode's blocks: the whole table, the README's selection."""
+ADAPTIVE_MD = cosim.FMU_DIR / "report" / "adaptive.md"
+ADAPTIVE_ROWS = (
+    ("nominal", "stepwise"),
+    ("stiffness_scale 0.8", "stepwise"),
+    ("stiffness_scale 1.25", "stepwise"),
+    ("encoder_offset +2 rad", "stepwise"),
+    ("encoder_offset -2 rad", "stepwise"),
+    ("pad wear 1 rad", "stepwise"),
+    ("friction_scale 2", "stepwise"),
+    ("hot preset", "stepwise"),
+    ("nominal", "downhill"),
+)
+"""(plant, profile) of the README's rows."""
+ADAPTIVE_COLUMNS = 6
+"""The README keeps the first columns: plant, profile, both single models, both modes."""
 PRESETS = ("method-like", "hot", "worn")
 """The plant presets whose stepwise rows the results table gains (./build-fmu calibrates them)."""
 
@@ -53,6 +74,8 @@ DOCS = {
     ESTIMATOR_PARAMETERS: ROOT / "docs" / "estimator.md",
     "EmbPlant": ROOT / "docs" / "plant.md",
     RESULTS: ROOT / "README.md",
+    ADAPTIVE: ROOT / "README.md",
+    ADAPTIVE_VARIANTS: ROOT / "docs" / "adaptive.md",
     CLOSED_LOOP: ROOT / "README.md",
 }
 """Which file holds which block."""
@@ -165,11 +188,30 @@ def results(rep: dict, presets: dict | None = None) -> str:
     )
 
 
+# ------------------------------------------------------------------------ adaptive mode
+
+
+def adaptive_table() -> list[str]:
+    """The Markdown table lines of `emb-calibrate adaptive --long` as ./build-fmu wrote them."""
+    return [line for line in cosim.require(ADAPTIVE_MD).read_text().splitlines() if line.startswith("|")]
+
+
+def adaptive_selection(lines: list[str]) -> str:
+    """The README's rows (ADAPTIVE_ROWS, in that order) and first columns of the whole table."""
+
+    def cells(line):
+        return [c.strip() for c in line.strip("|").split("|")][:ADAPTIVE_COLUMNS]
+
+    rows = {tuple(cells(line)[:2]): cells(line) for line in lines[2:]}
+    out = [cells(lines[0]), cells(lines[1])] + [rows[key] for key in ADAPTIVE_ROWS]
+    return "\n".join("| " + " | ".join(c) + " |" for c in out)
+
+
 # ------------------------------------------------------------------------ blocks
 
 
 def _marker(name: str) -> str:
-    return name if name in (RESULTS, CLOSED_LOOP, ESTIMATOR_PARAMETERS) else f"variables {name}"
+    return name if name in (RESULTS, CLOSED_LOOP, ESTIMATOR_PARAMETERS, ADAPTIVE, ADAPTIVE_VARIANTS) else f"variables {name}"
 
 
 def begin(name: str) -> str:
@@ -184,8 +226,12 @@ def content(name: str) -> str:
     """The current text of block `name`, freshly generated from the build's artefacts."""
     if name == RESULTS:
         return results(report(), {p: report(preset_report_json(p)) for p in PRESETS})
+    if name == ADAPTIVE_VARIANTS:
+        return "\n".join(adaptive_table())
+    if name == ADAPTIVE:
+        return adaptive_selection(adaptive_table())
     if name == CLOSED_LOOP:
-        return closed_loop.table(closed_loop.measure())
+        return closed_loop.paired_table(closed_loop.measure())
     if name == ESTIMATOR_PARAMETERS:
         return table(cosim.require(cosim.ESTIMATOR_FMU), ("parameter",))
     if name == "EmbForceEstimator":
