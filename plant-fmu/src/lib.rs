@@ -21,6 +21,7 @@ Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt
 <li>Drifts: disc/pad temperature from the braking power <code>2 mu F r_f v / r_w</code> (<code>vehicle_speed</code>) cooling to ambient; winding temperature from <code>R i^2</code>; pad wear by friction work. They move the contact point (wear, expansion), the stiffness <code>s</code> (pad compressibility, thinner pad), <code>km</code>, <code>ke</code>, <code>R</code>, the grease friction and the current offset. Per release: contact scatter and, while driving, knock-back. Disc thickness variation at wheel frequency.</li>
 <li>Control: cascaded PI force, speed and current loops with limits and anti-windup; the speed loop on an angle-tracking observer on the encoder; clearance mode below <code>clearance_threshold</code>; hold modes (PI, dead band, ramp-down).</li>
 <li>Sensors: encoder of <code>encoder_counts</code> per turn with a zero error <code>encoder_offset</code>; current sensor with noise, drifting offset, electrical-frequency ripple and ADC quantisation; force sensor with a first-order lag, placement hysteresis and noise.</li>
+<li>Fault injection: <code>fault_kind</code> changes one sensor reading (what the controller and an estimator see) on <code>[fault_start, fault_start + fault_duration)</code>: stuck (the last reading before the onset), offset, gain, NaN or zero current; encoder jump (persists) or stuck; force sensor stuck or offset. The controller holds its last finite current over a NaN.</li>
 <li><code>stiffness_scale</code>, <code>pad_wear</code>, <code>encoder_offset</code>, <code>ambient_temperature</code> are tunable: a master may set them between steps.</li>
 </ul>
 <p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning.</p>
@@ -55,7 +56,8 @@ impl Default for PlantFmu {
     }
 }
 
-/// The value references of the variables: inputs 0-2, outputs 10-19, parameters from 100.
+/// The value references of the variables: inputs 0-2, outputs 10-19, parameters from 100
+/// (the injected sensor fault from 200).
 pub mod vr {
     pub const FORCE_DEMAND: u32 = 0;
     pub const FORCE_FEEDBACK: u32 = 1;
@@ -153,6 +155,10 @@ pub mod vr {
     pub const RESISTANCE_TEMPERATURE: u32 = 190;
     pub const GREASE_TEMPERATURE: u32 = 191;
     pub const HYSTERESIS_CONSTANT: u32 = 192;
+    pub const FAULT_KIND: u32 = 200;
+    pub const FAULT_START: u32 = 201;
+    pub const FAULT_DURATION: u32 = 202;
+    pub const FAULT_MAGNITUDE: u32 = 203;
 }
 
 /// The outputs in table order.
@@ -164,7 +170,7 @@ impl Model for PlantFmu {
         model_identifier: "EmbPlant",
         description: "EMB virtual test bench: PMSM, planetary gear and ball screw, caliper with air gap, viscoelasticity and hysteresis, cascaded PI control, encoder, current and force sensors",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 2,
+        state_version: 3,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -1006,6 +1012,42 @@ impl Model for PlantFmu {
             max: 2,
             description: "Holding strategy: 0 PI, 1 dead band, 2 ramp-down to a holding current",
             field: params.hold_mode,
+        },
+        fmi2::integer_parameter! {
+            vr: vr::FAULT_KIND,
+            name: "fault_kind",
+            variability: Fixed,
+            min: 0,
+            max: 9,
+            description: "Injected sensor fault: 0 none, 1 current stuck, 2 current offset, 3 current gain, 4 current NaN, 5 current zero, 6 encoder jump (persists), 7 encoder stuck, 8 force sensor stuck, 9 force sensor offset",
+            field: params.fault_kind,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FAULT_START,
+            name: "fault_start",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Onset of the injected fault: active on [fault_start, fault_start + fault_duration)",
+            field: params.fault_start,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FAULT_DURATION,
+            name: "fault_duration",
+            unit: "s",
+            variability: Fixed,
+            bounds: bounds::NON_NEGATIVE,
+            description: "Duration of the injected fault (an encoder jump persists after it)",
+            field: params.fault_duration,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FAULT_MAGNITUDE,
+            name: "fault_magnitude",
+            unit: "",
+            variability: Fixed,
+            bounds: bounds::between(-1e6, 1e6),
+            description: "Magnitude of the injected fault: A (current offset), factor (current gain), rad (encoder jump), N (force offset)",
+            field: params.fault_magnitude,
         },
     ];
 

@@ -7,13 +7,15 @@
 //! A cascaded force/speed/current PI controller closes the loop on the force sensor or on an
 //! external force estimate. Sensors: encoder, current sensor, force sensor (with lag and
 //! placement hysteresis), all seeded. The drifts of a real brake (temperatures, wear, contact
-//! scatter, knock-back, disc thickness variation) are in [`drift`].
+//! scatter, knock-back, disc thickness variation) are in [`drift`]. A sensor fault can be
+//! injected into the readings ([`FaultKind`]).
 //!
 //! Constants and their sources: [`PlantParams`]. Braking profiles: [`profiles`].
 
 mod caliper;
 mod controller;
 pub mod drift;
+mod fault;
 mod friction;
 mod motor;
 mod params;
@@ -22,12 +24,14 @@ mod sensors;
 
 pub use controller::Mode;
 pub use drift::{Drift, Tunables};
+pub use fault::FaultKind;
 pub use params::PlantParams;
 pub use profiles::Profile;
 
 use caliper::Caliper;
 use controller::{Controller, Measurements};
 use drift::Drifts;
+use fault::Injector;
 use motor::Motor;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -185,6 +189,8 @@ pub struct Plant {
     cogging: Periodic,
     ripple: Periodic,
     readings: Readings,
+    /// The injected sensor fault ([`FaultKind`]) between the sensors and `readings`.
+    fault: Injector,
     rng: ChaCha8Rng,
     events: ChaCha8Rng,
 }
@@ -210,7 +216,12 @@ impl Plant {
             encoder_offset: drifts.tunables.encoder_offset,
             current_offset: drifts.current_offset,
         };
-        let readings = sensors::read(&params, &mut rng, &mut force_sensor, &truth);
+        let mut fault = Injector::default();
+        let readings = fault.apply(
+            &params,
+            0.0,
+            sensors::read(&params, &mut rng, &mut force_sensor, &truth),
+        );
         Self {
             motor: Motor::new(&params, drifts.resistance, dt),
             caliper: Caliper::new(&params, dt),
@@ -229,6 +240,7 @@ impl Plant {
             voltage: 0.0,
             friction_torque: 0.0,
             readings,
+            fault,
             rng,
             events,
         }
@@ -330,7 +342,11 @@ impl Plant {
                 self.readings.force
             },
             encoder_angle: self.readings.angle,
-            current: self.readings.current,
+            current: if self.readings.current.is_finite() {
+                self.readings.current
+            } else {
+                self.fault.held().current
+            },
         };
         let d = &mut self.drifts;
         self.voltage = self.controller.update(p, &measurements, dt);
@@ -363,8 +379,9 @@ impl Plant {
             encoder_offset: d.tunables.encoder_offset,
             current_offset: d.current_offset + ripple,
         };
-        self.readings = sensors::read(p, &mut self.rng, &mut self.force_sensor, &truth);
+        let readings = sensors::read(p, &mut self.rng, &mut self.force_sensor, &truth);
         self.step += 1;
+        self.readings = self.fault.apply(p, self.step as f64 * dt, readings);
     }
 }
 

@@ -296,6 +296,19 @@ pub struct PlantParams {
     /// speed applies (capped at half the demand) and the force integrator is frozen.
     /// Chosen for this bench.
     pub approach_force: f64,
+
+    // ---------------------------------------------------------------- injected sensor fault
+    /// Sensor fault injected into the readings ([`FaultKind`](crate::FaultKind) code): 0 none,
+    /// 1 current stuck, 2 current offset, 3 current gain, 4 current NaN, 5 current zero,
+    /// 6 encoder jump, 7 encoder stuck, 8 force sensor stuck, 9 force sensor offset. Default 0.
+    pub fault_kind: u32,
+    /// Onset of the fault \[s\]: active on \[`fault_start`, `fault_start` + `fault_duration`).
+    pub fault_start: f64,
+    /// Duration of the fault \[s\]. Default 1e9 s (to the end of any run).
+    pub fault_duration: f64,
+    /// Magnitude of the fault: A (current offset), factor (current gain), rad (encoder jump),
+    /// N (force offset); unused by the other kinds. Default 1.
+    pub fault_magnitude: f64,
 }
 
 impl Default for PlantParams {
@@ -389,6 +402,10 @@ impl Default for PlantParams {
             release_speed_limit: 800.0,
             approach_speed: 300.0,
             approach_force: 100.0,
+            fault_kind: 0,
+            fault_start: 0.0,
+            fault_duration: 1e9,
+            fault_magnitude: 1.0,
         }
     }
 }
