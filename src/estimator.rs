@@ -7,6 +7,7 @@ use nalgebra::{Matrix1, Vector1, U1};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
+use crate::fault::FaultParams;
 use crate::kalman::KalmanFilter;
 use crate::stiffness::StiffnessParams;
 use crate::torque_balance::{Differentiator, TorqueBalanceParams};
@@ -95,6 +96,9 @@ pub struct EstimatorParams {
     /// diverged filter, restarted from the stiffness model ([`SampleStatus::Diverged`]).
     #[serde(default = "default_force_limit")]
     pub force_limit: f64,
+    /// The sensor fault detector ([`crate::fault`]).
+    #[serde(default)]
+    pub fault: FaultParams,
 }
 
 fn default_force_limit() -> f64 {
@@ -154,11 +158,13 @@ impl EstimatorParams {
         angle_limit: 1.0e4,
         current_limit: 200.0,
         force_limit: 1.0e5,
+        fault: FaultParams::DOCUMENTED,
     };
 
     /// Every parameter by its FMU variable name, with its value and its bounds.
-    pub fn table(&self) -> [(&'static str, f64, bounds::Bounds); 19] {
+    pub fn table(&self) -> [(&'static str, f64, bounds::Bounds); 27] {
         let (s, tb) = (&self.stiffness, &self.torque_balance);
+        let [f0, f1, f2, f3, f4, f5, f6, f7] = self.fault.table();
         [
             ("stiffness_a3", s.a3, bounds::STIFFNESS_A3),
             ("stiffness_a2", s.a2, bounds::STIFFNESS_A2),
@@ -207,6 +213,14 @@ impl EstimatorParams {
             ("angle_limit", self.angle_limit, bounds::ANGLE_LIMIT),
             ("current_limit", self.current_limit, bounds::CURRENT_LIMIT),
             ("force_limit", self.force_limit, bounds::FORCE_LIMIT),
+            f0,
+            f1,
+            f2,
+            f3,
+            f4,
+            f5,
+            f6,
+            f7,
         ]
     }
 
@@ -567,6 +581,19 @@ impl VirtualSensor {
     /// The outputs of the last sample (held over rejected samples, with their status).
     pub fn estimate(&self) -> &Estimate {
         &self.last
+    }
+
+    /// The encoder speed [rad/s] and the filtered current [A] of the last sample.
+    pub fn speed_and_current(&self) -> (f64, f64) {
+        self.differentiator.speed_and_current()
+    }
+
+    /// Replaces the fused estimate of the last sample, and the filter's state, by `force`, and
+    /// its status by `status` (the fallback of [`crate::fault`] on a sensor fault).
+    pub fn fall_back(&mut self, force: f64, status: SampleStatus) {
+        self.filter.x[0] = force;
+        self.last.clamp_force = force;
+        self.last.status = status;
     }
 
     /// Processes one sample of encoder angle [rad] and q-axis current [A] taken one reference

@@ -7,6 +7,7 @@
 //! Brake").
 
 pub mod estimator;
+pub mod fault;
 pub mod kalman;
 pub mod stiffness;
 pub mod torque_balance;

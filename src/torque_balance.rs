@@ -133,6 +133,11 @@ impl Differentiator {
         }
     }
 
+    /// The speed [rad/s] and the filtered current [A] of the last sample.
+    pub fn speed_and_current(&self) -> (f64, f64) {
+        (self.angle.rate, self.current.value)
+    }
+
     /// The filter states and the previous inputs, for a plausibility check of a stored state.
     pub fn numbers(&self) -> [f64; 6] {
         let (a, i) = self.previous.unwrap_or_default();

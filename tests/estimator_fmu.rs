@@ -7,7 +7,7 @@ mod support;
 use emb_force::estimator::{EstimatorParams, VirtualSensor};
 use estimator_fmu::vr::{
     ANGLE_LIMIT, CLAMP_FORCE, CONTACT_ANGLE as CONTACT, ESTIMATOR_STATUS as STATUS,
-    FRICTION_LOAD_COEFFICIENT as FRICTION_LOAD, GEAR_GAIN, MOTOR_ANGLE as ANGLE,
+    FAULT_DETECTION, FRICTION_LOAD_COEFFICIENT as FRICTION_LOAD, GEAR_GAIN, MOTOR_ANGLE as ANGLE,
     MOTOR_CURRENT_Q as CURRENT, PROCESS_NOISE as Q, SAMPLE_PERIOD as PERIOD, STIFFNESS_A0 as A0,
     STIFFNESS_A1 as A1, STIFFNESS_A3 as A3,
 };
@@ -68,9 +68,9 @@ fn outputs(f: &Fmu) -> (Vec<u64>, i32) {
 
 #[test]
 fn one_update_per_step_discretised_for_the_step_taken() {
-    // Variable steps from 0.05 to 2 ms: each fmi2DoStep is one library update on the inputs
-    // of its communication point, discretised for the time since the previous one (the
-    // previous step), bit for bit.
+    // Variable steps from 0.05 to 2 ms: each fmi2DoStep is one library update (with the fault
+    // detector, on by default) on the inputs of its communication point, discretised for the
+    // time since the previous one (the previous step), bit for bit.
     let p = EstimatorParams {
         stiffness: emb_force::stiffness::StiffnessParams {
             a0: 0.9,
@@ -83,6 +83,7 @@ fn one_update_per_step_discretised_for_the_step_taken() {
     assert_eq!(f.set_real(&[A0], &[p.stiffness.a0]), OK);
     assert_eq!(f.exit_init(), OK);
     let mut sensor = VirtualSensor::new(&p);
+    let mut detector = emb_force::fault::FaultDetector::default();
     let (mut t, mut previous) = (0.0, None);
     for (k, h) in [0.25, 1.0, 5.0, 10.0, 0.5, 2.5, 1.0]
         .into_iter()
@@ -99,7 +100,9 @@ fn one_update_per_step_discretised_for_the_step_taken() {
         };
         assert_eq!(s, OK);
         let interval = previous.unwrap_or(h);
-        let e = sensor.step(&p, &p.at_step(interval), x.0, x.1).reals();
+        let e = detector
+            .step(&mut sensor, &p, &p.at_step(interval), x.0, x.1)
+            .reals();
         previous = Some(h);
         assert_eq!(
             out.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
@@ -681,10 +684,12 @@ fn unsafe_parameters_are_refused_with_their_bound() {
 fn a_diverging_filter_restarts_from_the_stiffness_model_and_warns_once() {
     // A torque model gone wild (a gear gain of 1e-12 m) drives the fused estimate beyond
     // force_limit: every such step restarts the filter, the output stays plausible, and the
-    // episode is logged once.
+    // episode is logged once (the fault detector off: it would take the wild torque model
+    // for a frozen encoder).
     let f = Fmu::instantiate("diverging").unwrap();
     assert_eq!((f.setup(0.0), f.enter_init()), (OK, OK));
     assert_eq!(f.set_real(&[GEAR_GAIN, FRICTION_LOAD], &[1e-12, 0.0]), OK);
+    assert_eq!(f.set_integer(&[FAULT_DETECTION], &[0]), OK);
     assert_eq!(f.exit_init(), OK);
     let before = f.log.len();
     for k in 0..2000 {

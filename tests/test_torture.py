@@ -806,6 +806,7 @@ def test_debug_logging_categories(lib):
 
 BAD_VALUES = (math.nan, math.inf, -math.inf, 1e300, -1e300, sys.float_info.max)
 BAD_WINDOW = 500  # samples (0.1 s) of bad input
+STUCK_TIME = 1.5e-3  # [s] the estimator's stuck_time: a bad current for this long is a dropout
 # Recovered: clamp_force within RECOVERY_TOLERANCE of the run that never saw the bad inputs,
 # for good. The plant never returns exactly (its friction and hysteresis remember the path:
 # 0.3-0.7 N stay after a huge demand), hence its wider band.
@@ -827,7 +828,9 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
     """The estimator on the plant's own encoder and current (the stepwise co-simulation, from
     a clamped phase on): each bad value on each input and on both, for BAD_WINDOW samples,
     then the good inputs again. No output is ever NaN or infinite; each bad sample gives
-    fmi2Warning and a non-zero estimator_status; afterwards clamp_force is back within
+    fmi2Warning and a non-zero estimator_status (a bad current alone holds the estimate until
+    it has lasted stuck_time, then the stiffness model goes on: a current dropout); afterwards
+    clamp_force is back within
     RECOVERY_TOLERANCE of the run that never saw the bad samples in at most
     RECOVERY_BOUND samples (measured: see the property 'recovery_samples')."""
     lib = libraries["estimator"]
@@ -838,6 +841,7 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
     _, reference = clean.run(x)
     clean.free()
     force = lib.config["outputs"].index("clamp_force")
+    stiffness = lib.config["outputs"].index("clamp_force_stiffness")
     status_vr = vrs(lib.vr("estimator_status"))
     worst, measured = 0, {}
     for column in ([0], [1], [0, 1]):
@@ -853,8 +857,15 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
             assert np.isfinite(y).all(), (column, value)
             assert set(statuses[bad_at : bad_at + BAD_WINDOW]) == {WARNING}
             assert set(statuses[:bad_at]) == {OK} and set(statuses[bad_at + BAD_WINDOW :]) == {OK}
-            # Skipped samples hold the estimate.
-            assert same(y[bad_at : bad_at + BAD_WINDOW], np.repeat(y[bad_at - 1 : bad_at], BAD_WINDOW, axis=0))
+            if column == [1]:
+                # A bad current alone: skipped samples (the estimate held) for stuck_time, then a
+                # current dropout (fault_status bit 0), and the stiffness model goes on alone.
+                held = math.ceil(STUCK_TIME / cosim.H - 1e-9) - 1  # the next one makes stuck_time
+                assert same(y[bad_at : bad_at + held], np.repeat(y[bad_at - 1 : bad_at], held, axis=0))
+                assert same(y[bad_at + held : bad_at + BAD_WINDOW, force], y[bad_at + held : bad_at + BAD_WINDOW, stiffness])
+            else:
+                # Skipped samples hold the estimate.
+                assert same(y[bad_at : bad_at + BAD_WINDOW], np.repeat(y[bad_at - 1 : bad_at], BAD_WINDOW, axis=0))
             samples = _recovery(y[:, force], reference[:, force], bad_at + BAD_WINDOW, RECOVERY_TOLERANCE[lib.name])
             worst = max(worst, samples)
             measured[(tuple(column), value)] = samples
@@ -1237,8 +1248,10 @@ def test_thousand_instantiate_free_cycles_keep_memory_flat(lib, fmi_driver, reco
     record_property("heap_bytes", f"{heap[0]} -> {heap[1]}")
     assert heap[1] == heap[0], heap  # not one byte more allocated
     assert last - first <= RSS_GROWTH_LIMIT_KB, (first, last)
-    # Per instance one resource-location event, and the estimator's parameter file.
-    assert int(facts["messages"]) == 1000 * (2 if lib.name == "estimator" else 1)
+    # Per instance one resource-location event, and the estimator's parameter file and its
+    # fault_status line: the driver's current, a constant 5 A while the angle moves, is a stuck
+    # current sensor after stuck_time.
+    assert int(facts["messages"]) == 1000 * (3 if lib.name == "estimator" else 1)
 
 
 def test_two_hundred_dlopen_dlclose_cycles_unload_and_keep_memory_flat(lib, fmi_driver, record_property):

@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use emb_force::estimator::{
     bounds as limits, Discretisation, Estimate, EstimatorParams, SampleStatus, VirtualSensor,
 };
+use emb_force::fault::{bounds as fault_limits, FaultDetector};
 
 /// The equations section of `documentation/index.html`.
 pub const EQUATIONS_HTML: &str = r#"<h2>Equations</h2>
@@ -59,6 +60,9 @@ pub struct EstimatorFmu {
     motor_current_q: f64,
     params: EstimatorParams,
     sensor: VirtualSensor,
+    detector: FaultDetector,
+    /// The `fault_status` last logged.
+    fault_logged: u32,
     /// The status of the episode of unusual steps under way, and the steps it has lasted.
     episode: Option<(SampleStatus, u64)>,
     /// The previous step [s]: the time between the previous sample and the next one, taken
@@ -85,6 +89,8 @@ impl EstimatorFmu {
             motor_current_q: 0.0,
             params: *params,
             sensor: VirtualSensor::new(params),
+            detector: FaultDetector::default(),
+            fault_logged: 0,
             episode: None,
             elapsed: None,
             discretisation: None,
@@ -101,7 +107,8 @@ impl EstimatorFmu {
     }
 }
 
-/// The value references of the variables: inputs 0-1, outputs 10-16, parameters from 100.
+/// The value references of the variables: inputs 0-1, outputs 10-16 and 20, parameters from
+/// 100 (the fault detector's 140-148).
 pub mod vr {
     pub const MOTOR_ANGLE: u32 = 0;
     pub const MOTOR_CURRENT_Q: u32 = 1;
@@ -112,6 +119,7 @@ pub mod vr {
     pub const ERROR_COVARIANCE: u32 = 14;
     pub const INNOVATION: u32 = 15;
     pub const ESTIMATOR_STATUS: u32 = 16;
+    pub const FAULT_STATUS: u32 = 20;
     pub const STIFFNESS_A3: u32 = 100;
     pub const STIFFNESS_A2: u32 = 101;
     pub const STIFFNESS_A1: u32 = 102;
@@ -131,11 +139,20 @@ pub mod vr {
     pub const ANGLE_LIMIT: u32 = 124;
     pub const CURRENT_LIMIT: u32 = 125;
     pub const FORCE_LIMIT: u32 = 126;
+    pub const FAULT_DETECTION: u32 = 140;
+    pub const STUCK_TIME: u32 = 141;
+    pub const ACCELERATION_LIMIT: u32 = 142;
+    pub const ANGLE_TOLERANCE: u32 = 143;
+    pub const FROZEN_TIME: u32 = 144;
+    pub const IMBALANCE_FORCE: u32 = 145;
+    pub const RESIDUAL_THRESHOLD: u32 = 146;
+    pub const GAIN_THRESHOLD: u32 = 147;
+    pub const RECOVERY_TIME: u32 = 148;
 }
 
 /// The outputs in table order: the six Reals of [`Estimate::reals`] in its order, then
-/// `estimator_status`.
-pub const OUTPUTS: [(&str, u32); 7] = fmi2::table::outputs::<EstimatorFmu, 7>();
+/// `estimator_status` and `fault_status`.
+pub const OUTPUTS: [(&str, u32); 8] = fmi2::table::outputs::<EstimatorFmu, 8>();
 
 /// The value references of the Real outputs, in the order of [`Estimate::reals`].
 pub const REAL_OUTPUTS: [u32; 6] = fmi2::table::real_outputs::<EstimatorFmu, 6>();
@@ -146,7 +163,7 @@ impl Model for EstimatorFmu {
         model_identifier: "EmbForceEstimator",
         description: "Virtual clamping-force sensor of an electro-mechanical brake: dynamic stiffness and torque balance models fused by a Kalman filter",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 2,
+        state_version: 3,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -212,6 +229,12 @@ impl Model for EstimatorFmu {
             name: "estimator_status",
             description: "0 = last sample used; 1 = an input was NaN/Inf, 2 = an input beyond angle_limit/current_limit (sample skipped, estimate held); 3 = singular update; 4 = filter diverged, restarted from the stiffness model",
             get: |m| m.out().status as i32,
+        },
+        fmi2::integer_output! {
+            vr: vr::FAULT_STATUS,
+            name: "fault_status",
+            description: "Sensor faults detected (bits): 1 = current sensor (clamp_force is the stiffness model), 2 = encoder (a jump, removed from the angle, or a freeze: clamp_force is the torque model at standstill); 0 = none",
+            get: |m| m.detector.status() as i32,
         },
         fmi2::real_parameter! {
             vr: vr::STIFFNESS_A3,
@@ -384,6 +407,87 @@ impl Model for EstimatorFmu {
             description: "Largest plausible |clamp_force|; a fused estimate beyond it restarts the filter from the stiffness model (estimator_status 4)",
             field: params.force_limit,
         },
+        fmi2::integer_parameter! {
+            vr: vr::FAULT_DETECTION,
+            name: "fault_detection",
+            variability: Fixed,
+            min: 0,
+            max: 1,
+            description: "1 = sensor fault detection, isolation and fallback on (fault_status), 0 = off",
+            field: params.fault.detection,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STUCK_TIME,
+            name: "stuck_time",
+            unit: "s",
+            variability: Fixed,
+            bounds: fault_limits::TIME,
+            description: "An exactly repeated motor_current_q for this long is a stuck current sensor",
+            field: params.fault.stuck_time,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ACCELERATION_LIMIT,
+            name: "acceleration_limit",
+            unit: "rad/s2",
+            variability: Fixed,
+            bounds: fault_limits::ACCELERATION,
+            description: "Largest plausible |motor acceleration|: an angle step beyond it is an encoder jump",
+            field: params.fault.acceleration_limit,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ANGLE_TOLERANCE,
+            name: "angle_tolerance",
+            unit: "rad",
+            variability: Fixed,
+            bounds: fault_limits::ANGLE,
+            description: "Quantisation margin of the encoder jump and freeze tests",
+            field: params.fault.angle_tolerance,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FROZEN_TIME,
+            name: "frozen_time",
+            unit: "s",
+            variability: Fixed,
+            bounds: fault_limits::TIME,
+            description: "A still encoder against a torque imbalance (or after a motion too fast to stop) for this long is frozen",
+            field: params.fault.frozen_time,
+        },
+        fmi2::real_parameter! {
+            vr: vr::IMBALANCE_FORCE,
+            name: "imbalance_force",
+            unit: "N",
+            variability: Fixed,
+            bounds: fault_limits::FORCE,
+            description: "Largest plausible |km i / gamma - clamp_force_stiffness| of a resting motor",
+            field: params.fault.imbalance_force,
+        },
+        fmi2::real_parameter! {
+            vr: vr::RESIDUAL_THRESHOLD,
+            name: "residual_threshold",
+            unit: "N",
+            variability: Fixed,
+            bounds: fault_limits::FORCE,
+            description: "Largest plausible |offset b0| of the free-motion fit clamp_force_torque = b0 + b1 km i / gamma (below contact): beyond it, a current offset",
+            field: params.fault.residual_threshold,
+        },
+        fmi2::real_parameter! {
+            vr: vr::GAIN_THRESHOLD,
+            name: "gain_threshold",
+            unit: "",
+            variability: Fixed,
+            bounds: fault_limits::GAIN,
+            description: "Largest plausible |slope b1| of the free-motion fit [1]: beyond it, a current gain error g (b1 = (g - 1)/g)",
+            field: params.fault.gain_threshold,
+        },
+        fmi2::real_parameter! {
+            vr: vr::RECOVERY_TIME,
+            name: "recovery_time",
+            unit: "s",
+            variability: Fixed,
+            bounds: fault_limits::TIME,
+            description: "A detected fault clears this long after its last evidence",
+            field: params.fault.recovery_time,
+        },
     ];
 
     const READS_RESOURCES: bool = true;
@@ -412,6 +516,8 @@ impl Model for EstimatorFmu {
     fn initialize(&mut self, _start_time: f64) -> Result<(), InitError> {
         self.params.validate()?;
         self.sensor = VirtualSensor::new(&self.params);
+        self.detector = FaultDetector::default();
+        self.fault_logged = 0;
         self.episode = None;
         self.elapsed = None;
         self.discretisation = None;
@@ -440,10 +546,25 @@ impl Model for EstimatorFmu {
                     .1
             }
         };
-        let e = *self
-            .sensor
-            .step(&self.params, &d, self.motor_angle, self.motor_current_q);
+        let e = *self.detector.step(
+            &mut self.sensor,
+            &self.params,
+            &d,
+            self.motor_angle,
+            self.motor_current_q,
+        );
         self.elapsed = Some(step);
+        let faults = self.detector.status();
+        if faults != self.fault_logged {
+            log.log(
+                if faults == 0 { Status::Ok } else { Status::Warning },
+                format_args!(
+                    "fmi2DoStep: at t = {time} s fault_status {faults} (was {}): motor_angle = {:e}, motor_current_q = {:e}, clamp_force = {:e}",
+                    self.fault_logged, self.motor_angle, self.motor_current_q, e.clamp_force
+                ),
+            );
+            self.fault_logged = faults;
+        }
         let status = e.status;
         match self.episode {
             None if status == SampleStatus::Ok => Status::Ok,
@@ -472,6 +593,9 @@ impl Model for EstimatorFmu {
                         e.clamp_force,
                         match status {
                             SampleStatus::Diverged => "the filter restarted from the stiffness model",
+                            _ if faults & emb_force::fault::status::CURRENT != 0 && self.motor_angle.is_finite() => {
+                                "current refused, the stiffness model goes on (fault_status bit 0)"
+                            }
                             _ => "sample skipped, estimate held",
                         }
                     ),
@@ -492,5 +616,6 @@ mod tests {
         fmi2::table::validate::<EstimatorFmu>().unwrap();
         assert_eq!(REAL_OUTPUTS, [10, 11, 12, 13, 14, 15]);
         assert_eq!(OUTPUTS[6], ("estimator_status", vr::ESTIMATOR_STATUS));
+        assert_eq!(OUTPUTS[7], ("fault_status", vr::FAULT_STATUS));
     }
 }

@@ -291,8 +291,8 @@ mod tests {
             text.starts_with("{\n  \"stiffness_a3\": 1.27,\n  \"stiffness_a2\": 1.36,\n"),
             "{text}"
         );
-        assert!(text.ends_with("  \"force_limit\": 100000.0\n}\n"), "{text}");
-        assert_eq!(text.lines().count(), 2 + 19);
+        assert!(text.ends_with("  \"recovery_time\": 0.05\n}\n"), "{text}");
+        assert_eq!(text.lines().count(), 2 + 27);
         let back = from_json(&text, ORIGIN).unwrap();
         assert_eq!(back, p);
         assert_eq!(back.process_noise.to_bits(), p.process_noise.to_bits());

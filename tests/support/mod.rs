@@ -166,6 +166,11 @@ impl<M: Model> Slave<M> {
         let s = unsafe { api::get_boolean::<M>(self.c, vr.as_ptr(), vr.len(), v.as_mut_ptr()) };
         (s, v)
     }
+    pub fn set_integer(&self, vr: &[u32], v: &[i32]) -> CStatus {
+        assert_eq!(vr.len(), v.len());
+        // SAFETY: `self.c` is a live instance of `M`; both arrays hold `vr.len()` elements.
+        unsafe { api::set_integer::<M>(self.c, vr.as_ptr(), vr.len(), v.as_ptr()) }
+    }
     pub fn set_boolean(&self, vr: &[u32], v: &[i32]) -> CStatus {
         assert_eq!(vr.len(), v.len());
         // SAFETY: `self.c` is a live instance of `M`; both arrays hold `vr.len()` elements.

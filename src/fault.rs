@@ -1,0 +1,526 @@
+//! Sensor fault detection, isolation and fallback around the [`VirtualSensor`].
+//!
+//! Per sample the detector sees what the estimator has: the encoder angle and the q-axis
+//! current, the two model forces, the encoder speed and the filtered current of the
+//! differentiator, and the step `h`. Every threshold is in continuous time (seconds, rad/s^2,
+//! newtons), so the detector means the same at any communication step.
+//!
+//! - **Encoder jump**: the angle's second difference beyond what `acceleration_limit` allows
+//!   over the step (plus `angle_tolerance` for the quantisation). The jump, measured as that
+//!   excess, is removed from every later angle (a lost count does not come back), so both
+//!   models go on with the corrected angle.
+//! - **Encoder frozen**: the angle exactly repeated while the motor must be moving: after
+//!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
+//!   the current's torque and the stiffness model's load disagree by more than
+//!   `imbalance_force` (as force) for `frozen_time`.
+//! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` (shorter,
+//!   the samples are skipped as without the detector).
+//! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
+//!   `stuck_time` (a noisy sensor never repeats that long).
+//! - **Current offset or gain error**: in free motion (the motor moving below the contact
+//!   angle, where the stiffness model is 0 and the clamp force truly is), the torque model's
+//!   force is its own error alone: friction and inertia, no force-dependent term. It is fitted
+//!   per episode as `b0 + b1 * km i_f / gamma`: an offset shows in `b0` (km/gamma = 1.15 kN per
+//!   A), a gain error `g` in `b1 = (g - 1)/g`. `|b0|` beyond `residual_threshold` or `|b1|`
+//!   beyond `gain_threshold` is a current fault, until an episode fits healthy again.
+//!   (In contact a current offset cannot be told from a stiffness-model error of the same size
+//!   by the residual: both bias one model against the other in both directions.)
+//!
+//! Isolation: current faults touch the torque model only, encoder faults both. Fallback: on a
+//! current fault the fused output is the stiffness model; on a frozen encoder, the torque
+//! model at standstill (Eq. 10: its inertia term is the freeze's artefact); on both, the last
+//! estimate held. A fault clears `recovery_time` after its last evidence (hysteresis).
+
+use serde::{Deserialize, Serialize};
+
+use crate::estimator::{Discretisation, Estimate, EstimatorParams, SampleStatus, VirtualSensor};
+
+/// The bounds of the detector's parameters, `(min, max)`, as in [`crate::estimator::bounds`].
+pub mod bounds {
+    use crate::estimator::bounds::Bounds;
+
+    /// [s]
+    pub const TIME: Bounds = (Some(0.0), Some(10.0));
+    /// [rad/s^2]
+    pub const ACCELERATION: Bounds = (Some(1.0), Some(1e9));
+    /// [rad]
+    pub const ANGLE: Bounds = (Some(0.0), Some(1e3));
+    /// [N]
+    pub const FORCE: Bounds = (Some(0.0), Some(1e7));
+    /// [1]
+    pub const GAIN: Bounds = (Some(0.0), Some(10.0));
+}
+
+/// `fault_status` bits.
+pub mod status {
+    /// Current-sensor fault: the fused output is the stiffness model.
+    pub const CURRENT: u32 = 1;
+    /// Encoder fault (a jump, removed from the angle, or a frozen encoder).
+    pub const ENCODER: u32 = 2;
+}
+
+/// Speed beyond which the motor counts as moving for the free-motion fit [rad/s].
+const MOTION_SPEED: f64 = 20.0;
+/// Free motion: this far below the contact angle at least [rad] (the encoder's zero error and
+/// the wear of a field brake move the true contact by a few rad).
+const FREE_MARGIN: f64 = 6.0;
+/// The free-motion fit runs at steps up to this [s]: at longer ones the differentiator's
+/// acceleration in the hard accelerations of free motion is too coarse (measured: the fit's
+/// offset of a healthy sensor reaches 2-3 kN at 1-2 ms, 1 kN at 0.2 ms).
+const FIT_MAX_STEP: f64 = 2.5e-4;
+/// A free-motion fit judges after this much motion [s].
+const FIT_TIME: f64 = 5e-3;
+/// ... and judges the gain only when `km i_f / gamma` spreads by this (standard deviation) [N].
+const FIT_SPREAD: f64 = 2000.0;
+/// An exactly repeated current is stuck only after this many repeats as well (at a long
+/// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
+const MIN_REPEATS: u32 = 6;
+/// Share of the stiffness model's force added to `imbalance_force` (the stiction band and the
+/// stiffness model's error grow with the force).
+const IMBALANCE_SHARE: f64 = 0.5;
+
+/// Whether `time`, a sum of steps, has reached `limit` (up to the sum's rounding).
+fn lasted(time: f64, limit: f64) -> bool {
+    time >= limit * (1.0 - 1e-9)
+}
+
+/// The detector's constants.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultParams {
+    /// 1 = detection, isolation and fallback on; 0 = off (the estimator alone).
+    pub detection: u32,
+    /// An exactly repeated current reading for this long is a stuck sensor [s].
+    pub stuck_time: f64,
+    /// Largest |motor acceleration| [rad/s^2].
+    pub acceleration_limit: f64,
+    /// Quantisation margin of the encoder tests [rad].
+    pub angle_tolerance: f64,
+    /// A still encoder against a torque imbalance for this long is frozen [s].
+    pub frozen_time: f64,
+    /// Largest |km i_f / gamma - stiffness model| of a resting motor [N].
+    pub imbalance_force: f64,
+    /// Largest |offset| of the free-motion fit of a healthy current sensor [N].
+    pub residual_threshold: f64,
+    /// Largest |slope| of the free-motion fit of a healthy current sensor [1].
+    pub gain_threshold: f64,
+    /// A fault clears this long after its last evidence [s].
+    pub recovery_time: f64,
+}
+
+impl FaultParams {
+    /// The documented defaults (on).
+    pub const DOCUMENTED: FaultParams = FaultParams {
+        detection: 1,
+        stuck_time: 1.5e-3,
+        acceleration_limit: 2e5,
+        angle_tolerance: 0.03,
+        frozen_time: 5e-3,
+        imbalance_force: 3000.0,
+        residual_threshold: 1000.0,
+        gain_threshold: 0.08,
+        recovery_time: 0.05,
+    };
+
+    /// Every Real parameter by its FMU variable name, with its value and its bounds.
+    pub fn table(&self) -> [(&'static str, f64, crate::estimator::bounds::Bounds); 8] {
+        [
+            ("stuck_time", self.stuck_time, bounds::TIME),
+            (
+                "acceleration_limit",
+                self.acceleration_limit,
+                bounds::ACCELERATION,
+            ),
+            ("angle_tolerance", self.angle_tolerance, bounds::ANGLE),
+            ("frozen_time", self.frozen_time, bounds::TIME),
+            ("imbalance_force", self.imbalance_force, bounds::FORCE),
+            ("residual_threshold", self.residual_threshold, bounds::FORCE),
+            ("gain_threshold", self.gain_threshold, bounds::GAIN),
+            ("recovery_time", self.recovery_time, bounds::TIME),
+        ]
+    }
+}
+
+impl Default for FaultParams {
+    fn default() -> Self {
+        FaultParams::DOCUMENTED
+    }
+}
+
+/// The encoder history of the jump and freeze tests.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct Encoder {
+    /// The previous raw and corrected angles [rad].
+    raw: f64,
+    angle: f64,
+    /// Speed over the previous interval [rad/s] and that interval [s] (none after a restart).
+    rate: Option<(f64, f64)>,
+    /// |speed| over the last interval in which the angle changed [rad/s].
+    moving_speed: f64,
+}
+
+/// The least-squares fit `r = b0 + b1 x` of one free-motion episode, time-weighted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct Fit {
+    time: f64,
+    x: f64,
+    xx: f64,
+    r: f64,
+    xr: f64,
+}
+
+impl Fit {
+    fn add(&mut self, x: f64, r: f64, h: f64) {
+        self.time += h;
+        self.x += h * x;
+        self.xx += h * x * x;
+        self.r += h * r;
+        self.xr += h * x * r;
+    }
+
+    /// `(b0, b1)` (`b1` = 0 while `x` spreads too little), after `FIT_TIME` of motion.
+    fn coefficients(&self) -> Option<(f64, f64)> {
+        if self.time < FIT_TIME {
+            return None;
+        }
+        let (mx, mr) = (self.x / self.time, self.r / self.time);
+        let var = (self.xx / self.time - mx * mx).max(0.0);
+        let b1 = if var.sqrt() >= FIT_SPREAD {
+            (self.xr / self.time - mx * mr) / var
+        } else {
+            0.0
+        };
+        Some((mr - b1 * mx, b1))
+    }
+}
+
+/// A fault flag with hysteresis: set by evidence, cleared `recovery_time` after the last.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct Flag {
+    active: bool,
+    /// Seconds since the last evidence.
+    quiet: f64,
+}
+
+impl Flag {
+    fn update(&mut self, evidence: bool, h: f64, recovery: f64) {
+        if evidence {
+            self.active = true;
+            self.quiet = 0.0;
+        } else if self.active {
+            self.quiet += h;
+            self.active = self.quiet < recovery;
+        }
+    }
+}
+
+/// The detector's state between samples.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FaultDetector {
+    encoder: Option<Encoder>,
+    /// Correction added to the raw angle: minus the jumps found [rad].
+    correction: f64,
+    /// Seconds the angle has been exactly still, and of those against a torque imbalance.
+    still: f64,
+    imbalanced: f64,
+    /// Whether the encoder fault under way is a freeze (its end is no jump).
+    frozen: bool,
+    /// The last plausible current [A], seconds it has been exactly repeated, and seconds of
+    /// implausible (NaN, infinite, beyond `current_limit`) samples in a row.
+    current: Option<f64>,
+    repeated: f64,
+    repeats: u32,
+    invalid: f64,
+    /// The free-motion fit under way, and the last fit `(b0, b1)` of each direction (closing,
+    /// opening).
+    fit: Fit,
+    fitted: [Option<(f64, f64)>; 2],
+    /// Seconds since the last invalid or stuck current (the fit waits `recovery_time`).
+    direct_quiet: f64,
+    current_fault: Flag,
+    encoder_fault: Flag,
+    /// The output of the last sample [N].
+    output: f64,
+}
+
+impl FaultDetector {
+    /// `fault_status`: [`status`] bits.
+    pub fn status(&self) -> u32 {
+        u32::from(self.current_fault.active) * status::CURRENT
+            + u32::from(self.encoder_fault.active) * status::ENCODER
+    }
+
+    /// Whether a fault is active: what an adaptive estimator must not learn from.
+    pub fn fault_active(&self) -> bool {
+        self.status() != 0
+    }
+
+    /// The correction added to the raw angle [rad]: minus the encoder jumps found.
+    pub fn angle_correction(&self) -> f64 {
+        self.correction
+    }
+
+    /// One sample through `sensor` ([`VirtualSensor::step`]) with detection, isolation and
+    /// fallback; with `p.fault.detection == 0`, or an angle that the sensor skips, the sensor
+    /// alone.
+    pub fn step<'a>(
+        &mut self,
+        sensor: &'a mut VirtualSensor,
+        p: &EstimatorParams,
+        d: &Discretisation,
+        motor_angle: f64,
+        current_q: f64,
+    ) -> &'a Estimate {
+        let fp = &p.fault;
+        if fp.detection == 0 || !motor_angle.is_finite() || motor_angle.abs() > p.angle_limit {
+            return sensor.step(p, d, motor_angle, current_q);
+        }
+        let h = d.step;
+        let valid = current_q.is_finite() && current_q.abs() <= p.current_limit;
+        // A bad current is skipped (the sample as if it never was) until it has lasted
+        // `stuck_time`: then it is a dropout, and the angle goes on alone.
+        if valid {
+            self.invalid = 0.0;
+        } else if !self.current_fault.active {
+            self.invalid += h;
+            if !lasted(self.invalid, fp.stuck_time) {
+                return sensor.step(p, d, motor_angle, current_q);
+            }
+        }
+        if self.invalid > 0.0 {
+            // Samples were skipped: the last interval is unknown, no jump test on this one.
+            if let Some(e) = self.encoder.as_mut() {
+                e.rate = None;
+            }
+        }
+        let (angle, jumped, overran) = self.encoder_check(fp, motor_angle, h);
+        let previous = self.current;
+        if valid {
+            if previous.is_some_and(|c| c.to_bits() == current_q.to_bits()) {
+                self.repeated += h;
+                self.repeats = self.repeats.saturating_add(1);
+            } else {
+                self.repeated = 0.0;
+                self.repeats = 0;
+            }
+            self.current = Some(current_q);
+        }
+        let current = if valid {
+            current_q
+        } else {
+            previous.unwrap_or(0.0)
+        };
+        let stuck = valid && lasted(self.repeated, fp.stuck_time) && self.repeats >= MIN_REPEATS;
+
+        let e = *sensor.step(p, d, angle, current);
+        let (speed, filtered) = sensor.speed_and_current();
+
+        // A still encoder against a torque imbalance: frozen.
+        let at_rest = p.torque_balance.force(filtered, 0.0, 0.0);
+        let imbalance = fp.imbalance_force + IMBALANCE_SHARE * e.stiffness.abs();
+        if self.still > 0.0 && valid && (at_rest - e.stiffness).abs() > imbalance {
+            self.imbalanced += h;
+        } else {
+            self.imbalanced = 0.0;
+        }
+        let frozen = overran || (self.still > 0.0 && lasted(self.imbalanced, fp.frozen_time));
+
+        if !valid || stuck {
+            // A fit over a broken current loop's motion says nothing of the sensor after it.
+            self.fitted = [None, None];
+            self.direct_quiet = 0.0;
+        } else {
+            self.direct_quiet += h;
+        }
+        // The free-motion fit, on a current plausible for `recovery_time` and a moving,
+        // healthy encoder.
+        let free = h <= FIT_MAX_STEP
+            && lasted(self.direct_quiet, fp.recovery_time)
+            && self.still == 0.0
+            && !self.encoder_fault.active
+            && speed.abs() > MOTION_SPEED
+            && angle < p.stiffness.contact_angle - FREE_MARGIN;
+        if free {
+            let x = p.torque_balance.torque_constant / p.torque_balance.gear_gain * filtered;
+            self.fit.add(x, e.torque - e.stiffness, h);
+            if let Some(b) = self.fit.coefficients() {
+                self.fitted[usize::from(speed < 0.0)] = Some(b);
+            }
+        } else {
+            self.fit = Fit::default();
+        }
+        // The mean of the two directions: the friction's error, of opposite signs, cancels.
+        let residual_evidence = match self.fitted {
+            [Some((a0, a1)), Some((r0, r1))] => {
+                let (b0, b1) = (0.5 * (a0 + r0), 0.5 * (a1 + r1));
+                b0.abs() > fp.residual_threshold || b1.abs() > fp.gain_threshold
+            }
+            _ => false,
+        };
+
+        self.current_fault
+            .update(!valid || stuck || residual_evidence, h, fp.recovery_time);
+        self.encoder_fault
+            .update(jumped || frozen, h, fp.recovery_time);
+        if frozen {
+            self.frozen = true;
+        }
+        if !self.encoder_fault.active {
+            self.frozen = false;
+        }
+        let output = match (self.current_fault.active, self.encoder_fault.active) {
+            (false, false) => e.clamp_force,
+            (true, false) => e.stiffness,
+            (false, true) if self.frozen => at_rest,
+            (false, true) => e.clamp_force,
+            (true, true) => self.output,
+        }
+        .clamp(-p.force_limit, p.force_limit);
+        let status = if !current_q.is_finite() {
+            SampleStatus::NonFinite
+        } else if !valid {
+            SampleStatus::OutOfRange
+        } else {
+            e.status
+        };
+        if output.to_bits() != e.clamp_force.to_bits() || status != e.status {
+            sensor.fall_back(output, status);
+        }
+        self.output = output;
+        sensor.estimate()
+    }
+
+    /// The jump and freeze tests on a finite raw angle: the corrected angle, whether it jumped
+    /// (the jump is removed) and whether it has been still for longer than a motor moving at
+    /// the last speed can stop in.
+    fn encoder_check(&mut self, fp: &FaultParams, raw: f64, h: f64) -> (f64, bool, bool) {
+        let Some(prev) = self.encoder else {
+            self.encoder = Some(Encoder {
+                raw,
+                angle: raw + self.correction,
+                rate: None,
+                moving_speed: 0.0,
+            });
+            return (raw + self.correction, false, false);
+        };
+        let mut angle = raw + self.correction;
+        let (mut jumped, mut overran) = (false, false);
+        let (rate, moving_speed);
+        if raw.to_bits() == prev.raw.to_bits() {
+            self.still += h;
+            // A last motion too fast to stop within the still time.
+            let v = prev.moving_speed;
+            overran = v * v > 2.0 * fp.acceleration_limit * fp.angle_tolerance
+                && self.still > v / fp.acceleration_limit + fp.frozen_time;
+            rate = Some((0.0, h));
+            moving_speed = v;
+        } else {
+            let span = self.still + h;
+            self.still = 0.0;
+            let mut v = (angle - prev.angle) / h;
+            // After a freeze the angle catches up, and a current fault may drive the motor
+            // beyond the acceleration a working current loop allows: no jump then.
+            if let (Some((v1, h1)), false) = (prev.rate, self.frozen || self.current_fault.active) {
+                let excess = angle - (prev.angle + v1 * h);
+                let bound = fp.angle_tolerance * (1.0 + h / h1)
+                    + fp.acceleration_limit * h * (h + h1) / 2.0;
+                if excess.abs() > bound {
+                    self.correction -= excess;
+                    angle -= excess;
+                    jumped = true;
+                    v = v1;
+                }
+            }
+            rate = Some((v, h));
+            moving_speed = (angle - prev.angle).abs() / span;
+        }
+        self.encoder = Some(Encoder {
+            raw,
+            angle,
+            rate,
+            moving_speed,
+        });
+        (angle, jumped, overran)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A smooth apply past contact with a varying current, sampled at the reference period.
+    fn input(k: usize) -> (f64, f64) {
+        let t = k as f64 * 2e-4;
+        (16.0 + 40.0 * t, 2.0 + (k % 7) as f64 * 0.05)
+    }
+
+    fn run(
+        p: &EstimatorParams,
+        n: usize,
+        fault: impl Fn(usize, (f64, f64)) -> (f64, f64),
+    ) -> (Vec<Estimate>, Vec<u32>, FaultDetector) {
+        let (d, mut sensor, mut detector) = (
+            p.at_step(p.sample_period),
+            VirtualSensor::new(p),
+            FaultDetector::default(),
+        );
+        let (mut out, mut status) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            let (a, i) = fault(k, input(k));
+            out.push(*detector.step(&mut sensor, p, &d, a, i));
+            status.push(detector.status());
+        }
+        (out, status, detector)
+    }
+
+    #[test]
+    fn off_is_the_estimator_alone_bit_for_bit() {
+        let mut p = EstimatorParams::DOCUMENTED;
+        p.fault.detection = 0;
+        let (out, status, _) = run(&p, 500, |k, x| if k > 300 { (x.0, 5.0) } else { x });
+        let mut sensor = VirtualSensor::new(&p);
+        for (k, e) in out.iter().enumerate() {
+            let x = if k > 300 { (input(k).0, 5.0) } else { input(k) };
+            assert_eq!(sensor.update(&p, x.0, x.1), e);
+        }
+        assert!(status.iter().all(|&s| s == 0));
+    }
+
+    #[test]
+    fn a_jump_is_found_at_once_and_removed_from_the_angle() {
+        let p = EstimatorParams::DOCUMENTED;
+        let (clean, _, _) = run(&p, 600, |_, x| x);
+        let (out, status, detector) =
+            run(&p, 600, |k, x| if k >= 200 { (x.0 + 1.0, x.1) } else { x });
+        assert_eq!(status[199], 0);
+        assert_eq!(status[200], status::ENCODER);
+        // The excess over the motion of one sample (0.008 rad here) is taken as the jump.
+        assert!((detector.angle_correction() + 1.0).abs() < 0.01);
+        // Cleared recovery_time (250 samples) after the jump; the stiffness model is back.
+        assert_eq!((status[440], status[460]), (status::ENCODER, 0));
+        let k = 599;
+        assert!((out[k].stiffness - clean[k].stiffness).abs() < 0.01 * clean[k].stiffness);
+    }
+
+    #[test]
+    fn a_nan_current_is_skipped_then_a_dropout_on_the_stiffness_model() {
+        let p = EstimatorParams::DOCUMENTED;
+        let (out, status, _) = run(&p, 500, |k, x| {
+            if (100..200).contains(&k) {
+                (x.0, f64::NAN)
+            } else {
+                x
+            }
+        });
+        // stuck_time = 1.5 ms: 7 samples skipped (the estimate held), from the 8th on the
+        // stiffness model, until recovery_time after the current is back.
+        assert!(out[100..107]
+            .iter()
+            .all(|e| e.clamp_force == out[99].clamp_force));
+        assert_eq!(status[106], 0);
+        assert_eq!(status[107], status::CURRENT);
+        assert!(out[107..200].iter().all(|e| e.clamp_force == e.stiffness));
+        assert_eq!(out[150].status, SampleStatus::NonFinite);
+        assert_eq!((status[200 + 240], status[200 + 260]), (status::CURRENT, 0));
+    }
+}
