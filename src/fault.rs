@@ -13,8 +13,8 @@
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
 //!   `imbalance_force` (as force) for `frozen_time`.
-//! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` (shorter,
-//!   the samples are skipped as without the detector).
+//! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
+//!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
 //!   `stuck_time` (a noisy sensor never repeats that long).
 //! - **Current offset or gain error**: in free motion (the motor moving below the contact
@@ -75,9 +75,12 @@ const FIT_SPREAD: f64 = 2000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
 const MIN_REPEATS: u32 = 6;
+/// A bad current is a dropout only after this many samples in a row as well (a log's odd
+/// NaN field, two at 1 kHz, stays a skipped sample).
+const MIN_INVALID: u32 = 3;
 /// Share of the stiffness model's force added to `imbalance_force` (the stiction band and the
 /// stiffness model's error grow with the force).
-const IMBALANCE_SHARE: f64 = 0.5;
+const IMBALANCE_SHARE: f64 = 1.0;
 
 /// Whether `time`, a sum of steps, has reached `limit` (up to the sum's rounding).
 fn lasted(time: f64, limit: f64) -> bool {
@@ -231,6 +234,7 @@ pub struct FaultDetector {
     repeated: f64,
     repeats: u32,
     invalid: f64,
+    invalids: u32,
     /// The free-motion fit under way, and the last fit `(b0, b1)` of each direction (closing,
     /// opening).
     fit: Fit,
@@ -272,7 +276,14 @@ impl FaultDetector {
         current_q: f64,
     ) -> &'a Estimate {
         let fp = &p.fault;
-        if fp.detection == 0 || !motor_angle.is_finite() || motor_angle.abs() > p.angle_limit {
+        if fp.detection == 0 {
+            return sensor.step(p, d, motor_angle, current_q);
+        }
+        if !motor_angle.is_finite() || motor_angle.abs() > p.angle_limit {
+            // Skipped by the sensor; the next interval is unknown: no jump test on it.
+            if let Some(e) = self.encoder.as_mut() {
+                e.rate = None;
+            }
             return sensor.step(p, d, motor_angle, current_q);
         }
         let h = d.step;
@@ -281,9 +292,11 @@ impl FaultDetector {
         // `stuck_time`: then it is a dropout, and the angle goes on alone.
         if valid {
             self.invalid = 0.0;
+            self.invalids = 0;
         } else if !self.current_fault.active {
             self.invalid += h;
-            if !lasted(self.invalid, fp.stuck_time) {
+            self.invalids = self.invalids.saturating_add(1);
+            if !lasted(self.invalid, fp.stuck_time) || self.invalids < MIN_INVALID {
                 return sensor.step(p, d, motor_angle, current_q);
             }
         }

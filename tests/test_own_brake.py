@@ -373,8 +373,11 @@ def test_tuned_fmu_is_packed_without_a_compiler_and_passes_check(calibrated, fmu
         for name in libraries:
             assert tuned.read(name) == shipped.read(name), f"{name} differs from the shipped FMU's"
         assert tuned.read("resources/parameters.json").decode() == params_text
-    start = {v.name: float(v.start) for v in read_model_description(str(out / "tuned.fmu")).modelVariables if v.causality == "parameter"}
+    variables = read_model_description(str(out / "tuned.fmu")).modelVariables
+    start = {v.name: float(v.start) for v in variables if v.causality == "parameter" and v.type == "Real"}
     assert start == params
+    # The one Integer parameter, the fault detector's switch, is not the parameter file's: on.
+    assert {v.name: v.start for v in variables if v.causality == "parameter" and v.type == "Integer"} == {"fault_detection": "1"}
     assert read_model_description(str(out / "tuned.fmu")).guid != read_model_description(str(estimator_fmu)).guid
     check = subprocess.run([fmu_pack, "check", "--model", "estimator", out / "tuned.fmu"], capture_output=True, text=True, env=no_cargo_env())
     assert check.returncode == 0, check.stderr

@@ -129,6 +129,21 @@ fn no_false_alarm_on_any_fault_free_run() {
             cases.push(("default".into(), profile, PlantParams::default(), h));
         }
     }
+    // The plant settings of tests/test_plant_fmu.py (the stiffness model 2x off in the holds).
+    cases.push((
+        "noise_seed=7 friction_scale=1.3 air_gap=0.35 mm stiffness_scale=0.9 current_offset=-0.05"
+            .into(),
+        Profile::Panic,
+        plant_fmu::plant_params(&[
+            "noise_seed=7",
+            "friction_scale=1.3",
+            "air_gap=0.00035",
+            "stiffness_scale=0.9",
+            "current_offset=-0.05",
+        ])
+        .unwrap(),
+        2e-4,
+    ));
     for (name, plant) in variants() {
         for h in [2e-4, 2e-3] {
             cases.push((name.clone(), Profile::Stepwise, plant.clone(), h));
@@ -148,7 +163,7 @@ fn no_false_alarm_on_any_fault_free_run() {
         .collect();
     let false_alarms: Vec<_> = results.iter().filter(|(_, n, _)| *n > 0).collect();
     println!(
-        "fault-free runs: {} (5 profiles x 5 steps, 11 plants x 2 steps), runs with a false alarm: {}",
+        "fault-free runs: {} (5 profiles x 5 steps, 11 plants x 2 steps, 1 more), runs with a false alarm: {}",
         results.len(),
         false_alarms.len()
     );

@@ -42,6 +42,13 @@ are those of the reference period <code>Ts = sample_period</code>, the period th
 the state is untouched, the outputs hold, <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.
 A fused estimate that is not finite or beyond <code>force_limit</code> restarts the filter from the stiffness model
 (<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps, not per step.</p>
+<h2>Sensor faults</h2>
+<p>With <code>fault_detection = 1</code> (the default) a detector watches both inputs; <code>fault_status</code> bit 0 is a
+current-sensor fault (NaN/Inf or beyond <code>current_limit</code> for <code>stuck_time</code>, a reading exactly repeated for
+<code>stuck_time</code>, or an offset or gain error in the free-motion fit of the torque model below contact): <code>clamp_force</code> is
+then the stiffness model. Bit 1 is an encoder fault: a jump (an angle step beyond <code>acceleration_limit</code>), removed from
+every later angle, or a frozen encoder: <code>clamp_force</code> is then the torque model at standstill. Both: the last estimate is held.
+A fault clears <code>recovery_time</code> after its last evidence; a change of <code>fault_status</code> is logged once.</p>
 <h2>Parameter file</h2>
 <p>The parameters' start values are read at <code>fmi2Instantiate</code> from <code>resources/parameters.json</code>,
 a flat JSON object of the parameter names below to numbers (a name left out keeps its documented default);
