@@ -8,15 +8,16 @@
 //! - **Encoder jump**: the angle's second difference beyond what `acceleration_limit` allows
 //!   over the step (plus `angle_tolerance` for the quantisation). The jump, measured as that
 //!   excess, is removed from every later angle (a lost count does not come back), so both
-//!   models go on with the corrected angle.
+//!   models go on with the corrected angle. Not tested while a current fault is active (a
+//!   broken current loop drives the motor beyond the limit) nor after a skipped sample.
 //! - **Encoder frozen**: the angle exactly repeated while the motor must be moving: after
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
-//!   `imbalance_force` (as force) for `frozen_time`.
+//!   `imbalance_force` plus that load (as force) for `frozen_time`.
 //! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
 //!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
-//!   `stuck_time` (a noisy sensor never repeats that long).
+//!   `stuck_time` and at least 6 times (a noisy sensor repeats a few times by chance).
 //! - **Current offset or gain error**: in free motion (the motor moving below the contact
 //!   angle, where the stiffness model is 0 and the clamp force truly is), the torque model's
 //!   force is its own error alone: friction and inertia, no force-dependent term. It is fitted
@@ -66,7 +67,7 @@ const MOTION_SPEED: f64 = 20.0;
 const FREE_MARGIN: f64 = 6.0;
 /// The free-motion fit runs at steps up to this [s]: at longer ones the differentiator's
 /// acceleration in the hard accelerations of free motion is too coarse (measured: the fit's
-/// offset of a healthy sensor reaches 2-3 kN at 1-2 ms, 1 kN at 0.2 ms).
+/// offset of a healthy sensor reaches 2-9 kN per episode at 1-2 ms, 1 kN at 0.2 ms).
 const FIT_MAX_STEP: f64 = 2.5e-4;
 /// A free-motion fit judges after this much motion [s].
 const FIT_TIME: f64 = 5e-3;
@@ -79,7 +80,8 @@ const MIN_REPEATS: u32 = 6;
 /// NaN field, two at 1 kHz, stays a skipped sample).
 const MIN_INVALID: u32 = 3;
 /// Share of the stiffness model's force added to `imbalance_force` (the stiction band and the
-/// stiffness model's error grow with the force).
+/// stiffness model's error grow with the force; on a plant it was not calibrated on, the model
+/// was measured 2x off in holds).
 const IMBALANCE_SHARE: f64 = 1.0;
 
 /// Whether `time`, a sum of steps, has reached `limit` (up to the sum's rounding).
