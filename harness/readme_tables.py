@@ -50,11 +50,9 @@ ADAPTIVE = "adaptive"
 ADAPTIVE_MD = cosim.FMU_DIR / "report" / "adaptive.md"
 ADAPTIVE_ROWS = (
     ("nominal", "stepwise"),
-    ("stiffness_scale 0.8", "stepwise"),
     ("stiffness_scale 1.25", "stepwise"),
     ("encoder_offset +2 rad", "stepwise"),
     ("encoder_offset -2 rad", "stepwise"),
-    ("pad wear 1 rad", "stepwise"),
     ("friction_scale 2", "stepwise"),
     ("hot preset", "stepwise"),
     ("nominal", "downhill"),

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::adaptive::{Adaptation, AdaptiveParams};
+use crate::fault::FaultParams;
 use crate::kalman::KalmanFilter;
 use crate::stiffness::StiffnessParams;
 use crate::torque_balance::{Differentiator, TorqueBalanceParams};
@@ -99,6 +100,9 @@ pub struct EstimatorParams {
     /// `estimator_mode` and the constants of the adaptive mode ([`crate::adaptive`]).
     #[serde(default)]
     pub adaptive: AdaptiveParams,
+    /// The sensor fault detector ([`crate::fault`]).
+    #[serde(default)]
+    pub fault: FaultParams,
 }
 
 fn default_force_limit() -> f64 {
@@ -159,11 +163,13 @@ impl EstimatorParams {
         current_limit: 200.0,
         force_limit: 1.0e5,
         adaptive: AdaptiveParams::DOCUMENTED,
+        fault: FaultParams::DOCUMENTED,
     };
 
     /// Every parameter by its FMU variable name, with its value and its bounds.
-    pub fn table(&self) -> [(&'static str, f64, bounds::Bounds); 19] {
+    pub fn table(&self) -> [(&'static str, f64, bounds::Bounds); 27] {
         let (s, tb) = (&self.stiffness, &self.torque_balance);
+        let [f0, f1, f2, f3, f4, f5, f6, f7] = self.fault.table();
         [
             ("stiffness_a3", s.a3, bounds::STIFFNESS_A3),
             ("stiffness_a2", s.a2, bounds::STIFFNESS_A2),
@@ -212,6 +218,14 @@ impl EstimatorParams {
             ("angle_limit", self.angle_limit, bounds::ANGLE_LIMIT),
             ("current_limit", self.current_limit, bounds::CURRENT_LIMIT),
             ("force_limit", self.force_limit, bounds::FORCE_LIMIT),
+            f0,
+            f1,
+            f2,
+            f3,
+            f4,
+            f5,
+            f6,
+            f7,
         ]
     }
 
@@ -516,6 +530,9 @@ pub struct VirtualSensor {
     last: Estimate,
     /// The adaptive mode's curve (untouched in the method's mode).
     adaptation: Adaptation,
+    /// Set while a sensor fault is detected ([`crate::fault`]): the adaptive mode's curve holds,
+    /// so that a fault is never learned as drift.
+    adaptation_frozen: bool,
 }
 
 impl VirtualSensor {
@@ -531,6 +548,7 @@ impl VirtualSensor {
             differentiator: Differentiator::default(),
             last,
             adaptation: Adaptation::default(),
+            adaptation_frozen: false,
         }
     }
 
@@ -586,6 +604,11 @@ impl VirtualSensor {
         &self.adaptation
     }
 
+    /// Freezes (`true`) or releases the adaptive mode's curve: while frozen its estimates hold.
+    pub fn freeze_adaptation(&mut self, frozen: bool) {
+        self.adaptation_frozen = frozen;
+    }
+
     /// The adaptive mode's curve of Eq. (14) for the step of `d` (that of the last sample).
     pub fn adapted_curve(&self, d: &Discretisation) -> StiffnessParams {
         self.adaptation.curve(&d.stiffness)
@@ -602,6 +625,19 @@ impl VirtualSensor {
         } else {
             (p.stiffness.contact_angle, 1.0)
         }
+    }
+
+    /// The encoder speed [rad/s] and the filtered current [A] of the last sample.
+    pub fn speed_and_current(&self) -> (f64, f64) {
+        self.differentiator.speed_and_current()
+    }
+
+    /// Replaces the fused estimate of the last sample, and the filter's state, by `force`, and
+    /// its status by `status` (the fallback of [`crate::fault`] on a sensor fault).
+    pub fn fall_back(&mut self, force: f64, status: SampleStatus) {
+        self.filter.x[0] = force;
+        self.last.clamp_force = force;
+        self.last.status = status;
     }
 
     /// Processes one sample of encoder angle [rad] and q-axis current [A] taken one reference
@@ -638,14 +674,16 @@ impl VirtualSensor {
             .torque_balance
             .force(motion.current, motion.speed, motion.acceleration);
         let (stiffness, (gain, innovation, mut status)) = if p.adaptive.adaptive() {
-            self.adaptation.observe(
-                &p.adaptive,
-                &d.stiffness,
-                motion.angle,
-                motion.speed,
-                torque,
-                d.step,
-            );
+            if !self.adaptation_frozen {
+                self.adaptation.observe(
+                    &p.adaptive,
+                    &d.stiffness,
+                    motion.angle,
+                    motion.speed,
+                    torque,
+                    d.step,
+                );
+            }
             let curve = self.adaptation.curve(&d.stiffness);
             let (q, r) = adaptive_noise(p, d, motion.speed);
             let bu = curve.input_force(motor_angle);

@@ -8,6 +8,7 @@
 
 pub mod adaptive;
 pub mod estimator;
+pub mod fault;
 pub mod kalman;
 pub mod stiffness;
 pub mod torque_balance;

@@ -14,6 +14,7 @@ use emb_force::adaptive::bounds as adaptive_limits;
 use emb_force::estimator::{
     bounds as limits, Discretisation, Estimate, EstimatorParams, SampleStatus, VirtualSensor,
 };
+use emb_force::fault::{bounds as fault_limits, FaultDetector};
 
 /// The equations section of `documentation/index.html`.
 pub const EQUATIONS_HTML: &str = r#"<h2>Equations</h2>
@@ -46,6 +47,13 @@ A fused estimate that is not finite or beyond <code>force_limit</code> restarts 
 <code>s</code> and contact angle <code>c</code> fitted every 10 ms to the torque model's apply/release mean per 0.75 rad angle bin
 (friction cancels over a cycle), forgetting with <code>adaptation_time_constant</code>; R is multiplied by
 <code>1 + (standstill_noise_ratio - 1)(1 - |sigma|)</code>, <code>sigma = clamp(w/standstill_speed, -1, 1)</code>; outputs <code>contact_angle_estimate</code>, <code>stiffness_scale_estimate</code>.</p>
+<h2>Sensor faults</h2>
+<p>With <code>fault_detection = 1</code> (the default) a detector watches both inputs; <code>fault_status</code> bit 0 is a
+current-sensor fault (NaN/Inf or beyond <code>current_limit</code> for <code>stuck_time</code>, a reading exactly repeated for
+<code>stuck_time</code>, or an offset or gain error in the free-motion fit of the torque model below contact): <code>clamp_force</code> is
+then the stiffness model. Bit 1 is an encoder fault: a jump (an angle step beyond <code>acceleration_limit</code>), removed from
+every later angle, or a frozen encoder: <code>clamp_force</code> is then the torque model at standstill. Both: the last estimate is held.
+A fault clears <code>recovery_time</code> after its last evidence; a change of <code>fault_status</code> is logged once.</p>
 <h2>Parameter file</h2>
 <p>The parameters' start values are read at <code>fmi2Instantiate</code> from <code>resources/parameters.json</code>,
 a flat JSON object of the parameter names below to numbers (a name left out keeps its documented default);
@@ -64,6 +72,9 @@ pub struct EstimatorFmu {
     motor_current_q: f64,
     params: EstimatorParams,
     sensor: VirtualSensor,
+    detector: FaultDetector,
+    /// The `fault_status` last logged.
+    fault_logged: u32,
     /// The status of the episode of unusual steps under way, and the steps it has lasted.
     episode: Option<(SampleStatus, u64)>,
     /// The previous step [s]: the time between the previous sample and the next one, taken
@@ -90,6 +101,8 @@ impl EstimatorFmu {
             motor_current_q: 0.0,
             params: *params,
             sensor: VirtualSensor::new(params),
+            detector: FaultDetector::default(),
+            fault_logged: 0,
             episode: None,
             elapsed: None,
             discretisation: None,
@@ -106,7 +119,8 @@ impl EstimatorFmu {
     }
 }
 
-/// The value references of the variables: inputs 0-1, outputs 10-16, parameters from 100.
+/// The value references of the variables: inputs 0-1, outputs 10-16 and 20, parameters from
+/// 100 (the fault detector's 140-148).
 pub mod vr {
     pub const MOTOR_ANGLE: u32 = 0;
     pub const MOTOR_CURRENT_Q: u32 = 1;
@@ -119,6 +133,7 @@ pub mod vr {
     pub const ESTIMATOR_STATUS: u32 = 16;
     pub const CONTACT_ANGLE_ESTIMATE: u32 = 17;
     pub const STIFFNESS_SCALE_ESTIMATE: u32 = 18;
+    pub const FAULT_STATUS: u32 = 20;
     pub const STIFFNESS_A3: u32 = 100;
     pub const STIFFNESS_A2: u32 = 101;
     pub const STIFFNESS_A1: u32 = 102;
@@ -148,12 +163,21 @@ pub mod vr {
     pub const TORQUE_CURVE_B1: u32 = 137;
     pub const TORQUE_CURVE_B0: u32 = 138;
     pub const ADAPTATION_PRIOR: u32 = 139;
+    pub const FAULT_DETECTION: u32 = 140;
+    pub const STUCK_TIME: u32 = 141;
+    pub const ACCELERATION_LIMIT: u32 = 142;
+    pub const ANGLE_TOLERANCE: u32 = 143;
+    pub const FROZEN_TIME: u32 = 144;
+    pub const IMBALANCE_FORCE: u32 = 145;
+    pub const RESIDUAL_THRESHOLD: u32 = 146;
+    pub const GAIN_THRESHOLD: u32 = 147;
+    pub const RECOVERY_TIME: u32 = 148;
 }
 
 /// The outputs in table order: the six Reals of [`Estimate::reals`] in its order,
-/// `estimator_status`, then the adapted curve's `contact_angle_estimate` and
-/// `stiffness_scale_estimate`.
-pub const OUTPUTS: [(&str, u32); 9] = fmi2::table::outputs::<EstimatorFmu, 9>();
+/// `estimator_status`, the adapted curve's `contact_angle_estimate` and
+/// `stiffness_scale_estimate`, then `fault_status`.
+pub const OUTPUTS: [(&str, u32); 10] = fmi2::table::outputs::<EstimatorFmu, 10>();
 
 /// The value references of the Real outputs of [`Estimate::reals`], in its order.
 pub const REAL_OUTPUTS: [u32; 6] = {
@@ -247,6 +271,12 @@ impl Model for EstimatorFmu {
             unit: "",
             description: "Scale of the stiffness curve Eq. (14) runs on: tracked in the adaptive mode, 1 in the method's [1]",
             get: |m| m.sensor.curve_estimate(&m.params).1,
+        },
+        fmi2::integer_output! {
+            vr: vr::FAULT_STATUS,
+            name: "fault_status",
+            description: "Sensor faults detected (bits): 1 = current sensor (clamp_force is the stiffness model), 2 = encoder (a jump, removed from the angle, or a freeze: clamp_force is the torque model at standstill); 0 = none",
+            get: |m| m.detector.status() as i32,
         },
         fmi2::real_parameter! {
             vr: vr::STIFFNESS_A3,
@@ -509,6 +539,87 @@ impl Model for EstimatorFmu {
             description: "Adaptive mode: weight of the calibrated curve (scale 1, contact_angle) in the fit, in seconds of bin time of a point of 5 kN and 1 kN/rad",
             field: params.adaptive.adaptation_prior,
         },
+        fmi2::integer_parameter! {
+            vr: vr::FAULT_DETECTION,
+            name: "fault_detection",
+            variability: Fixed,
+            min: 0,
+            max: 1,
+            description: "1 = sensor fault detection, isolation and fallback on (fault_status), 0 = off",
+            field: params.fault.detection,
+        },
+        fmi2::real_parameter! {
+            vr: vr::STUCK_TIME,
+            name: "stuck_time",
+            unit: "s",
+            variability: Fixed,
+            bounds: fault_limits::TIME,
+            description: "An exactly repeated motor_current_q for this long is a stuck current sensor",
+            field: params.fault.stuck_time,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ACCELERATION_LIMIT,
+            name: "acceleration_limit",
+            unit: "rad/s2",
+            variability: Fixed,
+            bounds: fault_limits::ACCELERATION,
+            description: "Largest plausible |motor acceleration|: an angle step beyond it is an encoder jump",
+            field: params.fault.acceleration_limit,
+        },
+        fmi2::real_parameter! {
+            vr: vr::ANGLE_TOLERANCE,
+            name: "angle_tolerance",
+            unit: "rad",
+            variability: Fixed,
+            bounds: fault_limits::ANGLE,
+            description: "Quantisation margin of the encoder jump and freeze tests",
+            field: params.fault.angle_tolerance,
+        },
+        fmi2::real_parameter! {
+            vr: vr::FROZEN_TIME,
+            name: "frozen_time",
+            unit: "s",
+            variability: Fixed,
+            bounds: fault_limits::TIME,
+            description: "A still encoder against a torque imbalance (or after a motion too fast to stop) for this long is frozen",
+            field: params.fault.frozen_time,
+        },
+        fmi2::real_parameter! {
+            vr: vr::IMBALANCE_FORCE,
+            name: "imbalance_force",
+            unit: "N",
+            variability: Fixed,
+            bounds: fault_limits::FORCE,
+            description: "Largest plausible |km i / gamma - clamp_force_stiffness| of a resting motor",
+            field: params.fault.imbalance_force,
+        },
+        fmi2::real_parameter! {
+            vr: vr::RESIDUAL_THRESHOLD,
+            name: "residual_threshold",
+            unit: "N",
+            variability: Fixed,
+            bounds: fault_limits::FORCE,
+            description: "Largest plausible |offset b0| of the free-motion fit clamp_force_torque = b0 + b1 km i / gamma (below contact): beyond it, a current offset",
+            field: params.fault.residual_threshold,
+        },
+        fmi2::real_parameter! {
+            vr: vr::GAIN_THRESHOLD,
+            name: "gain_threshold",
+            unit: "",
+            variability: Fixed,
+            bounds: fault_limits::GAIN,
+            description: "Largest plausible |slope b1| of the free-motion fit [1]: beyond it, a current gain error g (b1 = (g - 1)/g)",
+            field: params.fault.gain_threshold,
+        },
+        fmi2::real_parameter! {
+            vr: vr::RECOVERY_TIME,
+            name: "recovery_time",
+            unit: "s",
+            variability: Fixed,
+            bounds: fault_limits::TIME,
+            description: "A detected fault clears this long after its last evidence",
+            field: params.fault.recovery_time,
+        },
     ];
 
     const READS_RESOURCES: bool = true;
@@ -537,6 +648,8 @@ impl Model for EstimatorFmu {
     fn initialize(&mut self, _start_time: f64) -> Result<(), InitError> {
         self.params.validate()?;
         self.sensor = VirtualSensor::new(&self.params);
+        self.detector = FaultDetector::default();
+        self.fault_logged = 0;
         self.episode = None;
         self.elapsed = None;
         self.discretisation = None;
@@ -565,10 +678,25 @@ impl Model for EstimatorFmu {
                     .1
             }
         };
-        let e = *self
-            .sensor
-            .step(&self.params, &d, self.motor_angle, self.motor_current_q);
+        let e = *self.detector.step(
+            &mut self.sensor,
+            &self.params,
+            &d,
+            self.motor_angle,
+            self.motor_current_q,
+        );
         self.elapsed = Some(step);
+        let faults = self.detector.status();
+        if faults != self.fault_logged {
+            log.log(
+                if faults == 0 { Status::Ok } else { Status::Warning },
+                format_args!(
+                    "fmi2DoStep: at t = {time} s fault_status {faults} (was {}): motor_angle = {:e}, motor_current_q = {:e}, clamp_force = {:e}",
+                    self.fault_logged, self.motor_angle, self.motor_current_q, e.clamp_force
+                ),
+            );
+            self.fault_logged = faults;
+        }
         let status = e.status;
         match self.episode {
             None if status == SampleStatus::Ok => Status::Ok,
@@ -597,6 +725,9 @@ impl Model for EstimatorFmu {
                         e.clamp_force,
                         match status {
                             SampleStatus::Diverged => "the filter restarted from the stiffness model",
+                            _ if faults & emb_force::fault::status::CURRENT != 0 && self.motor_angle.is_finite() => {
+                                "current refused, the stiffness model goes on (fault_status bit 0)"
+                            }
                             _ => "sample skipped, estimate held",
                         }
                     ),
@@ -618,5 +749,6 @@ mod tests {
         assert_eq!(REAL_OUTPUTS, [10, 11, 12, 13, 14, 15]);
         assert_eq!(OUTPUTS[6], ("estimator_status", vr::ESTIMATOR_STATUS));
         assert_eq!(OUTPUTS[8], ("stiffness_scale_estimate", 18));
+        assert_eq!(OUTPUTS[9], ("fault_status", vr::FAULT_STATUS));
     }
 }
