@@ -16,7 +16,8 @@
 //! recursion is linear in the other constants: `F(k) = sum_i c_i phi_i(k)` with the filtered
 //! regressors `phi_i(k) = a0 phi_i(k-1) + u^i(k)` (`u^i` the powers of the angle past a reference
 //! angle, 0 inside the air gap), solved by linear least squares; `a0` is searched on `[0, 0.9999]`
-//! by golden section. The intercept `c_0` makes the contact angle part of the linear fit: it is
+//! by golden section, unless the error does not fall from `a0 = 0` to `a0 = 1e-9` (then the
+//! minimum is within 1e-9 of 0 and `a0 = 0`: a memory that short is no memory). The intercept `c_0` makes the contact angle part of the linear fit: it is
 //! the root of the fitted cubic, and the fit is repeated until the set of samples past contact
 //! no longer changes (the encoder is quantised, so this takes a few iterations). Expanding the
 //! cubic around its root gives `a3, a2, a1`. Only samples in contact (reference force above the
@@ -64,6 +65,11 @@ const A0_MAX: f64 = match emb_force::estimator::bounds::STIFFNESS_A0.1 {
 };
 /// Golden-section tolerance on `a0`.
 const A0_TOLERANCE: f64 = 1e-13;
+/// An `a0` this small is 0 for the fit: its memory term `a0 F(k-1)` is below 1e-9 of the force
+/// (1e-4 N at 100 kN), far below any force sensor's resolution, and a filter with `a0 = 0`
+/// runs the GA's decoupled kernel. If the error at this `a0` is no smaller than at 0, the
+/// search stops at `a0 = 0`.
+const A0_NEGLIGIBLE: f64 = 1e-9;
 /// Most refits of the contact angle.
 const CONTACT_ITERATIONS: usize = 20;
 /// Speed above which a ramp sample counts as moving [rad/s].
@@ -139,7 +145,8 @@ pub fn identify(
     check_sample_period(stiffness, base)?;
     check_sample_period(ramp, base)?;
     let stiffness_fit = identify_stiffness_on(stiffness, reference)?;
-    identify_with(stiffness_fit, stiffness, ramp, base, reference)
+    let friction = identify_friction_on(ramp, base, reference)?;
+    identify_with(stiffness_fit, friction, stiffness, base)
 }
 
 /// The Eq. (14) part of [`identify`], which does not depend on the base parameters.
@@ -166,27 +173,38 @@ pub fn identify_stiffness_on(
     identify_stiffness(&angle, force, stiffness.origin())
 }
 
-/// [`identify`] with the Eq. (14) fit of `stiffness` made beforehand
-/// ([`identify_stiffness_on`]), which candidates that differ only in their torque balance share.
+/// The friction part of [`identify`]: the half-band on `ramp` with the datasheet constants and
+/// the differentiator of `base` (of the candidates' free constants, only the bandwidth
+/// matters).
 ///
 /// # Errors
-/// As [`identify`].
-pub fn identify_with(
-    stiffness_fit: StiffnessFit,
-    stiffness: &Recording,
+/// As [`identify_friction`], or a missing reference column.
+pub fn identify_friction_on(
     ramp: &Recording,
     base: &EstimatorParams,
     reference: Reference,
-) -> Result<Identification, CalibrationError> {
-    check_sample_period(stiffness, base)?;
-    check_sample_period(ramp, base)?;
-    let friction = identify_friction(
+) -> Result<FrictionFit, CalibrationError> {
+    identify_friction(
         ramp.motor_angle(),
         ramp.motor_current_q(),
         ramp.require(reference.column())?,
         base,
         ramp.origin(),
-    )?;
+    )
+}
+
+/// [`identify`] from the Eq. (14) fit of `stiffness` ([`identify_stiffness_on`]) and the
+/// friction half-band ([`identify_friction_on`]) made beforehand, which candidates that differ
+/// only in their torque balance share.
+///
+/// # Errors
+/// Identified constants the estimator rejects.
+pub fn identify_with(
+    stiffness_fit: StiffnessFit,
+    friction: FrictionFit,
+    stiffness: &Recording,
+    base: &EstimatorParams,
+) -> Result<Identification, CalibrationError> {
     let mut params = *base;
     params.stiffness = stiffness_fit.params;
     params.torque_balance.friction_torque = friction.friction_torque;
@@ -385,10 +403,15 @@ impl<'a> OutputErrorFit<'a> {
     }
 
     /// Golden-section search of `a0` on `[0, A0_MAX]`, ends included, then the exact solve at the
-    /// best `a0`.
+    /// best `a0`; `a0 = 0` at once if the error does not fall from 0 to [`A0_NEGLIGIBLE`].
     fn best_a0(&self, contact: f64) -> Option<(f64, Vector4<f64>, f64)> {
         const INV_PHI: f64 = 0.618_033_988_749_894_9;
         let eval = |a0: f64| self.solve(a0, contact, false).map(|(c, sse)| (a0, c, sse));
+        let at_zero = eval(0.0)?;
+        if eval(A0_NEGLIGIBLE)?.2 >= at_zero.2 {
+            // The (unimodal) minimum lies within [0, A0_NEGLIGIBLE]: a0 = 0.
+            return self.solve(0.0, contact, true).map(|(c, sse)| (0.0, c, sse));
+        }
         let (mut lo, mut hi) = (0.0, A0_MAX);
         let mut x1 = hi - INV_PHI * (hi - lo);
         let mut x2 = lo + INV_PHI * (hi - lo);
@@ -405,7 +428,7 @@ impl<'a> OutputErrorFit<'a> {
                 f2 = eval(x2)?;
             }
         }
-        let (a0, _, _) = [eval(0.0)?, eval(A0_MAX)?, f2]
+        let (a0, _, _) = [at_zero, eval(A0_MAX)?, f2]
             .into_iter()
             .fold(f1, |best, x| if x.2 < best.2 { x } else { best });
         self.solve(a0, contact, true).map(|(c, sse)| (a0, c, sse))
@@ -625,6 +648,14 @@ mod tests {
                 a0: 0.0,
                 contact_angle: 12.5,
             },
+            // A short memory, yet above the negligible a0: found, not taken as 0.
+            StiffnessParams {
+                a3: 1.1,
+                a2: 0.0,
+                a1: 130.0,
+                a0: 1e-6,
+                contact_angle: 12.5,
+            },
         ] {
             let angle = trajectory(40_000);
             let mut force = Vec::with_capacity(angle.len());
@@ -635,6 +666,9 @@ mod tests {
             }
             let fit = identify_stiffness(&angle, &force, "synthetic").unwrap();
             let got = fit.params;
+            if truth.a0 == 0.0 {
+                assert_eq!(got.a0, 0.0, "{fit:?}");
+            }
             for (name, g, t) in [
                 ("a3", got.a3, truth.a3),
                 ("a2", got.a2, truth.a2),

@@ -28,7 +28,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::recording::{Column, Recording, RecordingError};
 use crate::virtual_bench::run_estimator;
-use emb_force::estimator::{EstimatorParams, ParamError};
+use emb_force::estimator::{Estimate, EstimatorParams, ParamError};
 use ga::{GaError, Generation};
 
 /// The force a calibration fits to.
@@ -128,6 +128,26 @@ pub fn rmse(a: &[f64], b: &[f64]) -> f64 {
         .fold((0.0, 0), |(sse, n), (x, y)| {
             (sse + (x - y) * (x - y), n + 1)
         });
+    rmse_of_sse(sse, samples)
+}
+
+/// [`rmse`] of the output `output` of the estimator run over `rec` with `p`
+/// ([`run_estimator`]) against `reference`, the same sum in the same order, without holding
+/// the run's outputs.
+pub fn run_rmse(
+    rec: &Recording,
+    p: &EstimatorParams,
+    reference: &[f64],
+    output: fn(&Estimate) -> f64,
+) -> f64 {
+    let (mut sse, mut samples) = (0.0, 0);
+    run_estimator(rec.motor_angle(), rec.motor_current_q(), p, |k, e| {
+        if let Some(y) = reference.get(k).filter(|y| !y.is_nan()) {
+            let x = output(e);
+            sse += (x - y) * (x - y);
+            samples += 1;
+        }
+    });
     rmse_of_sse(sse, samples)
 }
 
@@ -271,32 +291,33 @@ pub fn calibrate(
     let stiffness_fit = identify::identify_stiffness_on(stiffness, reference)?;
     let mut best: Option<(identify::Identification, tune::Tuning, f64)> = None;
     let mut candidates = Vec::with_capacity(standstill_speeds.len() + bandwidths.len());
+    let mut frictions: Vec<(f64, identify::FrictionFit)> = Vec::new();
     let mut try_candidate = |p: EstimatorParams,
                              best: &mut Option<(identify::Identification, tune::Tuning, f64)>|
      -> Result<(), CalibrationError> {
-        let id = identify::identify_with(stiffness_fit.clone(), stiffness, ramp, &p, reference)?;
+        // The friction half-band depends on the bandwidth alone of what the candidates vary.
+        let friction = match frictions
+            .iter()
+            .find(|(b, _)| *b == p.differentiator_bandwidth)
+        {
+            Some((_, fit)) => fit.clone(),
+            None => {
+                let fit = identify::identify_friction_on(ramp, &p, reference)?;
+                frictions.push((p.differentiator_bandwidth, fit.clone()));
+                fit
+            }
+        };
+        let id = identify::identify_with(stiffness_fit.clone(), friction, stiffness, &p)?;
         let index = candidates.len();
         let start = std::time::Instant::now();
         let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
             on_generation(index, g)
         })?;
         let seconds = start.elapsed().as_secs_f64();
-        let (mut sse, mut samples) = (0.0, 0);
-        run_estimator(
-            stiffness.motor_angle(),
-            stiffness.motor_current_q(),
-            &id.params,
-            |k, e| {
-                if !force[k].is_nan() {
-                    sse += (e.torque - force[k]).powi(2);
-                    samples += 1;
-                }
-            },
-        );
         candidates.push(Candidate {
             bandwidth: p.differentiator_bandwidth,
             standstill_speed: p.torque_balance.standstill_speed,
-            torque_balance: rmse_of_sse(sse, samples),
+            torque_balance: run_rmse(stiffness, &id.params, force, |e| e.torque),
             tuned: tuning.rmse,
         });
         if best.as_ref().is_none_or(|(_, b, _)| tuning.rmse < b.rmse) {

@@ -24,10 +24,12 @@ use plotters::prelude::*;
 #[cfg(feature = "plots")]
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use rayon::prelude::*;
+use realfft::num_complex::Complex;
+use realfft::RealFftPlanner;
 use serde::{Deserialize, Serialize};
 
 use super::tune::{GeneScale, Tuning};
-use super::{rmse, CalibrationError, Candidate, Reference};
+use super::{rmse, run_rmse, CalibrationError, Candidate, Reference};
 #[cfg(feature = "plots")]
 use crate::recording::{publish, Column};
 use crate::recording::{write_atomic, LogReport, Recording};
@@ -332,14 +334,24 @@ impl ErrorStats {
     }
 }
 
+/// How far below the largest correlation coefficient of the FFT a lag's coefficient is
+/// still computed exactly by [`delay`]: far above the FFT's rounding error (about 1e-13 on
+/// millions of samples) plus that of the direct sums (below `n * eps`, 2e-8 at 1e8 samples).
+const FFT_MARGIN: f64 = 1e-7;
+
 /// The delay of `estimate` behind `reference` [s]: the lag `L` (in samples of `sample_period`,
 /// `|L| <= max_lag`) that maximises the correlation coefficient of `estimate(k + L)` with
 /// `reference(k)` over the pairs in which both are numbers, refined to a fraction of a sample by
 /// the parabola through the peak and its two neighbours. Positive when the estimate lags the
 /// reference. NaN if either signal is constant over every lag.
+///
+/// The coefficients of every lag come from FFT cross-correlations ([`fft_correlations`]);
+/// those within [`FFT_MARGIN`] of the largest, and the chosen lag's neighbours, are then
+/// summed directly over the pairs ([`correlation`]), so the lag chosen and the delay are those
+/// of the direct sums at every lag, bit for bit.
 pub fn delay(estimate: &[f64], reference: &[f64], sample_period: f64, max_lag: f64) -> f64 {
     let n = estimate.len().min(reference.len());
-    let max_lag = ((max_lag / sample_period).round() as usize).min(n / 2) as isize;
+    let max_lag = ((max_lag / sample_period).round() as usize).min(n / 2);
     // Centred signals keep the sums of the correlation well conditioned.
     let centre = |x: &[f64]| {
         let finite: Vec<f64> = x[..n].iter().copied().filter(|v| !v.is_nan()).collect();
@@ -347,41 +359,164 @@ pub fn delay(estimate: &[f64], reference: &[f64], sample_period: f64, max_lag: f
         x[..n].iter().map(|v| v - mean).collect::<Vec<f64>>()
     };
     let (e, r) = (centre(estimate), centre(reference));
-    let correlation = |lag: isize| {
-        let (mut m, mut se, mut sr, mut see, mut srr, mut ser) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let start = (-lag).max(0) as usize;
-        let end = (n as isize - lag.max(0)) as usize;
-        for k in start..end {
-            let (x, y) = (e[(k as isize + lag) as usize], r[k]);
-            if x.is_nan() || y.is_nan() {
-                continue;
-            }
-            m += 1.0;
-            se += x;
-            sr += y;
-            see += x * x;
-            srr += y * y;
-            ser += x * y;
+    let lag = |i: usize| i as isize - max_lag as isize;
+    let approximate = fft_correlations(&e, &r, max_lag);
+    // Exact coefficients in decreasing order of the approximate ones (NaN first), until no
+    // lag left can reach the largest exact one.
+    let mut order: Vec<usize> = (0..approximate.len()).collect();
+    let key = |i: usize| {
+        let c = approximate[i];
+        if c.is_nan() {
+            f64::INFINITY
+        } else {
+            c
         }
-        (m * ser - se * sr) / ((m * see - se * se) * (m * srr - sr * sr)).sqrt()
     };
-    let lags: Vec<isize> = (-max_lag..=max_lag).collect();
-    let c: Vec<f64> = lags.par_iter().map(|&lag| correlation(lag)).collect();
-    let Some(best) = (0..c.len())
-        .filter(|&i| c[i].is_finite())
-        .max_by(|&i, &j| c[i].total_cmp(&c[j]))
-    else {
-        return f64::NAN;
-    };
-    let mut lag = lags[best] as f64;
+    order.sort_by(|&i, &j| key(j).total_cmp(&key(i)));
+    let mut c: Vec<Option<f64>> = vec![None; approximate.len()];
+    let mut top = f64::NEG_INFINITY;
+    for i in order {
+        if approximate[i] < top - FFT_MARGIN {
+            break;
+        }
+        let exact = correlation(&e, &r, lag(i));
+        if exact.is_finite() {
+            top = top.max(exact);
+        }
+        c[i] = Some(exact);
+    }
+    peak_lag(&mut c, lag(0), |i| correlation(&e, &r, lag(i)))
+        .map_or(f64::NAN, |lag| lag * sample_period)
+}
+
+/// The correlation coefficient of `e(k + lag)` with `r(k)` over the pairs in which both are
+/// numbers, summed directly.
+fn correlation(e: &[f64], r: &[f64], lag: isize) -> f64 {
+    let n = e.len();
+    let (mut m, mut se, mut sr, mut see, mut srr, mut ser) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+    let start = (-lag).max(0) as usize;
+    let end = (n as isize - lag.max(0)) as usize;
+    for k in start..end {
+        let (x, y) = (e[(k as isize + lag) as usize], r[k]);
+        if x.is_nan() || y.is_nan() {
+            continue;
+        }
+        m += 1.0;
+        se += x;
+        sr += y;
+        see += x * x;
+        srr += y * y;
+        ser += x * y;
+    }
+    coefficient([m, se, sr, see, srr, ser])
+}
+
+/// The correlation coefficient from the sums over the pairs `[m, se, sr, see, srr, ser]`.
+fn coefficient([m, se, sr, see, srr, ser]: [f64; 6]) -> f64 {
+    (m * ser - se * sr) / ((m * see - se * se) * (m * srr - sr * sr)).sqrt()
+}
+
+/// The lag of the largest finite coefficient of `c` (the last of equal ones; `None` entries
+/// are not candidates), `c[i]` being that of lag `first + i`, refined by the parabola through
+/// it and its neighbours, which `exact` computes where `c` lacks them. `None` if no
+/// coefficient is finite.
+fn peak_lag(c: &mut [Option<f64>], first: isize, exact: impl Fn(usize) -> f64) -> Option<f64> {
+    let best = (0..c.len())
+        .filter(|&i| c[i].is_some_and(f64::is_finite))
+        .max_by(|&i, &j| {
+            c[i].unwrap_or_default()
+                .total_cmp(&c[j].unwrap_or_default())
+        })?;
+    let mut lag = (first + best as isize) as f64;
     if best > 0 && best + 1 < c.len() {
-        let (a, b, d) = (c[best - 1], c[best], c[best + 1]);
+        let mut at = |i: usize| *c[i].get_or_insert_with(|| exact(i));
+        let (a, b, d) = (at(best - 1), at(best), at(best + 1));
         let curvature = a - 2.0 * b + d;
         if curvature < 0.0 {
             lag += 0.5 * (a - d) / curvature;
         }
     }
-    lag * sample_period
+    Some(lag)
+}
+
+/// The correlation coefficient of `e(k + L)` with `r(k)` over the pairs in which both are
+/// numbers, for `L = -max_lag..=max_lag` (index `L + max_lag`): the six sums of each
+/// coefficient are linear cross-correlations of the signals (NaN as 0), their squares and their
+/// masks of numbers, by real FFTs zero-padded past the largest lag.
+fn fft_correlations(e: &[f64], r: &[f64], max_lag: usize) -> Vec<f64> {
+    let n = e.len().min(r.len());
+    let size = smooth_size(n + max_lag);
+    let mut planner = RealFftPlanner::<f64>::new();
+    let (forward, inverse) = (
+        planner.plan_fft_forward(size),
+        planner.plan_fft_inverse(size),
+    );
+    // [mask, value, value^2] of each signal, NaN as 0.
+    let terms = |x: &[f64], power: i32| -> Vec<f64> {
+        x[..n]
+            .iter()
+            .map(|&v| if v.is_nan() { 0.0 } else { v.powi(power) })
+            .collect()
+    };
+    let spectra: Vec<Vec<Complex<f64>>> = [(e, 0), (e, 1), (e, 2), (r, 0), (r, 1), (r, 2)]
+        .par_iter()
+        .map(|&(x, power)| {
+            let mut input = terms(x, power);
+            input.resize(size, 0.0);
+            let mut spectrum = forward.make_output_vec();
+            forward
+                .process(&mut input, &mut spectrum)
+                .expect("buffers of the planned length");
+            spectrum
+        })
+        .collect();
+    // m, se, sr, see, srr, ser: (term of e, term of r).
+    let pairs = [(0, 3), (1, 3), (0, 4), (2, 3), (0, 5), (1, 4)];
+    let sums: Vec<Vec<f64>> = pairs
+        .par_iter()
+        .map(|&(a, b)| {
+            let mut product: Vec<Complex<f64>> = spectra[a]
+                .iter()
+                .zip(&spectra[b])
+                .map(|(x, y)| x * y.conj())
+                .collect();
+            // The transform of a real signal: these parts are zero but for rounding.
+            product[0].im = 0.0;
+            if size % 2 == 0 {
+                product[size / 2].im = 0.0;
+            }
+            let mut out = inverse.make_output_vec();
+            inverse
+                .process(&mut product, &mut out)
+                .expect("buffers of the planned length");
+            // Lag L sits at L mod size, scaled by size.
+            (0..=2 * max_lag)
+                .map(|i| out[(i + size - max_lag) % size] / size as f64)
+                .collect()
+        })
+        .collect();
+    (0..=2 * max_lag)
+        .map(|i| coefficient(std::array::from_fn(|s| sums[s][i])))
+        .collect()
+}
+
+/// The smallest length of at least `n` whose only prime factors are 2, 3 and 5 (fast FFTs).
+fn smooth_size(n: usize) -> usize {
+    let mut best = n.next_power_of_two();
+    let mut p5 = 1;
+    while p5 < best {
+        let mut p35 = p5;
+        while p35 < best {
+            let mut size = p35;
+            while size < n {
+                size *= 2;
+            }
+            best = best.min(size);
+            p35 *= 3;
+        }
+        p5 *= 5;
+    }
+    best
 }
 
 /// The forces of one evaluated recording, for plotting.
@@ -420,16 +555,15 @@ pub fn evaluate<'a>(
 ) -> Result<(Row, Traces<'a>), CalibrationError> {
     let force = rec.require(reference.column())?;
     let with_tuned = estimate(rec, tuned);
-    let with_untuned = estimate(rec, &untuned(tuned));
+    // The other filters' runs are not kept: only their RMSE is reported.
+    let fused_rmse = |p: &EstimatorParams| run_rmse(rec, p, force, |e| e.clamp_force);
+    let method_settings = method.map(fused_rmse);
+    let untuned = fused_rmse(&untuned(tuned));
     let of =
         |e: &[Estimate], f: fn(&Estimate) -> f64| rmse(&e.iter().map(f).collect::<Vec<_>>(), force);
-    let method_settings = method.map(|p| of(&estimate(rec, p), |e| e.clamp_force));
-    let (stiffness, torque_balance) = (
+    let (stiffness, torque_balance, tuned_rmse) = (
         of(&with_tuned, |e| e.stiffness),
         of(&with_tuned, |e| e.torque),
-    );
-    let (untuned, tuned_rmse) = (
-        of(&with_untuned, |e| e.clamp_force),
         of(&with_tuned, |e| e.clamp_force),
     );
     let fused: Vec<f64> = with_tuned.iter().map(|e| e.clamp_force).collect();
@@ -1124,6 +1258,64 @@ mod tests {
         gappy[100] = f64::NAN;
         assert!((delay(&estimate, &gappy, ts, MAX_DELAY) - 3.4e-3).abs() < 0.05e-3);
         assert!(delay(&vec![1.0; 4000], &reference, ts, MAX_DELAY).is_nan());
+    }
+
+    /// [`delay`] with the direct sums at every lag (what it computed before the FFT).
+    fn delay_direct(estimate: &[f64], reference: &[f64], ts: f64) -> f64 {
+        let n = estimate.len().min(reference.len());
+        let max_lag = ((MAX_DELAY / ts).round() as usize).min(n / 2) as isize;
+        let centre = |x: &[f64]| {
+            let finite: Vec<f64> = x[..n].iter().copied().filter(|v| !v.is_nan()).collect();
+            let mean = finite.iter().sum::<f64>() / finite.len() as f64;
+            x[..n].iter().map(|v| v - mean).collect::<Vec<f64>>()
+        };
+        let (e, r) = (centre(estimate), centre(reference));
+        let mut c: Vec<Option<f64>> = (-max_lag..=max_lag)
+            .map(|lag| Some(correlation(&e, &r, lag)))
+            .collect();
+        peak_lag(&mut c, -max_lag, |_| unreachable!()).map_or(f64::NAN, |lag| lag * ts)
+    }
+
+    #[test]
+    fn fft_delay_is_the_direct_delay_bit_for_bit() {
+        let rec = crate::virtual_bench::record(
+            plant::Profile::Panic,
+            &plant::PlantParams::default(),
+            &EstimatorParams::DOCUMENTED,
+        );
+        let force = rec
+            .require(crate::recording::Column::ClampForceSensor)
+            .unwrap();
+        let exact = rec.require(crate::recording::Column::ClampForce).unwrap();
+        let estimate = rec
+            .require(crate::recording::Column::ClampForceEstimate)
+            .unwrap();
+        let mut gappy = force.to_vec();
+        for k in (10..gappy.len()).step_by(37) {
+            gappy[k] = f64::NAN;
+        }
+        // A square wave: equal coefficients at many lags.
+        let square: Vec<f64> = (0..6000).map(|k| f64::from((k / 40) % 2 == 0)).collect();
+        let ts = rec.sample_period();
+        for (e, r) in [
+            (estimate, force),
+            (force, estimate),
+            (estimate, exact),
+            (estimate, &gappy[..]),
+            (&gappy[..], exact),
+            (&square[..], &square[3..]),
+        ] {
+            let (fft, direct) = (delay(e, r, ts, MAX_DELAY), delay_direct(e, r, ts));
+            assert_eq!(fft.to_bits(), direct.to_bits(), "{fft} vs {direct}");
+            assert!(direct.is_finite());
+        }
+        // The FFT's coefficients are within a small part of the margin of the direct ones.
+        let max_lag = (MAX_DELAY / ts).round() as usize;
+        let fft = fft_correlations(estimate, &gappy, max_lag);
+        let worst = (0..fft.len())
+            .map(|i| (fft[i] - correlation(estimate, &gappy, i as isize - max_lag as isize)).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-3 * FFT_MARGIN, "{worst}");
     }
 }
 

@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{anyhow, Context};
+use calibration::recording::Column;
 use calibration::virtual_bench;
 use clap::{Parser, Subcommand};
 use emb_force::estimator::{EstimatorParams, Output, VirtualSensor};
@@ -58,6 +59,19 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         params: Option<PathBuf>,
     },
+    /// A long bench log for timing the calibration: the ramp, stepwise, abs, panic and random
+    /// recordings of the virtual bench (documented estimator) repeated in that order, cut at
+    /// --samples rows, with one continuous time column t = k * 0.2 ms. Writes the columns of
+    /// a bench log (time, force_demand, motor_angle, motor_current_q, motor_speed, clamp_force,
+    /// clamp_force_sensor) as CSV.
+    LongLog {
+        /// Rows to write (3,000,000: ten minutes at 5 kHz).
+        #[arg(long, default_value_t = 3_000_000)]
+        samples: usize,
+        /// Output file (default: standard output).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// Run the estimator with the parameters of --params once per row of the `motor_angle` and
     /// `motor_current_q` columns; write time and the estimator's outputs, named as the FMU's
     /// (the 6 real outputs and estimator_status).
@@ -83,6 +97,46 @@ fn profile(name: Profile, out: &mut dyn Write) -> io::Result<()> {
         write!(out, "{t:?},{:?}", name.demand(t))?;
         if drives {
             write!(out, ",{:?}", name.vehicle_speed(t))?;
+        }
+        writeln!(out)?;
+    }
+    Ok(())
+}
+
+/// The profiles a long log repeats, in order.
+const LONG_LOG_PROFILES: [Profile; 5] = [
+    Profile::Ramp,
+    Profile::Stepwise,
+    Profile::Abs,
+    Profile::Panic,
+    Profile::Random,
+];
+
+fn long_log(samples: usize, out: &mut dyn Write) -> anyhow::Result<()> {
+    let plant = plant_params(&[""; 0]).map_err(anyhow::Error::msg)?;
+    let recordings: Vec<_> = LONG_LOG_PROFILES
+        .iter()
+        .map(|&profile| virtual_bench::record(profile, &plant, &EstimatorParams::DOCUMENTED))
+        .collect();
+    let columns: Vec<Vec<&[f64]>> = recordings
+        .iter()
+        .map(|rec| {
+            Column::LOG[1..]
+                .iter()
+                .map(|&c| rec.require(c))
+                .collect::<Result<_, _>>()
+        })
+        .collect::<Result<_, _>>()?;
+    let names: Vec<&str> = Column::LOG.iter().map(|c| c.name()).collect();
+    writeln!(out, "{}", names.join(","))?;
+    let rows = columns
+        .iter()
+        .cycle()
+        .flat_map(|cols| (0..cols[0].len()).map(move |k| (cols, k)));
+    for (row, (cols, k)) in rows.take(samples).enumerate() {
+        write!(out, "{:?}", row as f64 * SAMPLE_INTERVAL)?;
+        for column in cols {
+            write!(out, ",{:?}", column[k])?;
         }
         writeln!(out)?;
     }
@@ -185,6 +239,11 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Profile { name, out } => {
             let mut w = output(out)?;
             profile(name, &mut w)?;
+            w
+        }
+        Command::LongLog { samples, out } => {
+            let mut w = output(out)?;
+            long_log(samples, &mut w)?;
             w
         }
         Command::Estimate { input, out, params } => {
