@@ -24,6 +24,7 @@ pub mod virtual_bench;
 
 use std::path::{Path, PathBuf};
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::recording::{Column, Recording, RecordingError};
@@ -253,7 +254,8 @@ pub struct Candidate {
 pub struct Calibration {
     pub identification: identify::Identification,
     pub tuning: tune::Tuning,
-    /// Wall time of the chosen candidate's GA run [s].
+    /// Wall time of the chosen candidate's GA run, while the other candidates of its round ran
+    /// beside it [s].
     pub tuning_seconds: f64,
     pub candidates: Vec<Candidate>,
 }
@@ -271,7 +273,9 @@ pub struct Calibration {
 ///   of `bandwidths` with the chosen standstill speed (for a log, [`bandwidths`] of its
 ///   sample period, with [`base_for_period`] as `base`).
 ///
-/// `on_generation` sees every GA generation with the candidate's index.
+/// The candidates of each of the two rounds are tried side by side (rayon); the choice is that
+/// of trying them one after the other, the first of equal RMSE kept. `on_generation` sees
+/// every GA generation with the candidate's index.
 ///
 /// # Errors
 /// Those of [`identify::identify`] and [`tune::tune`]; no candidates.
@@ -282,77 +286,94 @@ pub fn calibrate(
     reference: Reference,
     options: &tune::TuneOptions,
     (standstill_speeds, bandwidths): (&[f64], &[f64]),
-    mut on_generation: impl FnMut(usize, &Generation),
+    on_generation: impl Fn(usize, &Generation) + Sync,
 ) -> Result<Calibration, CalibrationError> {
     let force = stiffness.require(reference.column())?;
     check_sample_period(stiffness, base)?;
     check_sample_period(ramp, base)?;
     // Eq. (14) does not depend on what the candidates vary: fitted once.
     let stiffness_fit = identify::identify_stiffness_on(stiffness, reference)?;
-    let mut best: Option<(identify::Identification, tune::Tuning, f64)> = None;
-    let mut candidates = Vec::with_capacity(standstill_speeds.len() + bandwidths.len());
-    let mut frictions: Vec<(f64, identify::FrictionFit)> = Vec::new();
-    let mut try_candidate = |p: EstimatorParams,
-                             best: &mut Option<(identify::Identification, tune::Tuning, f64)>|
-     -> Result<(), CalibrationError> {
-        // The friction half-band depends on the bandwidth alone of what the candidates vary.
-        let friction = match frictions
-            .iter()
-            .find(|(b, _)| *b == p.differentiator_bandwidth)
-        {
-            Some((_, fit)) => fit.clone(),
-            None => {
-                let fit = identify::identify_friction_on(ramp, &p, reference)?;
-                frictions.push((p.differentiator_bandwidth, fit.clone()));
-                fit
-            }
+    // One candidate: the identification with `friction` (if fitted already) and the GA.
+    let try_candidate =
+        |(index, p, friction): (usize, EstimatorParams, Option<&identify::FrictionFit>)| {
+            let friction = match friction {
+                Some(fit) => fit.clone(),
+                None => identify::identify_friction_on(ramp, &p, reference)?,
+            };
+            let id = identify::identify_with(stiffness_fit.clone(), friction, stiffness, &p)?;
+            let start = std::time::Instant::now();
+            let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
+                on_generation(index, g)
+            })?;
+            let seconds = start.elapsed().as_secs_f64();
+            let candidate = Candidate {
+                bandwidth: p.differentiator_bandwidth,
+                standstill_speed: p.torque_balance.standstill_speed,
+                torque_balance: run_rmse(stiffness, &id.params, force, |e| e.torque),
+                tuned: tuning.rmse,
+            };
+            Ok::<_, CalibrationError>((candidate, (id, tuning, seconds)))
         };
-        let id = identify::identify_with(stiffness_fit.clone(), friction, stiffness, &p)?;
-        let index = candidates.len();
-        let start = std::time::Instant::now();
-        let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
-            on_generation(index, g)
-        })?;
-        let seconds = start.elapsed().as_secs_f64();
-        candidates.push(Candidate {
-            bandwidth: p.differentiator_bandwidth,
-            standstill_speed: p.torque_balance.standstill_speed,
-            torque_balance: run_rmse(stiffness, &id.params, force, |e| e.torque),
-            tuned: tuning.rmse,
-        });
-        if best.as_ref().is_none_or(|(_, b, _)| tuning.rmse < b.rmse) {
-            *best = Some((id, tuning, seconds));
-        }
-        Ok(())
+    // The candidates of a round are independent of each other: tried side by side.
+    let round = |settings: Vec<(usize, EstimatorParams, Option<&identify::FrictionFit>)>| {
+        settings
+            .into_par_iter()
+            .map(try_candidate)
+            .collect::<Result<Vec<_>, _>>()
     };
-    for &standstill_speed in standstill_speeds {
-        let mut p = *base;
-        p.torque_balance.standstill_speed = standstill_speed;
-        try_candidate(p, &mut best)?;
-    }
-    let chosen = best
-        .as_ref()
-        .map_or(*base, |(id, _, _)| id.params)
-        .torque_balance
-        .standstill_speed;
-    for &bandwidth in bandwidths {
-        let mut p = *base;
-        p.torque_balance.standstill_speed = chosen;
-        p.differentiator_bandwidth = bandwidth;
-        // The base bandwidth was tried with every standstill speed already.
-        if p.differentiator_bandwidth != base.differentiator_bandwidth
-            || standstill_speeds.is_empty()
-        {
-            try_candidate(p, &mut best)?;
-        }
-    }
-    let (identification, tuning, tuning_seconds) =
-        best.ok_or_else(|| CalibrationError::data(stiffness.origin(), "no candidates"))?;
+    // The friction half-band depends on the bandwidth alone of what the candidates vary: the
+    // standstill speeds share the base bandwidth's.
+    let base_friction = match standstill_speeds {
+        [] => None,
+        _ => Some(identify::identify_friction_on(ramp, base, reference)?),
+    };
+    let mut tried = round(
+        standstill_speeds
+            .iter()
+            .enumerate()
+            .map(|(index, &standstill_speed)| {
+                let mut p = *base;
+                p.torque_balance.standstill_speed = standstill_speed;
+                (index, p, base_friction.as_ref())
+            })
+            .collect(),
+    )?;
+    let least = |tried: &[(Candidate, (identify::Identification, tune::Tuning, f64))]| {
+        // The first of equal ones, in the order tried.
+        (0..tried.len()).fold(None, |best: Option<usize>, i| match best {
+            Some(b) if !(tried[i].1 .1.rmse < tried[b].1 .1.rmse) => Some(b),
+            _ => Some(i),
+        })
+    };
+    let chosen = least(&tried).map_or(base.torque_balance.standstill_speed, |i| {
+        tried[i].1 .0.params.torque_balance.standstill_speed
+    });
+    // The base bandwidth was tried with every standstill speed already.
+    let others: Vec<f64> = bandwidths
+        .iter()
+        .copied()
+        .filter(|&b| b != base.differentiator_bandwidth || standstill_speeds.is_empty())
+        .collect();
+    tried.extend(round(
+        others
+            .into_iter()
+            .enumerate()
+            .map(|(i, bandwidth)| {
+                let mut p = *base;
+                p.torque_balance.standstill_speed = chosen;
+                p.differentiator_bandwidth = bandwidth;
+                (standstill_speeds.len() + i, p, None)
+            })
+            .collect(),
+    )?);
+    let best =
+        least(&tried).ok_or_else(|| CalibrationError::data(stiffness.origin(), "no candidates"))?;
+    let (identification, tuning, tuning_seconds) = tried[best].1.clone();
     Ok(Calibration {
         identification,
         tuning,
         tuning_seconds,
-        candidates,
+        candidates: tried.into_iter().map(|(c, _)| c).collect(),
     })
 }
 

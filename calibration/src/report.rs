@@ -458,43 +458,49 @@ fn fft_correlations(e: &[f64], r: &[f64], max_lag: usize) -> Vec<f64> {
             .map(|&v| if v.is_nan() { 0.0 } else { v.powi(power) })
             .collect()
     };
-    let spectra: Vec<Vec<Complex<f64>>> = [(e, 0), (e, 1), (e, 2), (r, 0), (r, 1), (r, 2)]
-        .par_iter()
-        .map(|&(x, power)| {
-            let mut input = terms(x, power);
-            input.resize(size, 0.0);
-            let mut spectrum = forward.make_output_vec();
-            forward
-                .process(&mut input, &mut spectrum)
-                .expect("buffers of the planned length");
-            spectrum
-        })
-        .collect();
-    // m, se, sr, see, srr, ser: (term of e, term of r).
-    let pairs = [(0, 3), (1, 3), (0, 4), (2, 3), (0, 5), (1, 4)];
-    let sums: Vec<Vec<f64>> = pairs
-        .par_iter()
-        .map(|&(a, b)| {
-            let mut product: Vec<Complex<f64>> = spectra[a]
-                .iter()
-                .zip(&spectra[b])
-                .map(|(x, y)| x * y.conj())
-                .collect();
-            // The transform of a real signal: these parts are zero but for rounding.
-            product[0].im = 0.0;
-            if size % 2 == 0 {
-                product[size / 2].im = 0.0;
-            }
-            let mut out = inverse.make_output_vec();
-            inverse
-                .process(&mut product, &mut out)
-                .expect("buffers of the planned length");
-            // Lag L sits at L mod size, scaled by size.
-            (0..=2 * max_lag)
-                .map(|i| out[(i + size - max_lag) % size] / size as f64)
-                .collect()
-        })
-        .collect();
+    let spectrum = |x: &[f64], power: i32| {
+        let mut input = terms(x, power);
+        input.resize(size, 0.0);
+        let mut spectrum = forward.make_output_vec();
+        forward
+            .process(&mut input, &mut spectrum)
+            .expect("buffers of the planned length");
+        spectrum
+    };
+    // The cross-correlation of the spectra `x` and `y` at every lag.
+    let correlate = |x: &[Complex<f64>], y: &[Complex<f64>]| -> Vec<f64> {
+        let mut product: Vec<Complex<f64>> = x.iter().zip(y).map(|(x, y)| x * y.conj()).collect();
+        // The transform of a real signal: these parts are zero but for rounding.
+        product[0].im = 0.0;
+        if size % 2 == 0 {
+            product[size / 2].im = 0.0;
+        }
+        let mut out = inverse.make_output_vec();
+        inverse
+            .process(&mut product, &mut out)
+            .expect("buffers of the planned length");
+        // Lag L sits at L mod size, scaled by size.
+        (0..=2 * max_lag)
+            .map(|i| out[(i + size - max_lag) % size] / size as f64)
+            .collect()
+    };
+    let of_e: Vec<Vec<Complex<f64>>> = (0..3).into_par_iter().map(|p| spectrum(e, p)).collect();
+    // Per power of r, the powers of e it pairs with; one spectrum of r at a time.
+    let mut sums: [Vec<f64>; 6] = Default::default();
+    for (power, pairs) in [
+        (0, &[(0, 0), (1, 1), (2, 3)][..]),
+        (1, &[(0, 2), (1, 5)][..]),
+        (2, &[(0, 4)][..]),
+    ] {
+        let of_r = spectrum(r, power);
+        let done: Vec<(usize, Vec<f64>)> = pairs
+            .par_iter()
+            .map(|&(of, sum)| (sum, correlate(&of_e[of], &of_r)))
+            .collect();
+        for (sum, values) in done {
+            sums[sum] = values;
+        }
+    }
     (0..=2 * max_lag)
         .map(|i| coefficient(std::array::from_fn(|s| sums[s][i])))
         .collect()
@@ -554,11 +560,13 @@ pub fn evaluate<'a>(
     modulation: Option<(f64, f64)>,
 ) -> Result<(Row, Traces<'a>), CalibrationError> {
     let force = rec.require(reference.column())?;
-    let with_tuned = estimate(rec, tuned);
-    // The other filters' runs are not kept: only their RMSE is reported.
+    // The other filters' runs are not kept: only their RMSE is reported. The three runs are
+    // independent: side by side.
     let fused_rmse = |p: &EstimatorParams| run_rmse(rec, p, force, |e| e.clamp_force);
-    let method_settings = method.map(fused_rmse);
-    let untuned = fused_rmse(&untuned(tuned));
+    let (with_tuned, (untuned, method_settings)) = rayon::join(
+        || estimate(rec, tuned),
+        || rayon::join(|| fused_rmse(&untuned(tuned)), || method.map(fused_rmse)),
+    );
     let of =
         |e: &[Estimate], f: fn(&Estimate) -> f64| rmse(&e.iter().map(f).collect::<Vec<_>>(), force);
     let (stiffness, torque_balance, tuned_rmse) = (
@@ -910,13 +918,21 @@ const DEMAND_COLOR: RGBColor = RGBColor(0, 158, 115);
 #[cfg(feature = "plots")]
 const GAIN_COLOR: RGBColor = RGBColor(213, 94, 0);
 
-/// A labelled, coloured line of `(x, y)` points with its stroke width.
+/// A labelled, coloured line of `(x, y)` points with its stroke width. The points are
+/// computed as they are drawn: those of a long recording's lines would fill memory.
 #[cfg(feature = "plots")]
-struct Series {
+struct Series<'a> {
     label: String,
     color: RGBColor,
     width: u32,
-    points: Vec<(f64, f64)>,
+    points: Box<dyn Fn() -> Box<dyn Iterator<Item = (f64, f64)> + 'a> + 'a>,
+}
+
+#[cfg(feature = "plots")]
+impl<'a> Series<'a> {
+    fn points(&self) -> Box<dyn Iterator<Item = (f64, f64)> + 'a> {
+        (self.points)()
+    }
 }
 
 /// The smallest and largest finite value, padded by 5 % (of the value for a constant, a unit
@@ -1002,7 +1018,7 @@ fn panel(
         .light_line_style(RGBColor(235, 235, 235))
         .draw()?;
     for s in series {
-        chart.draw_series(LineSeries::new(s.points, s.color.stroke_width(s.width)))?;
+        chart.draw_series(LineSeries::new(s.points(), s.color.stroke_width(s.width)))?;
     }
     let entries: Vec<(&str, RGBColor)> = entries.iter().map(|(l, c)| (l.as_str(), *c)).collect();
     legend(&legend_area, &entries)
@@ -1044,11 +1060,11 @@ fn filter_panel(
         (gain.label.clone() + "\n(right axis)", gain.color),
     ];
     chart.draw_series(LineSeries::new(
-        innovation.points,
+        innovation.points(),
         innovation.color.stroke_width(innovation.width),
     ))?;
     chart.draw_secondary_series(LineSeries::new(
-        gain.points,
+        gain.points(),
         gain.color.stroke_width(gain.width),
     ))?;
     legend(
@@ -1068,55 +1084,81 @@ fn draw_time(path: &Path, traces: &Traces, window: Option<(f64, f64)>) -> Drawn 
     );
     let reference = traces.reference_force;
     let estimates = &traces.tuned[a..b];
-    let line = |label: &str, color, width, y: &mut dyn FnMut(usize) -> f64| Series {
-        label: label.to_owned(),
-        color,
-        width,
-        points: (a..b).map(|k| (time[k], y(k))).collect(),
-    };
+    fn line<'a>(
+        (time, a, b): (&'a [f64], usize, usize),
+        label: &str,
+        color: RGBColor,
+        width: u32,
+        y: impl Fn(usize) -> f64 + Copy + 'a,
+    ) -> Series<'a> {
+        Series {
+            label: label.to_owned(),
+            color,
+            width,
+            points: Box::new(move || Box::new((a..b).map(move |k| (time[k], y(k))))),
+        }
+    }
+    let span = (time, a, b);
+    let tuned = &traces.tuned;
     let reference_label = match traces.reference {
         Reference::Sensor => "reference: force sensor\n(clamp_force_sensor)",
         Reference::Exact => "reference: exact force\n(clamp_force)",
     };
     let mut forces = vec![
         line(
+            span,
             "torque balance model,\nEq. (8)-(10), clipped",
             TORQUE_COLOR,
             1,
-            &mut |k| traces.tuned[k].torque,
+            move |k| tuned[k].torque,
         ),
-        line("stiffness model, Eq. (14)", STIFFNESS_COLOR, 2, &mut |k| {
-            traces.tuned[k].stiffness
+        line(
+            span,
+            "stiffness model, Eq. (14)",
+            STIFFNESS_COLOR,
+            2,
+            move |k| tuned[k].stiffness,
+        ),
+        line(span, reference_label, REFERENCE_COLOR, 2, move |k| {
+            reference[k]
         }),
-        line(reference_label, REFERENCE_COLOR, 2, &mut |k| reference[k]),
-        line("GA-tuned Kalman filter", ESTIMATE_COLOR, 2, &mut |k| {
-            traces.tuned[k].clamp_force
-        }),
+        line(
+            span,
+            "GA-tuned Kalman filter",
+            ESTIMATE_COLOR,
+            2,
+            move |k| tuned[k].clamp_force,
+        ),
     ];
     if let Some(demand) = rec.column(Column::ForceDemand) {
-        forces.insert(1, line("force demand", DEMAND_COLOR, 2, &mut |k| demand[k]));
+        forces.insert(
+            1,
+            line(span, "force demand", DEMAND_COLOR, 2, move |k| demand[k]),
+        );
     }
     // Every force but the torque balance model's sets the range; its spikes are clipped.
-    let force_range = padded_range(
-        forces[1..]
-            .iter()
-            .flat_map(|s| s.points.iter().map(|p| p.1)),
-    );
+    let force_range = padded_range(forces[1..].iter().flat_map(|s| s.points().map(|p| p.1)));
     let errors = vec![
-        line("stiffness model", STIFFNESS_COLOR, 1, &mut |k| {
-            traces.tuned[k].stiffness - reference[k]
+        line(span, "stiffness model", STIFFNESS_COLOR, 1, move |k| {
+            tuned[k].stiffness - reference[k]
         }),
-        line("GA-tuned Kalman filter", ESTIMATE_COLOR, 1, &mut |k| {
-            traces.tuned[k].clamp_force - reference[k]
-        }),
+        line(
+            span,
+            "GA-tuned Kalman filter",
+            ESTIMATE_COLOR,
+            1,
+            move |k| tuned[k].clamp_force - reference[k],
+        ),
     ];
-    let error_range = padded_range(errors[1].points.iter().map(|p| p.1));
-    let innovation = line("innovation z - x(k|k-1)", ESTIMATE_COLOR, 1, &mut |k| {
-        traces.tuned[k].innovation
-    });
-    let gain = line("Kalman gain K", GAIN_COLOR, 2, &mut |k| {
-        traces.tuned[k].gain
-    });
+    let error_range = padded_range(errors[1].points().map(|p| p.1));
+    let innovation = line(
+        span,
+        "innovation z - x(k|k-1)",
+        ESTIMATE_COLOR,
+        1,
+        move |k| tuned[k].innovation,
+    );
+    let gain = line(span, "Kalman gain K", GAIN_COLOR, 2, move |k| tuned[k].gain);
     let innovation_range = robust_range(estimates.iter().map(|e| e.innovation), 0.999);
     // From 0 (the gain is in [0, 1]) to above the gain after the first samples.
     let (_, hi) = robust_range(estimates.iter().map(|e| e.gain), 0.999);

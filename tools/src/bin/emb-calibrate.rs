@@ -26,6 +26,7 @@ use ga::{GaOptions, Generation};
 use indicatif::{ProgressBar, ProgressStyle};
 use plant::{PlantParams, Profile};
 use plant_fmu::plant_params;
+use rayon::prelude::*;
 
 #[derive(Parser)]
 #[command(
@@ -833,7 +834,10 @@ fn all_on_logs(out_dir: &Path, options: &TuneOptions, run: &LogRun) -> anyhow::R
     let mut rows = Vec::new();
     let mut traces = Vec::new();
     for rec in &recs {
-        for reference in references(rec, r) {
+        // The traces of `r` are kept for the plots: evaluated last, so that no other run of a
+        // long log is held beside them.
+        let mut rec_rows = Vec::new();
+        for reference in references(rec, r).into_iter().rev() {
             let (row, t) = report::evaluate(
                 rec,
                 &tuned,
@@ -842,11 +846,12 @@ fn all_on_logs(out_dir: &Path, options: &TuneOptions, run: &LogRun) -> anyhow::R
                 reference,
                 None,
             )?;
-            rows.push(row);
+            rec_rows.push(row);
             if reference == r {
                 traces.push(t);
             }
         }
+        rows.extend(rec_rows.into_iter().rev());
     }
     let mut names: Vec<String> = Vec::new();
     let mut figures = Vec::new();
@@ -893,12 +898,19 @@ fn write_outputs(out_dir: &Path, report: &Report, figures: &[Figure]) -> anyhow:
         .tempdir_in(parent)
         .map_err(|e| CalibrationError::io(parent, e))?;
     let dir = temp.path();
-    for f in figures {
-        report::plot(&dir.join(format!("{}.png", f.name)), f.traces, f.window)?;
-        if f.window.is_none() {
-            report::plot_scatter(&dir.join(format!("{}-scatter.png", f.name)), f.traces)?;
+    // Every plot on its own: drawn side by side.
+    let plots: Vec<(&Figure, bool)> = figures
+        .iter()
+        .flat_map(|f| [(f, false), (f, true)])
+        .filter(|&(f, scatter)| !scatter || f.window.is_none())
+        .collect();
+    plots.into_par_iter().try_for_each(|(f, scatter)| {
+        if scatter {
+            report::plot_scatter(&dir.join(format!("{}-scatter.png", f.name)), f.traces)
+        } else {
+            report::plot(&dir.join(format!("{}.png", f.name)), f.traces, f.window)
         }
-    }
+    })?;
     report.write(&dir.join("report.md"), &dir.join("report.json"))?;
     parameters::write(&dir.join("params.json"), &report.tuned)?;
     if out_dir.exists() {
