@@ -817,4 +817,36 @@ mod tests {
             "{err}"
         );
     }
+
+    /// On the virtual bench's stepwise recording the golden section used to stop at
+    /// a0 = 4.67e-11: the error of the normal equations there is below that at 0 by less than
+    /// their own rounding at 0 (their difference from the exact QR error), the exact error is
+    /// above, and from 1e-10 on the error grows.
+    #[test]
+    fn a_negligible_a0_of_the_virtual_bench_is_zero() {
+        let rec = crate::virtual_bench::record(
+            plant::Profile::Stepwise,
+            &plant::PlantParams::default(),
+            &EstimatorParams::DOCUMENTED,
+        );
+        let (angle, force) = (
+            rec.motor_angle(),
+            rec.require(crate::recording::Column::ClampForceSensor)
+                .unwrap(),
+        );
+        let fit = identify_stiffness(angle, force, "stepwise").unwrap();
+        assert_eq!(fit.params.a0, 0.0);
+        let of = OutputErrorFit::new(
+            angle,
+            force,
+            contact_threshold(angle, force),
+            fit.threshold_angle,
+        );
+        let sse = |a0: f64, exact: bool| of.solve(a0, fit.params.contact_angle, exact).unwrap().1;
+        let (zero, exact_zero) = (sse(0.0, false), sse(0.0, true));
+        let before = 4.6651595818948296e-11;
+        assert!((sse(before, false) - zero).abs() < (zero - exact_zero).abs());
+        assert!(sse(before, true) > exact_zero);
+        assert!(sse(1e-10, false) > zero && sse(A0_NEGLIGIBLE, false) > sse(1e-10, false));
+    }
 }
