@@ -341,7 +341,12 @@ pub fn calibrate(
     let least = |tried: &[(Candidate, (identify::Identification, tune::Tuning, f64))]| {
         // The first of equal ones, in the order tried.
         (0..tried.len()).fold(None, |best: Option<usize>, i| match best {
-            Some(b) if !(tried[i].1 .1.rmse < tried[b].1 .1.rmse) => Some(b),
+            Some(b)
+                if tried[i].1 .1.rmse.partial_cmp(&tried[b].1 .1.rmse)
+                    != Some(std::cmp::Ordering::Less) =>
+            {
+                Some(b)
+            }
             _ => Some(i),
         })
     };

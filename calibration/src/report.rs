@@ -918,19 +918,22 @@ const DEMAND_COLOR: RGBColor = RGBColor(0, 158, 115);
 #[cfg(feature = "plots")]
 const GAIN_COLOR: RGBColor = RGBColor(213, 94, 0);
 
-/// A labelled, coloured line of `(x, y)` points with its stroke width. The points are
-/// computed as they are drawn: those of a long recording's lines would fill memory.
+/// Points of a line, computed as they are drawn: those of a long recording would fill memory.
+#[cfg(feature = "plots")]
+type Points<'a> = Box<dyn Iterator<Item = (f64, f64)> + 'a>;
+
+/// A labelled, coloured line of `(x, y)` points with its stroke width.
 #[cfg(feature = "plots")]
 struct Series<'a> {
     label: String,
     color: RGBColor,
     width: u32,
-    points: Box<dyn Fn() -> Box<dyn Iterator<Item = (f64, f64)> + 'a> + 'a>,
+    points: Box<dyn Fn() -> Points<'a> + 'a>,
 }
 
 #[cfg(feature = "plots")]
 impl<'a> Series<'a> {
-    fn points(&self) -> Box<dyn Iterator<Item = (f64, f64)> + 'a> {
+    fn points(&self) -> Points<'a> {
         (self.points)()
     }
 }
