@@ -141,15 +141,33 @@ pub fn run_rmse(
     reference: &[f64],
     output: fn(&Estimate) -> f64,
 ) -> f64 {
-    let (mut sse, mut samples) = (0.0, 0);
+    let mut errors = SquaredErrors::default();
     run_estimator(rec.motor_angle(), rec.motor_current_q(), p, |k, e| {
-        if let Some(y) = reference.get(k).filter(|y| !y.is_nan()) {
-            let x = output(e);
-            sse += (x - y) * (x - y);
-            samples += 1;
-        }
+        errors.add(output(e), reference.get(k).copied().unwrap_or(f64::NAN))
     });
-    rmse_of_sse(sse, samples)
+    errors.rmse()
+}
+
+/// The sum of squared errors of [`rmse`], accumulated sample by sample in the same order.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SquaredErrors {
+    sse: f64,
+    samples: usize,
+}
+
+impl SquaredErrors {
+    /// Adds the error of `x` against the reference `y`, unless `y` is NaN.
+    pub fn add(&mut self, x: f64, y: f64) {
+        if !y.is_nan() {
+            self.sse += (x - y) * (x - y);
+            self.samples += 1;
+        }
+    }
+
+    /// The RMSE of the errors added ([`rmse_of_sse`]).
+    pub fn rmse(&self) -> f64 {
+        rmse_of_sse(self.sse, self.samples)
+    }
 }
 
 /// The RMSE from a sum of squared errors over `samples` samples, for errors accumulated on the
@@ -302,14 +320,19 @@ pub fn calibrate(
             };
             let id = identify::identify_with(stiffness_fit.clone(), friction, stiffness, &p)?;
             let start = std::time::Instant::now();
-            let tuning = tune::tune(stiffness, &id.params, reference, options, |g| {
+            // The torque balance model's RMSE from the run that gives the GA its model outputs.
+            let mut torque = SquaredErrors::default();
+            let models = tune::ModelOutputs::observed(stiffness, &id.params, |k, e| {
+                torque.add(e.torque, force[k])
+            });
+            let tuning = tune::tune_on(&models, stiffness, &id.params, reference, options, |g| {
                 on_generation(index, g)
             })?;
             let seconds = start.elapsed().as_secs_f64();
             let candidate = Candidate {
                 bandwidth: p.differentiator_bandwidth,
                 standstill_speed: p.torque_balance.standstill_speed,
-                torque_balance: run_rmse(stiffness, &id.params, force, |e| e.torque),
+                torque_balance: torque.rmse(),
                 tuned: tuning.rmse,
             };
             Ok::<_, CalibrationError>((candidate, (id, tuning, seconds)))

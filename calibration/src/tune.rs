@@ -41,7 +41,7 @@ use serde::{Deserialize, Serialize};
 use super::{check_sample_period, rmse_of_sse, CalibrationError, Reference};
 use crate::recording::Recording;
 use crate::virtual_bench::run_estimator;
-use emb_force::estimator::{fuse, EstimatorParams, SampleStatus};
+use emb_force::estimator::{fuse, Estimate, EstimatorParams, SampleStatus};
 use emb_force::kalman::KalmanFilter;
 use ga::{GaOptions, GaResult, Generation};
 use nalgebra::{Matrix1, Vector1, U1};
@@ -121,6 +121,16 @@ impl ModelOutputs {
     /// Runs the estimator's models over the recording's angle and current. Only the model
     /// constants of `p` matter, not Q, R or P0.
     pub fn new(rec: &Recording, p: &EstimatorParams) -> Self {
+        Self::observed(rec, p, |_, _| {})
+    }
+
+    /// [`ModelOutputs::new`], handing every sample's outputs to `each` as well (what else a
+    /// caller needs of the same run).
+    pub fn observed(
+        rec: &Recording,
+        p: &EstimatorParams,
+        mut each: impl FnMut(usize, &Estimate),
+    ) -> Self {
         let n = rec.len();
         let (mut input_force, mut torque, mut used) = (
             Vec::with_capacity(n),
@@ -137,6 +147,7 @@ impl ModelOutputs {
             });
             torque.push(if u { e.torque } else { 0.0 });
             used.push(u);
+            each(k, e);
         });
         let finite = input_force.iter().chain(&torque).all(|v| v.is_finite());
         ModelOutputs {
@@ -541,9 +552,31 @@ pub fn tune(
     options: &TuneOptions,
     on_generation: impl FnMut(&Generation),
 ) -> Result<Tuning, CalibrationError> {
-    let models = ModelOutputs::new(rec, params);
+    tune_on(
+        &ModelOutputs::new(rec, params),
+        rec,
+        params,
+        reference,
+        options,
+        on_generation,
+    )
+}
+
+/// [`tune`] on the model outputs of `rec` computed beforehand ([`ModelOutputs::new`] with the
+/// model constants of `params`).
+///
+/// # Errors
+/// As [`tune`].
+pub fn tune_on(
+    models: &ModelOutputs,
+    rec: &Recording,
+    params: &EstimatorParams,
+    reference: Reference,
+    options: &TuneOptions,
+    on_generation: impl FnMut(&Generation),
+) -> Result<Tuning, CalibrationError> {
     let ga = run_ga(
-        &models,
+        models,
         rec,
         params,
         reference,
@@ -558,7 +591,7 @@ pub fn tune(
         ..*params
     };
     let scan = scan_ratio(
-        &models,
+        models,
         rec.require(reference.column())?,
         &with,
         options.ga.initial_range,

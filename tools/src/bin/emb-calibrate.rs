@@ -28,6 +28,11 @@ use plant::{PlantParams, Profile};
 use plant_fmu::plant_params;
 use rayon::prelude::*;
 
+/// A long log's calibration allocates and frees buffers of millions of samples over and
+/// over; mimalloc keeps their pages for reuse instead of faulting fresh ones in each time.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     about = "Calibrate the virtual clamping-force sensor: identify the models, GA-tune Q and R, evaluate"
