@@ -309,8 +309,17 @@ pub fn calibrate(
     let force = stiffness.require(reference.column())?;
     check_sample_period(stiffness, base)?;
     check_sample_period(ramp, base)?;
-    // Eq. (14) does not depend on what the candidates vary: fitted once.
-    let stiffness_fit = identify::identify_stiffness_on(stiffness, reference)?;
+    // Eq. (14) does not depend on what the candidates vary: fitted once. The friction
+    // half-band depends on the bandwidth alone of it: the standstill speeds share the base
+    // bandwidth's. The two fits are independent: side by side.
+    let (stiffness_fit, base_friction) = rayon::join(
+        || identify::identify_stiffness_on(stiffness, reference),
+        || match standstill_speeds {
+            [] => Ok(None),
+            _ => identify::identify_friction_on(ramp, base, reference).map(Some),
+        },
+    );
+    let (stiffness_fit, base_friction) = (stiffness_fit?, base_friction?);
     // One candidate: the identification with `friction` (if fitted already) and the GA.
     let try_candidate =
         |(index, p, friction): (usize, EstimatorParams, Option<&identify::FrictionFit>)| {
@@ -344,12 +353,7 @@ pub fn calibrate(
             .map(try_candidate)
             .collect::<Result<Vec<_>, _>>()
     };
-    // The friction half-band depends on the bandwidth alone of what the candidates vary: the
-    // standstill speeds share the base bandwidth's.
-    let base_friction = match standstill_speeds {
-        [] => None,
-        _ => Some(identify::identify_friction_on(ramp, base, reference)?),
-    };
+
     let mut tried = round(
         standstill_speeds
             .iter()
