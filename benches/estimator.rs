@@ -1,7 +1,8 @@
 //! Cost of one estimator update (Eq. 14, 8-10, 15-21 for one 0.2 ms sample; also in the
 //! adaptive mode), of one
 //! `fmi2DoStep` of 0.2 ms through the exported C API (alone and after `fmi2SetReal` of both
-//! inputs), and of 32 s of native plant + estimator co-simulation (the virtual bench, no FMI).
+//! inputs; in either `estimator_mode`, the fault detector on as shipped: held inputs are a
+//! stuck current sensor after 1.5 ms), and of 32 s of native plant + estimator co-simulation (the virtual bench, no FMI).
 //! Before criterion measures each, a quick median of its own is printed with its ratio to the
 //! native estimator update (or, for the co-simulation, to 32 s of real time), measured in the
 //! same run.
@@ -139,57 +140,65 @@ fn do_step(c: &mut Criterion) {
         estimator_fmu::vr::MOTOR_ANGLE,
         estimator_fmu::vr::MOTOR_CURRENT_Q,
     ];
-    // SAFETY: NUL-terminated strings and callbacks that outlive the instance; the instance is
-    // only used while live (freed once, at the end) and every array holds the length given.
-    unsafe {
-        let c_ = api::instantiate::<EstimatorFmu>(
-            c"bench".as_ptr(),
-            CO_SIMULATION,
-            guid.as_ptr(),
-            std::ptr::null(),
-            &callbacks,
-            0,
-            0,
-        );
-        api::setup_experiment::<EstimatorFmu>(c_, 0, 0.0, 0.0, 0, 0.0);
-        api::enter_initialization_mode::<EstimatorFmu>(c_);
-        api::exit_initialization_mode::<EstimatorFmu>(c_);
-        // One communication point after the other, whichever closure steps: a step is fmi2OK
-        // (0) only at the instance's own time.
-        let steps = std::cell::Cell::new(0u64);
-        let step = || {
-            let k = steps.get();
-            steps.set(k + 1);
-            let status = api::do_step::<EstimatorFmu>(c_, k as f64 * 2e-4, 2e-4, 1);
-            assert_eq!(status, 0, "fmi2DoStep at step {k}");
-        };
-        // The inputs advance with the calls that set them, so that the held-input steps in
-        // between pause the motion instead of making it jump.
-        let sets = std::cell::Cell::new(0u64);
-        let set_and_step = || {
-            let j = sets.get();
-            sets.set(j + 1);
-            let (a, i) = inputs(j);
-            api::set_real::<EstimatorFmu>(c_, vrs.as_ptr(), 2, [a, i].as_ptr());
-            step();
-        };
-        let native = native_update();
-        let (with_inputs, alone) = (
-            median_per_call(200_000, |_| set_and_step()),
-            median_per_call(200_000, |_| step()),
-        );
-        println!(
-            "fmi2SetReal + fmi2DoStep: median {:.1} ns ({:.2} x one native update); fmi2DoStep alone: {:.1} ns ({:.2} x)",
-            1e9 * with_inputs,
-            with_inputs / native,
-            1e9 * alone,
-            alone / native
-        );
-        c.bench_function("fmi2SetReal + fmi2DoStep (0.2 ms)", |b| {
-            b.iter(set_and_step)
-        });
-        c.bench_function("fmi2DoStep (0.2 ms, inputs held)", |b| b.iter(step));
-        api::free_instance::<EstimatorFmu>(c_);
+    for mode in [0, 1] {
+        // SAFETY: NUL-terminated strings and callbacks that outlive the instance; the instance is
+        // only used while live (freed once, at the end) and every array holds the length given.
+        unsafe {
+            let c_ = api::instantiate::<EstimatorFmu>(
+                c"bench".as_ptr(),
+                CO_SIMULATION,
+                guid.as_ptr(),
+                std::ptr::null(),
+                &callbacks,
+                0,
+                0,
+            );
+            api::setup_experiment::<EstimatorFmu>(c_, 0, 0.0, 0.0, 0, 0.0);
+            api::enter_initialization_mode::<EstimatorFmu>(c_);
+            let mode_vr = estimator_fmu::vr::ESTIMATOR_MODE;
+            api::set_integer::<EstimatorFmu>(c_, &mode_vr, 1, &mode);
+            api::exit_initialization_mode::<EstimatorFmu>(c_);
+            // One communication point after the other, whichever closure steps: a step is fmi2OK
+            // (0) only at the instance's own time.
+            let steps = std::cell::Cell::new(0u64);
+            let step = || {
+                let k = steps.get();
+                steps.set(k + 1);
+                let status = api::do_step::<EstimatorFmu>(c_, k as f64 * 2e-4, 2e-4, 1);
+                assert_eq!(status, 0, "fmi2DoStep at step {k}");
+            };
+            // The inputs advance with the calls that set them, so that the held-input steps in
+            // between pause the motion instead of making it jump.
+            let sets = std::cell::Cell::new(0u64);
+            let set_and_step = || {
+                let j = sets.get();
+                sets.set(j + 1);
+                let (a, i) = inputs(j);
+                api::set_real::<EstimatorFmu>(c_, vrs.as_ptr(), 2, [a, i].as_ptr());
+                step();
+            };
+            let native = native_update();
+            let (with_inputs, alone) = (
+                median_per_call(200_000, |_| set_and_step()),
+                median_per_call(200_000, |_| step()),
+            );
+            println!(
+                "estimator_mode {mode}: fmi2SetReal + fmi2DoStep: median {:.1} ns ({:.2} x one native update); fmi2DoStep alone: {:.1} ns ({:.2} x)",
+                1e9 * with_inputs,
+                with_inputs / native,
+                1e9 * alone,
+                alone / native
+            );
+            c.bench_function(
+                &format!("fmi2SetReal + fmi2DoStep (0.2 ms, estimator_mode {mode})"),
+                |b| b.iter(set_and_step),
+            );
+            c.bench_function(
+                &format!("fmi2DoStep (0.2 ms, inputs held, estimator_mode {mode})"),
+                |b| b.iter(step),
+            );
+            api::free_instance::<EstimatorFmu>(c_);
+        }
     }
 }
 

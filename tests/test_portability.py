@@ -251,12 +251,6 @@ def test_win64_master_under_wine_cosimulates_like_linux64(work, wine, linux_run,
     )
     # The plant takes its transcendental functions from the libm crate: byte-identical.
     assert filecmp.cmp(work / "win64.csv", linux_run["csv"], shallow=False)
-    report(
-        "win64 closed loop against linux64 (libm: expm1, exp, sin)",
-        f"identical rows 0..{first - 1}, then {len(differ)} rows differ\n"
-        f"max clamp-force difference {force:.2e} of the peak; RMSE ratios - 1: "
-        + ", ".join(f"{n} {v:.1e}" for n, v in rmse.items()),
-    )
 
 
 def test_win64_estimator_replays_the_linux64_run_byte_for_byte(work, wine, linux_run):
