@@ -34,7 +34,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::estimator::{Discretisation, Estimate, EstimatorParams, SampleStatus, VirtualSensor};
+use crate::estimator::{
+    Discretisation, Estimate, EstimatorParams, SampleStatus, StateError, VirtualSensor,
+};
 
 /// The bounds of the detector's parameters, `(min, max)`, as in [`crate::estimator::bounds`].
 pub mod bounds {
@@ -259,6 +261,49 @@ impl FaultDetector {
     /// Whether a fault is active: what an adaptive estimator must not learn from.
     pub fn fault_active(&self) -> bool {
         self.status() != 0
+    }
+
+    /// Checks a deserialized state as [`VirtualSensor::check`] does the sensor's: every
+    /// quantity finite, the held output within `force_limit`, the angle correction within
+    /// `angle_limit`.
+    ///
+    /// # Errors
+    /// The first quantity that is not, named.
+    pub fn check(&self, p: &EstimatorParams) -> Result<(), StateError> {
+        let within = |quantity, value: f64, limit: f64| {
+            if value.abs() <= limit {
+                Ok(())
+            } else {
+                Err(StateError { quantity, value })
+            }
+        };
+        within("fault detector output", self.output, p.force_limit)?;
+        within("fault detector correction", self.correction, p.angle_limit)?;
+        let (fit, [closing, opening]) = (&self.fit, self.fitted);
+        let encoder = self.encoder.unwrap_or_default();
+        let (rate, interval) = encoder.rate.unwrap_or_default();
+        for (quantity, value) in [
+            ("still", self.still),
+            ("imbalanced", self.imbalanced),
+            ("current", self.current.unwrap_or_default()),
+            ("repeated", self.repeated),
+            ("invalid", self.invalid),
+            ("direct_quiet", self.direct_quiet),
+            ("fit", fit.time + fit.x + fit.xx + fit.r + fit.xr),
+            ("fitted", {
+                let ((a, b), (c, d)) = (closing.unwrap_or_default(), opening.unwrap_or_default());
+                a + b + c + d
+            }),
+            ("quiet", self.current_fault.quiet + self.encoder_fault.quiet),
+            (
+                "encoder",
+                encoder.raw + encoder.angle + encoder.moving_speed,
+            ),
+            ("rate", rate + interval),
+        ] {
+            within(quantity, value, f64::MAX)?;
+        }
+        Ok(())
     }
 
     /// The correction added to the raw angle [rad]: minus the encoder jumps found.

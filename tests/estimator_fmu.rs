@@ -604,6 +604,16 @@ fn a_crafted_state_blob_with_a_valid_checksum_cannot_install_unsafe_values() {
             -1.0,
             "estimator state P = -1",
         ),
+        (
+            &["detector", "output"][..],
+            1e30,
+            "estimator state fault detector output = 1e30",
+        ),
+        (
+            &["detector", "correction"][..],
+            -1e9,
+            "estimator state fault detector correction = -1e9",
+        ),
     ] {
         let mut target = std::ptr::null_mut();
         assert_eq!(

@@ -656,11 +656,12 @@ impl Model for EstimatorFmu {
         Ok(())
     }
 
-    /// A deserialized state: its parameters pass [`EstimatorParams::validate`] and its
-    /// estimator state is finite and within `force_limit`.
+    /// A deserialized state: its parameters pass [`EstimatorParams::validate`], its estimator
+    /// and fault detector states are finite and within `force_limit` ([`FaultDetector::check`]).
     fn check_state(&self) -> Result<(), InitError> {
         self.params.validate()?;
-        Ok(self.sensor.check(&self.params)?)
+        self.sensor.check(&self.params)?;
+        Ok(self.detector.check(&self.params)?)
     }
 
     /// One update on the inputs of the communication point `time`, discretised for the time
