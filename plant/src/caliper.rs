@@ -63,6 +63,7 @@ impl Caliper {
 
     /// Move the caliper to the motor angle `theta` reached at the end of a step, with the air
     /// gap `gap` \[m\], stiffness factor `s` and thickness-variation offset `dtv` \[m\].
+    #[inline]
     pub(crate) fn update(&mut self, p: &PlantParams, theta: f64, gap: f64, s: f64, dtv: f64) {
         let delta = (p.gamma * theta - gap + dtv).max(0.0);
         let elastic = s * (p.k1 + p.k3 * delta * delta) * delta;

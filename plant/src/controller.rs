@@ -89,6 +89,8 @@ fn pi(
 pub(crate) struct Controller {
     /// Nominal stiffness at `force_gain_reference` \[N/rad\].
     reference_stiffness: f64,
+    /// [`PlantParams::reachable_speed`], the bound of every speed command \[rad/s\].
+    speed_cap: f64,
     /// Nominal compression at the fed-back force, tracked by Newton steps \[m\].
     compression: f64,
     force_integral: f64,
@@ -116,6 +118,7 @@ impl Controller {
         let reference = (0..100).fold(0.0, |d, _| compression_step(p, p.force_gain_reference, d));
         Self {
             reference_stiffness: nominal_stiffness(p, reference),
+            speed_cap: p.reachable_speed(),
             compression: 0.0,
             force_integral: 0.0,
             speed_integral: 0.0,
@@ -148,10 +151,11 @@ impl Controller {
     }
 
     /// Run the cascade once and return the q-axis voltage command.
+    #[inline]
     pub(crate) fn update(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
         let speed = self.observe(p, m.encoder_angle, dt);
         let schedule = self.stiffness_schedule(p, m.force_feedback);
-        let limit = p.reachable_speed();
+        let limit = self.speed_cap;
         let error = m.force_demand - m.force_feedback;
         let holding = p.hold_mode != 0
             && m.force_demand >= p.clearance_threshold

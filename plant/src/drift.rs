@@ -199,6 +199,7 @@ impl Drifts {
     /// One internal step: sum the losses, turn the wheel, and every `SLOW_PERIOD` advance the
     /// thermal and wear states. Returns true when the slow states moved (the motor's step
     /// constants then follow the resistance).
+    #[inline]
     pub(crate) fn step(&mut self, p: &PlantParams, force: f64, current: f64, dt: f64) -> bool {
         self.force_dt += force * dt;
         self.current2_dt += current * current * dt;
@@ -238,6 +239,7 @@ impl Drifts {
     /// Contact-point events: while in contact the next release is armed; a release that has
     /// travelled back past half the air gap draws the next apply's scatter and, while the
     /// vehicle moves, possibly a knock-back.
+    #[inline]
     pub(crate) fn contact_events(
         &mut self,
         p: &PlantParams,

@@ -77,6 +77,7 @@ impl Injector {
     }
 
     /// The readings at grid time `t` with the fault of `p` applied to the true readings `r`.
+    #[inline]
     pub(crate) fn apply(&mut self, p: &PlantParams, t: f64, r: Readings) -> Readings {
         let kind = FaultKind::from_code(p.fault_kind);
         let started = t >= p.fault_start;

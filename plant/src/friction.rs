@@ -28,6 +28,7 @@ fn load_coeff(f: &Friction, direction: f64) -> f64 {
 ///
 /// `drive` is every torque except friction (motor, cogging, minus load torque of Eq. (6)).
 /// The viscous term is taken implicitly, the Stribeck/Coulomb/load terms at the start speed.
+#[inline]
 pub(crate) fn speed_step(
     p: &PlantParams,
     f: &Friction,

@@ -35,7 +35,7 @@ use fault::Injector;
 use motor::Motor;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use sensors::{ForceSensor, Readings, Truth};
+use sensors::{ForceSensor, Quantisers, Readings, Truth};
 use serde::{Deserialize, Serialize};
 
 /// Accepted range of the internal step \[s\]; `params.dt` is clamped into it.
@@ -46,6 +46,8 @@ const DT_RANGE: (f64, f64) = (1e-7, 1e-4);
 const GRID_TOLERANCE: f64 = 1e-3;
 /// Stream of the event generator (contact scatter, knock-back), apart from the sensor noise.
 const EVENT_STREAM: u64 = 1;
+/// Internal steps whose sensor noise is drawn ahead in one go (a stack buffer).
+const NOISE_BLOCK: usize = 32;
 
 /// The step rule: the whole internal steps of `dt` that a communication step of `step` and the
 /// carried remainder `owed` (in steps) make up; the new remainder is left in `owed`. A step
@@ -185,6 +187,7 @@ pub struct Plant {
     caliper: Caliper,
     controller: Controller,
     drifts: Drifts,
+    quantisers: Quantisers,
     force_sensor: ForceSensor,
     cogging: Periodic,
     ripple: Periodic,
@@ -216,17 +219,20 @@ impl Plant {
             encoder_offset: drifts.tunables.encoder_offset,
             current_offset: drifts.current_offset,
         };
+        let quantisers = Quantisers::new(&params);
         let mut fault = Injector::default();
+        let noise = sensors::noise(&mut rng);
         let readings = fault.apply(
             &params,
             0.0,
-            sensors::read(&params, &mut rng, &mut force_sensor, &truth),
+            sensors::read(&params, &quantisers, &mut force_sensor, &truth, noise),
         );
         Self {
             motor: Motor::new(&params, drifts.resistance, dt),
             caliper: Caliper::new(&params, dt),
             controller: Controller::new(&params),
             drifts,
+            quantisers,
             force_sensor,
             cogging: Periodic::new(),
             ripple: Periodic::new(),
@@ -279,8 +285,19 @@ impl Plant {
         let n = whole_steps(&mut self.owed, step, self.dt);
         self.drifts
             .set_vehicle_speed(&self.params, inputs.vehicle_speed, self.dt);
-        for _ in 0..n {
-            self.integrate_step(inputs);
+        // The noise depends on nothing but the generator: drawn a block ahead, the same draws
+        // in the same order, apart from the dependent chain of the physics.
+        let mut noise = [[0.0; 2]; NOISE_BLOCK];
+        let mut left = n;
+        while left > 0 {
+            let block = &mut noise[..left.min(NOISE_BLOCK as u64) as usize];
+            for draws in block.iter_mut() {
+                *draws = sensors::noise(&mut self.rng);
+            }
+            for &draws in block.iter() {
+                self.integrate_step(inputs, draws);
+            }
+            left -= block.len() as u64;
         }
     }
 
@@ -330,8 +347,9 @@ impl Plant {
         }
     }
 
-    /// One internal step t_k -> t_k+1.
-    fn integrate_step(&mut self, inputs: &Inputs) {
+    /// One internal step t_k -> t_k+1, the sensors read with the step's `noise`.
+    #[inline]
+    fn integrate_step(&mut self, inputs: &Inputs, noise: [f64; 2]) {
         let p = &self.params;
         let dt = self.dt;
         let measurements = Measurements {
@@ -379,7 +397,7 @@ impl Plant {
             encoder_offset: d.tunables.encoder_offset,
             current_offset: d.current_offset + ripple,
         };
-        let readings = sensors::read(p, &mut self.rng, &mut self.force_sensor, &truth);
+        let readings = sensors::read(p, &self.quantisers, &mut self.force_sensor, &truth, noise);
         self.step += 1;
         self.readings = self.fault.apply(p, self.step as f64 * dt, readings);
     }

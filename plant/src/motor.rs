@@ -37,6 +37,7 @@ impl Motor {
 
     /// q-axis current after one step with v_q and omega held (exact for the linear Eq. (1)),
     /// back-EMF constant `ke`.
+    #[inline]
     pub(crate) fn current_step(&self, ke: f64, i_q: f64, v_q: f64, omega: f64) -> f64 {
         self.decay * i_q + self.gain * (v_q - ke * omega)
     }

@@ -22,24 +22,48 @@ pub(crate) struct Readings {
     pub(crate) force: f64,
 }
 
-/// Encoder: theta + `offset` floored to a multiple of 2 pi / counts.
-pub(crate) fn encoder(p: &PlantParams, theta: f64, offset: f64) -> f64 {
-    let res = TAU / f64::from(p.encoder_counts.max(1));
-    ((theta + offset) / res).floor() * res
+/// Quantisation steps of the encoder and the current ADC, computed once from the fixed
+/// parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub(crate) struct Quantisers {
+    /// Encoder resolution 2 pi / counts \[rad\].
+    encoder_step: f64,
+    /// Codes on either side of zero of the current ADC.
+    half_codes: f64,
+    /// Current ADC step \[A\].
+    lsb: f64,
 }
 
-/// Current sensor: offset `offset` (the drifting offset plus the electrical-frequency ripple of
-/// the phase offsets, [`crate::Periodic`]) and Gaussian noise, then a symmetric ADC of
-/// `current_adc_bits` over +-`current_adc_range` (rounded to the nearest code, saturating at
-/// the rails).
-pub(crate) fn current_sensor(p: &PlantParams, i_q: f64, offset: f64, normal: f64) -> f64 {
-    let raw = i_q + offset + p.current_noise_std * normal;
-    let half_codes = f64::from(1u32 << (p.current_adc_bits.clamp(1, 31) - 1));
-    let lsb = p.current_adc_range.abs() / half_codes;
-    if lsb > 0.0 {
-        (raw / lsb).round().max(-half_codes).min(half_codes - 1.0) * lsb
-    } else {
-        raw
+impl Quantisers {
+    pub(crate) fn new(p: &PlantParams) -> Self {
+        let half_codes = f64::from(1u32 << (p.current_adc_bits.clamp(1, 31) - 1));
+        Self {
+            encoder_step: TAU / f64::from(p.encoder_counts.max(1)),
+            half_codes,
+            lsb: p.current_adc_range.abs() / half_codes,
+        }
+    }
+
+    /// Encoder: theta + `offset` floored to a multiple of 2 pi / counts.
+    #[inline]
+    pub(crate) fn encoder(&self, theta: f64, offset: f64) -> f64 {
+        let res = self.encoder_step;
+        ((theta + offset) / res).floor() * res
+    }
+
+    /// Current sensor: offset `offset` (the drifting offset plus the electrical-frequency
+    /// ripple of the phase offsets, [`crate::Periodic`]) and Gaussian noise, then a symmetric
+    /// ADC of `current_adc_bits` over +-`current_adc_range` (rounded to the nearest code,
+    /// saturating at the rails).
+    #[inline]
+    pub(crate) fn current(&self, p: &PlantParams, i_q: f64, offset: f64, normal: f64) -> f64 {
+        let raw = i_q + offset + p.current_noise_std * normal;
+        let (half_codes, lsb) = (self.half_codes, self.lsb);
+        if lsb > 0.0 {
+            (raw / lsb).round().max(-half_codes).min(half_codes - 1.0) * lsb
+        } else {
+            raw
+        }
     }
 }
 
@@ -70,6 +94,7 @@ impl ForceSensor {
     }
 
     /// Reading after one step at the exact force `force`, with noise.
+    #[inline]
     fn read(&mut self, p: &PlantParams, force: f64, normal: f64) -> f64 {
         self.lagged += self.weight * (force - self.lagged);
         let play = (p.force_sensor_hysteresis * self.lagged).abs();
@@ -88,18 +113,26 @@ pub(crate) struct Truth {
     pub(crate) current_offset: f64,
 }
 
-/// Read every sensor, drawing this step's noise.
-pub(crate) fn read(
-    p: &PlantParams,
-    rng: &mut ChaCha8Rng,
-    force_sensor: &mut ForceSensor,
-    truth: &Truth,
-) -> Readings {
+/// This step's noise: the standard-normal draws of the current and the force sensor.
+#[inline]
+pub(crate) fn noise(rng: &mut ChaCha8Rng) -> [f64; 2] {
     let n_current: f64 = rng.sample(StandardNormal);
     let n_force: f64 = rng.sample(StandardNormal);
+    [n_current, n_force]
+}
+
+/// Read every sensor with this step's `noise` ([`noise`]).
+#[inline]
+pub(crate) fn read(
+    p: &PlantParams,
+    q: &Quantisers,
+    force_sensor: &mut ForceSensor,
+    truth: &Truth,
+    [n_current, n_force]: [f64; 2],
+) -> Readings {
     Readings {
-        angle: encoder(p, truth.theta, truth.encoder_offset),
-        current: current_sensor(p, truth.current, truth.current_offset, n_current),
+        angle: q.encoder(truth.theta, truth.encoder_offset),
+        current: q.current(p, truth.current, truth.current_offset, n_current),
         force: force_sensor.read(p, truth.force, n_force),
     }
 }
@@ -110,25 +143,26 @@ mod tests {
 
     #[test]
     fn encoder_quantises_to_counts() {
-        let p = PlantParams::default();
+        let q = Quantisers::new(&PlantParams::default());
         let res = TAU / 1000.0;
-        assert_eq!(encoder(&p, 0.0, 0.0), 0.0);
-        assert_eq!(encoder(&p, 0.999 * res, 0.0), 0.0);
-        assert!((encoder(&p, 1.001 * res, 0.0) - res).abs() < 1e-15);
-        assert!((encoder(&p, -0.5 * res, 0.0) + res).abs() < 1e-15);
-        assert!((encoder(&p, 20.0, 0.0) - 20.0).abs() < res);
-        assert!((encoder(&p, 20.0, 1.5) - 21.5).abs() < res);
+        assert_eq!(q.encoder(0.0, 0.0), 0.0);
+        assert_eq!(q.encoder(0.999 * res, 0.0), 0.0);
+        assert!((q.encoder(1.001 * res, 0.0) - res).abs() < 1e-15);
+        assert!((q.encoder(-0.5 * res, 0.0) + res).abs() < 1e-15);
+        assert!((q.encoder(20.0, 0.0) - 20.0).abs() < res);
+        assert!((q.encoder(20.0, 1.5) - 21.5).abs() < res);
     }
 
     #[test]
     fn current_adc_quantises_and_saturates() {
         let p = PlantParams::default();
+        let adc = Quantisers::new(&p);
         let lsb = 40.0 / 2048.0;
-        let q = current_sensor(&p, 5.0, 0.02, 0.0);
+        let q = adc.current(&p, 5.0, 0.02, 0.0);
         assert!(((q / lsb).round() * lsb - q).abs() < 1e-12);
         assert!((q - 5.02).abs() <= 0.5 * lsb + 1e-12);
-        assert_eq!(current_sensor(&p, 1e9, 0.0, 0.0), 2047.0 * lsb);
-        assert_eq!(current_sensor(&p, -1e9, 0.0, 0.0), -40.0);
+        assert_eq!(adc.current(&p, 1e9, 0.0, 0.0), 2047.0 * lsb);
+        assert_eq!(adc.current(&p, -1e9, 0.0, 0.0), -40.0);
     }
 
     #[test]
