@@ -193,10 +193,11 @@ impl AdaptiveParams {
         }
     }
 
-    /// Checks the mode and every parameter against its [`bounds`].
+    /// Checks `estimator_mode` against [`bounds::MODE`]; the Real parameters are in
+    /// [`crate::estimator::EstimatorParams::table`], checked with the method's.
     ///
     /// # Errors
-    /// The first violated bound, named as [`crate::estimator::EstimatorParams::validate`] names it.
+    /// An unknown mode, named as [`crate::estimator::EstimatorParams::validate`] names a bound.
     pub fn validate(&self) -> Result<(), ParamError> {
         let (lo, hi) = bounds::MODE;
         if self.estimator_mode > hi as u32 {
@@ -205,18 +206,6 @@ impl AdaptiveParams {
                 value: f64::from(self.estimator_mode),
                 bound: Bound(Some(f64::from(lo)), Some(f64::from(hi))),
             });
-        }
-        for (parameter, value, (min, max)) in self.table() {
-            if !value.is_finite() {
-                return Err(ParamError::NotFinite { parameter, value });
-            }
-            if min.is_some_and(|m| value < m) || max.is_some_and(|m| value > m) {
-                return Err(ParamError::OutOfBounds {
-                    parameter,
-                    value,
-                    bound: Bound(min, max),
-                });
-            }
         }
         Ok(())
     }
@@ -504,9 +493,13 @@ mod tests {
             p.validate().unwrap_err().to_string(),
             "estimator_mode = 2 must be in [0, 1]"
         );
-        let p = AdaptiveParams {
-            standstill_noise_ratio: 0.5,
-            ..AdaptiveParams::DOCUMENTED
+        // The Real parameters are checked with the method's, by EstimatorParams::validate.
+        let p = crate::estimator::EstimatorParams {
+            adaptive: AdaptiveParams {
+                standstill_noise_ratio: 0.5,
+                ..AdaptiveParams::DOCUMENTED
+            },
+            ..crate::estimator::EstimatorParams::DOCUMENTED
         };
         assert_eq!(
             p.validate().unwrap_err().to_string(),

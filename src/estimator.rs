@@ -166,10 +166,10 @@ impl EstimatorParams {
         fault: FaultParams::DOCUMENTED,
     };
 
-    /// Every parameter by its FMU variable name, with its value and its bounds.
-    pub fn table(&self) -> [(&'static str, f64, bounds::Bounds); 27] {
+    /// Every Real parameter by its FMU variable name, with its value and its bounds: the
+    /// method's, then the fault detector's and the adaptive mode's.
+    pub fn table(&self) -> impl Iterator<Item = (&'static str, f64, bounds::Bounds)> {
         let (s, tb) = (&self.stiffness, &self.torque_balance);
-        let [f0, f1, f2, f3, f4, f5, f6, f7] = self.fault.table();
         [
             ("stiffness_a3", s.a3, bounds::STIFFNESS_A3),
             ("stiffness_a2", s.a2, bounds::STIFFNESS_A2),
@@ -218,15 +218,10 @@ impl EstimatorParams {
             ("angle_limit", self.angle_limit, bounds::ANGLE_LIMIT),
             ("current_limit", self.current_limit, bounds::CURRENT_LIMIT),
             ("force_limit", self.force_limit, bounds::FORCE_LIMIT),
-            f0,
-            f1,
-            f2,
-            f3,
-            f4,
-            f5,
-            f6,
-            f7,
         ]
+        .into_iter()
+        .chain(self.fault.table())
+        .chain(self.adaptive.table())
     }
 
     /// Checks every parameter against its [`bounds`], then what the equations need of the

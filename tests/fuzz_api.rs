@@ -325,7 +325,7 @@ fn random_valid_parameter_sets_never_give_an_implausible_fused_estimate() {
         // own setter of that name.
         let mut fmu = estimator_fmu::EstimatorFmu::default();
         let d = EstimatorParams::DOCUMENTED;
-        for (name, default, bounds) in d.table().into_iter().chain(d.adaptive.table()) {
+        for (name, default, bounds) in d.table() {
             let value = if rng.random_bool(0.5) {
                 within(&mut rng, bounds)
             } else {
