@@ -42,7 +42,7 @@ use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::estimator::{Bound, Num, ParamError};
+use crate::estimator::Num;
 use crate::stiffness::StiffnessParams;
 
 /// Number of angle bins.
@@ -191,23 +191,6 @@ impl AdaptiveParams {
         } else {
             (0.0, 0.0)
         }
-    }
-
-    /// Checks `estimator_mode` against [`bounds::MODE`]; the Real parameters are in
-    /// [`crate::estimator::EstimatorParams::table`], checked with the method's.
-    ///
-    /// # Errors
-    /// An unknown mode, named as [`crate::estimator::EstimatorParams::validate`] names a bound.
-    pub fn validate(&self) -> Result<(), ParamError> {
-        let (lo, hi) = bounds::MODE;
-        if self.estimator_mode > hi as u32 {
-            return Err(ParamError::OutOfBounds {
-                parameter: "estimator_mode",
-                value: f64::from(self.estimator_mode),
-                bound: Bound(Some(f64::from(lo)), Some(f64::from(hi))),
-            });
-        }
-        Ok(())
     }
 
     /// The measurement noise of a sample of speed `speed` over the model's `standstill_speed`,
@@ -489,11 +472,14 @@ mod tests {
             estimator_mode: 2,
             ..AdaptiveParams::DOCUMENTED
         };
+        let p = crate::estimator::EstimatorParams {
+            adaptive: p,
+            ..crate::estimator::EstimatorParams::DOCUMENTED
+        };
         assert_eq!(
             p.validate().unwrap_err().to_string(),
             "estimator_mode = 2 must be in [0, 1]"
         );
-        // The Real parameters are checked with the method's, by EstimatorParams::validate.
         let p = crate::estimator::EstimatorParams {
             adaptive: AdaptiveParams {
                 standstill_noise_ratio: 0.5,

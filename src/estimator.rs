@@ -224,6 +224,22 @@ impl EstimatorParams {
         .chain(self.adaptive.table())
     }
 
+    /// Every Integer parameter by its FMU variable name, with its value and its `[min, max]`.
+    pub fn integers(&self) -> [(&'static str, u32, (i32, i32)); 2] {
+        [
+            (
+                "estimator_mode",
+                self.adaptive.estimator_mode,
+                crate::adaptive::bounds::MODE,
+            ),
+            (
+                "fault_detection",
+                self.fault.detection,
+                crate::fault::bounds::DETECTION,
+            ),
+        ]
+    }
+
     /// Checks every parameter against its [`bounds`], then what the equations need of the
     /// parameters together.
     ///
@@ -243,7 +259,16 @@ impl EstimatorParams {
                 });
             }
         }
-        self.adaptive.validate()?;
+        for (parameter, value, (min, max)) in self.integers() {
+            let (value, min, max) = (f64::from(value), f64::from(min), f64::from(max));
+            if !(min..=max).contains(&value) {
+                return Err(ParamError::OutOfBounds {
+                    parameter,
+                    value,
+                    bound: Bound(Some(min), Some(max)),
+                });
+            }
+        }
         let above = |parameter, value: f64, other, other_value: f64| {
             if value > other_value {
                 Ok(())
@@ -872,6 +897,9 @@ mod tests {
             message(contact),
             "contact_angle = -1e6 must be in [-1e3, 1e3]"
         );
+        let mut detection = d;
+        detection.fault.detection = 2;
+        assert_eq!(message(detection), "fault_detection = 2 must be in [0, 1]");
         let mut a1 = d;
         a1.stiffness.a1 = -100.0;
         assert_eq!(message(a1), "stiffness_a1 = -100 must be in [0, 1e6]");

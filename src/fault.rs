@@ -42,6 +42,8 @@ use crate::estimator::{
 pub mod bounds {
     use crate::estimator::bounds::Bounds;
 
+    /// `fault_detection`: 0 = off, 1 = on.
+    pub const DETECTION: (i32, i32) = (0, 1);
     /// [s]
     pub const TIME: Bounds = (Some(0.0), Some(10.0));
     /// [rad/s^2]

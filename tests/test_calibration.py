@@ -43,8 +43,10 @@ def test_the_fmu_starts_with_the_calibrated_parameters(estimator_fmu):
         pytest.fail(f"{cosim.PARAMS} is missing: run ./build-fmu", pytrace=False)
     params = json.loads(cosim.PARAMS.read_text())
     variables = read_model_description(str(estimator_fmu)).modelVariables
-    start = {v.name: float(v.start) for v in variables if v.causality == "parameter" and v.type == "Real"}
-    assert list(params) == list(start), "params.json holds every Real parameter, in value-reference order"
+    kinds = {"Real": float, "Integer": int}
+    start = {v.name: kinds[v.type](v.start) for v in variables if v.causality == "parameter" and v.type in kinds}
+    assert list(params) == list(start), "params.json holds every Real and Integer parameter, in value-reference order"
+    assert all(type(params[n]) is type(start[n]) for n in params), "Integers as JSON integers"
     for name, value in params.items():
         assert start[name] == value, f"{name}: FMU start {start[name]!r}, params.json {value!r}: run ./build-fmu"
     with zipfile.ZipFile(estimator_fmu) as z:

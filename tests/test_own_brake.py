@@ -373,11 +373,12 @@ def test_tuned_fmu_is_packed_without_a_compiler_and_passes_check(calibrated, fmu
         for name in libraries:
             assert tuned.read(name) == shipped.read(name), f"{name} differs from the shipped FMU's"
         assert tuned.read("resources/parameters.json").decode() == params_text
-    # The parameter file holds the Real parameters; the Integer ones keep their start values.
+    # The parameter file holds every Real and Integer parameter: the XML's start values.
     variables = read_model_description(str(out / "tuned.fmu")).modelVariables
-    start = {v.name: float(v.start) for v in variables if v.causality == "parameter" and v.type == "Real"}
+    kinds = {"Real": float, "Integer": int}
+    start = {v.name: kinds[v.type](v.start) for v in variables if v.causality == "parameter" and v.type in kinds}
     assert start == params
-    assert {v.name: v.start for v in variables if v.causality == "parameter" and v.type == "Integer"} == {"estimator_mode": "0", "fault_detection": "1"}
+    assert (params["estimator_mode"], params["fault_detection"]) == (0, 1)
     assert read_model_description(str(out / "tuned.fmu")).guid != read_model_description(str(estimator_fmu)).guid
     check = subprocess.run([fmu_pack, "check", "--model", "estimator", out / "tuned.fmu"], capture_output=True, text=True, env=no_cargo_env())
     assert check.returncode == 0, check.stderr

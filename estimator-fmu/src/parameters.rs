@@ -1,5 +1,6 @@
 //! The parameter file: a flat JSON object of the estimator FMU's parameter names (as in its
-//! modelDescription.xml) to numbers, e.g. `{"stiffness_a3": 1.27, "process_noise": 2.1e-4}`.
+//! modelDescription.xml) to numbers, Real and Integer, e.g. `{"stiffness_a3": 1.27,
+//! "estimator_mode": 1}`.
 //! The FMU reads it from `resources/parameters.json` at instantiation; it also works as fmpy
 //! `start_values`. A name left out keeps its documented default
 //! ([`EstimatorParams::DOCUMENTED`]).
@@ -59,6 +60,13 @@ pub enum ParametersError {
         name: String,
         value: String,
     },
+    /// A fractional value of an Integer parameter.
+    #[error("{origin}: {name} = {} must be an integer", Num(*value))]
+    NotAnInteger {
+        origin: String,
+        name: String,
+        value: f64,
+    },
     /// A value outside the variable's `[min, max]` of modelDescription.xml.
     #[error("{origin}: {name} = {} must be {}", Num(*value), Bound(*min, *max))]
     Bound {
@@ -77,37 +85,54 @@ pub enum ParametersError {
     },
 }
 
-/// A Real parameter of the table: value reference, name, bounds, getter and setter.
+/// A parameter of the table: value reference, name, bounds and accessors. An Integer's value
+/// passes through f64 (exact for every i32).
 struct Parameter {
     value_reference: u32,
     name: &'static str,
     min: Option<f64>,
     max: Option<f64>,
-    get: fn(&EstimatorFmu) -> f64,
-    set: fn(&mut EstimatorFmu, f64),
+    access: Access,
 }
 
-/// The parameters of the variable table, in value-reference order.
+enum Access {
+    Real(fn(&EstimatorFmu) -> f64, fn(&mut EstimatorFmu, f64)),
+    Integer(fn(&EstimatorFmu) -> i32, fn(&mut EstimatorFmu, i32)),
+}
+
+/// The parameters of the variable table, Real and Integer, in value-reference order.
 fn parameters() -> Vec<Parameter> {
     let mut all: Vec<Parameter> = EstimatorFmu::VARIABLES
         .iter()
         .filter(|v| v.causality == Causality::Parameter)
-        .filter_map(|v| match v.kind {
-            Kind::Real {
-                min,
-                max,
-                get,
-                set: Some(set),
-                ..
-            } => Some(Parameter {
+        .filter_map(|v| {
+            let (min, max, access) = match v.kind {
+                Kind::Real {
+                    min,
+                    max,
+                    get,
+                    set: Some(set),
+                    ..
+                } => (min, max, Access::Real(get, set)),
+                Kind::Integer {
+                    min,
+                    max,
+                    get,
+                    set: Some(set),
+                } => (
+                    min.map(f64::from),
+                    max.map(f64::from),
+                    Access::Integer(get, set),
+                ),
+                _ => return None,
+            };
+            Some(Parameter {
                 value_reference: v.value_reference,
                 name: v.name,
                 min,
                 max,
-                get,
-                set,
-            }),
-            _ => None,
+                access,
+            })
         })
         .collect();
     all.sort_by_key(|p| p.value_reference);
@@ -190,6 +215,13 @@ pub fn from_json(text: &str, origin: &str) -> Result<EstimatorParams, Parameters
         let Some(x) = value.as_f64() else {
             return Err(not_a_number());
         };
+        if matches!(p.access, Access::Integer(..)) && x.fract() != 0.0 {
+            return Err(ParametersError::NotAnInteger {
+                origin: origin.to_owned(),
+                name: name.clone(),
+                value: x,
+            });
+        }
         if !x.is_finite() || p.min.is_some_and(|m| x < m) || p.max.is_some_and(|m| x > m) {
             return Err(ParametersError::Bound {
                 origin: origin.to_owned(),
@@ -199,7 +231,11 @@ pub fn from_json(text: &str, origin: &str) -> Result<EstimatorParams, Parameters
                 max: p.max,
             });
         }
-        (p.set)(&mut model, x);
+        match p.access {
+            Access::Real(_, set) => set(&mut model, x),
+            // Within the bounds, so within i32.
+            Access::Integer(_, set) => set(&mut model, x as i32),
+        }
     }
     let params = *model.params();
     params
@@ -220,7 +256,11 @@ pub fn to_json(p: &EstimatorParams) -> String {
         .iter()
         .map(|p| {
             let name = serde_json::to_string(p.name).expect("a name serializes");
-            let value = serde_json::to_string(&(p.get)(&model)).expect("a number serializes");
+            let value = match p.access {
+                Access::Real(get, _) => serde_json::to_string(&get(&model)),
+                Access::Integer(get, _) => serde_json::to_string(&get(&model)),
+            }
+            .expect("a number serializes");
             format!("  {name}: {value}")
         })
         .collect();
@@ -292,7 +332,9 @@ mod tests {
             "{text}"
         );
         assert!(text.ends_with("  \"recovery_time\": 0.05\n}\n"), "{text}");
-        assert_eq!(text.lines().count(), 2 + 19 + 9 + 8);
+        assert!(text.contains("\n  \"estimator_mode\": 0,\n"), "{text}");
+        assert!(text.contains("\n  \"fault_detection\": 1,\n"), "{text}");
+        assert_eq!(text.lines().count(), 2 + 19 + 10 + 9);
         let back = from_json(&text, ORIGIN).unwrap();
         assert_eq!(back, p);
         assert_eq!(back.process_noise.to_bits(), p.process_noise.to_bits());
@@ -359,6 +401,20 @@ mod tests {
         assert_eq!(
             refused(r#"{"stifness_a3": 1.27}"#),
             "p.json: unknown parameter 'stifness_a3'; did you mean 'stiffness_a3'?"
+        );
+        assert_eq!(
+            refused(r#"{"fault_detection": 2}"#),
+            "p.json: fault_detection = 2 must be in [0, 1]"
+        );
+        assert_eq!(
+            refused(r#"{"estimator_mode": 0.5}"#),
+            "p.json: estimator_mode = 0.5 must be an integer"
+        );
+        assert_eq!(
+            from_json(r#"{"estimator_mode": 1, "fault_detection": 0}"#, ORIGIN)
+                .map(|p| (p.adaptive.estimator_mode, p.fault.detection))
+                .unwrap(),
+            (1, 0)
         );
         assert_eq!(
             refused(r#"{"inertia": 1e-6, "inertia": 2e-6}"#),

@@ -554,7 +554,7 @@ impl Model for PlantFmu {
             name: "current_offset",
             unit: "A",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: bounds::between(-50.0, 50.0),
             description: "Constant q-axis current-sensor offset (robustness knob)",
             field: params.current_offset,
         },
@@ -734,7 +734,7 @@ impl Model for PlantFmu {
             name: "encoder_offset",
             unit: "rad",
             variability: Tunable,
-            bounds: bounds::ANY,
+            bounds: bounds::between(-1000.0, 1000.0),
             description: "Encoder zero error: the encoder reads theta + encoder_offset (tunable)",
             field: params.encoder_offset,
         },
@@ -743,7 +743,7 @@ impl Model for PlantFmu {
             name: "current_offset_drift",
             unit: "A/K",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: bounds::between(-0.1, 0.1),
             description: "q-current offset drift per kelvin of winding temperature above ambient (est.)",
             field: params.current_offset_drift,
         },
@@ -959,7 +959,7 @@ impl Model for PlantFmu {
             name: "km_temperature",
             unit: "1/K",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: bounds::between(-0.01, 0.01),
             description: "Relative change of km and ke per kelvin (NdFeB, est. -0.1 %/K)",
             field: params.km_temperature,
         },
@@ -968,7 +968,7 @@ impl Model for PlantFmu {
             name: "resistance_temperature",
             unit: "1/K",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: bounds::between(0.0, 0.01),
             description: "Relative change of R per kelvin (copper 0.393 %/K)",
             field: params.resistance_temperature,
         },
@@ -977,7 +977,7 @@ impl Model for PlantFmu {
             name: "grease_temperature",
             unit: "1/K",
             variability: Fixed,
-            bounds: bounds::ANY,
+            bounds: bounds::between(-0.05, 0.05),
             description: "Relative change of the grease friction per kelvin (est.)",
             field: params.grease_temperature,
         },
@@ -1274,6 +1274,25 @@ mod tests {
         assert_eq!(
             OUTPUTS.map(|(_, vr)| vr),
             [10, 11, 12, 13, 14, 15, 16, 17, 18, 19]
+        );
+    }
+
+    #[test]
+    fn every_real_parameter_is_bounded_and_a_signed_one_on_both_sides() {
+        for v in PlantFmu::VARIABLES {
+            if let (Causality::Parameter, Kind::Real { min, max, .. }) = (v.causality, &v.kind) {
+                assert!(
+                    min.is_some_and(|m| m >= 0.0 || max.is_some()),
+                    "{}: [{min:?}, {max:?}]",
+                    v.name
+                );
+            }
+        }
+        assert_eq!(
+            plant_params(&["km_temperature=0.02"])
+                .unwrap_err()
+                .to_string(),
+            "--set-plant km_temperature=0.02: outside the parameter's range [-0.01, 0.01]"
         );
     }
 
