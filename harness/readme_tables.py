@@ -15,7 +15,18 @@ builds:
   variants -->` ...), a selection of its rows in README.md (`<!-- adaptive -->` ...);
 - the closed-loop table, from the fmpy co-simulations of `harness.closed_loop` (the force loop
   on the force sensor and on the estimate), in README.md between `<!-- closed-loop -->` and
-  `<!-- end closed-loop -->`.
+  `<!-- end closed-loop -->`;
+- the sensor faults, from target/fmu/report/faults.md and faults.json (`emb-calibrate faults`,
+  run by `./build-fmu`): the detection table (`<!-- fault detection -->` ...), the fallback
+  figures (`<!-- fault fallback -->` ...) and the false-alarm count (`<!-- false alarms -->`
+  ..., inline) in docs/faults.md, the README's summary table (`<!-- faults -->` ...);
+- the communication steps, from target/fmu/report/steps.md and steps.json (`emb-calibrate
+  steps`, run by `./build-fmu`; tests/test_comm_step.py checks them against fmpy): the table in
+  docs/estimator.md (`<!-- steps -->` ...), the README's figures (`<!-- step figures -->` ...,
+  inline).
+
+A block is on lines of its own between its markers; an inline block (INLINE) is one line of
+text between its markers inside a paragraph.
 
     python -m harness.readme_tables            prints every block
     python -m harness.readme_tables --check    exit status 1 and the stale names if a file lacks its current block
@@ -60,6 +71,21 @@ ADAPTIVE_ROWS = (
 """(plant, profile) of the README's rows."""
 ADAPTIVE_COLUMNS = 6
 """The README keeps the first columns: plant, profile, both single models, both modes."""
+FAULTS = "faults"
+FAULT_DETECTION = "fault detection"
+FAULT_FALLBACK = "fault fallback"
+FALSE_ALARMS = "false alarms"
+"""Names of the sensor-fault blocks: the README's table; docs/faults.md's detection table,
+fallback figures and false-alarm count."""
+FAULTS_MD = cosim.FMU_DIR / "report" / "faults.md"
+FAULTS_JSON = cosim.FMU_DIR / "report" / "faults.json"
+STEPS = "steps"
+STEP_FIGURES = "step figures"
+"""Names of the communication-step blocks: docs/estimator.md's table, the README's figures."""
+STEPS_MD = cosim.FMU_DIR / "report" / "steps.md"
+STEPS_JSON = cosim.FMU_DIR / "report" / "steps.json"
+INLINE = {FALSE_ALARMS, STEP_FIGURES}
+"""The blocks that are one line of text inside a paragraph."""
 PRESETS = ("method-like", "hot", "worn")
 """The plant presets whose stepwise rows the results table gains (./build-fmu calibrates them)."""
 
@@ -75,6 +101,12 @@ DOCS = {
     ADAPTIVE: ROOT / "README.md",
     ADAPTIVE_VARIANTS: ROOT / "docs" / "adaptive.md",
     CLOSED_LOOP: ROOT / "README.md",
+    FAULTS: ROOT / "README.md",
+    FAULT_DETECTION: ROOT / "docs" / "faults.md",
+    FAULT_FALLBACK: ROOT / "docs" / "faults.md",
+    FALSE_ALARMS: ROOT / "docs" / "faults.md",
+    STEPS: ROOT / "docs" / "estimator.md",
+    STEP_FIGURES: ROOT / "README.md",
 }
 """Which file holds which block."""
 
@@ -205,11 +237,133 @@ def adaptive_selection(lines: list[str]) -> str:
     return "\n".join("| " + " | ".join(c) + " |" for c in out)
 
 
+# ------------------------------------------------------------------------ sensor faults
+
+
+def _table_lines(path: Path) -> list[str]:
+    """The Markdown table lines of a report file of ./build-fmu (its first table)."""
+    lines = cosim.require(path).read_text().splitlines()
+    first = next(i for i, line in enumerate(lines) if line.startswith("|"))
+    table = []
+    for line in lines[first:]:
+        if not line.startswith("|"):
+            break
+        table.append(line)
+    return table
+
+
+def _ms(seconds: float) -> str:
+    return f"{seconds * 1e3:.1f}"
+
+
+def _delays(rows: list[dict]) -> str:
+    """The 0.2 ms detection delays of `rows` as one cell: a value, a range, or missed."""
+    found = [r["cells"][0]["delay"] for r in rows]
+    if all(d is None for d in found):
+        return "missed"
+    values = sorted(d for d in found if d is not None)
+    span = f"{_ms(values[0])} ms" if _ms(values[0]) == _ms(values[-1]) else f"{_ms(values[0])}-{_ms(values[-1])} ms"
+    return span if len(values) == len(found) else f"{span}, missed"
+
+
+FAULT_COLUMNS = (
+    ("current stuck / zero", (lambda r: r["kind"] in ("CurrentStuck", "CurrentZero"),)),
+    ("current NaN", (lambda r: r["kind"] == "CurrentNan",)),
+    ("±2 A offset", (lambda r: r["kind"] == "CurrentOffset",)),
+    ("gain ×0.8 / ×1.2", (lambda r: r["kind"] == "CurrentGain" and r["magnitude"] < 1, lambda r: r["kind"] == "CurrentGain" and r["magnitude"] > 1)),
+    ("encoder jump ±1 rad", (lambda r: r["kind"] == "EncoderJump",)),
+    ("encoder frozen, moving", (lambda r: r["kind"] == "EncoderStuck" and r["target"] is not None,)),
+)
+"""The README's columns: (header, the rows of each part of the cell, parts joined by " / ")."""
+
+
+def faults_report() -> dict:
+    """faults.json of `emb-calibrate faults` (./build-fmu)."""
+    return json.loads(cosim.require(FAULTS_JSON).read_text())
+
+
+def false_alarms(rep: dict) -> str:
+    """docs/faults.md's count: "none in N fault-free runs", or in how many of them."""
+    runs = rep["fault_free"]
+    alarms = [r["run"] for r in runs if r["alarms"] > 0]
+    if not alarms:
+        return f"none in {len(runs)} fault-free runs"
+    return f"in {len(alarms)} of {len(runs)} fault-free runs ({'; '.join(alarms)})"
+
+
+def faults_table(rep: dict) -> str:
+    """The README's table: target and measured delay at 0.2 ms per group of faults, and the
+    fault-free runs."""
+    header, target, measured = ["fault"], ["target"], ["measured"]
+    for name, parts in FAULT_COLUMNS:
+        groups = [[r for r in rep["detection"] if part(r)] for part in parts]
+        targets = {r["target"] for g in groups for r in g}
+        assert len(targets) == 1 and None not in targets, (name, targets)
+        header.append(name)
+        target.append(f"{targets.pop() * 1e3:.0f} ms")
+        measured.append(" / ".join(_delays(g) for g in groups))
+    runs = rep["fault_free"]
+    alarms = sum(1 for r in runs if r["alarms"] > 0)
+    header.append(f"fault-free, {len(runs)} runs")
+    target.append("no alarm")
+    measured.append("none" if alarms == 0 else f"alarms in {alarms}")
+    rule = "|" + "---|" * len(header)
+    return "\n".join(["| " + " | ".join(header) + " |", rule] + ["| " + " | ".join(c) + " |" for c in (target, measured)])
+
+
+def fault_fallback(rep: dict) -> str:
+    """docs/faults.md's fallback paragraph: the RMSE ratios, the recovery after the fault."""
+    by_kind = {r["kind"]: r for r in rep["fallback"]}
+    ratio = lambda kind: f"{by_kind[kind]['rmse_ratio']:.3f}"
+    cleared = [by_kind[k] for k in ("CurrentStuck", "CurrentNan", "CurrentZero")]
+    times = sorted({_ms(r["cleared_after"]) if r["cleared_after"] is not None else "never" for r in cleared})
+    worst = max(r["worst_difference"] for r in cleared)
+    offset = by_kind["CurrentOffset"]
+    after = rep["fallback_after"] * 1e3
+    offset_cleared = (
+        f"`fault_status` still set {after:.0f} ms after the offset cleared (the end of the run)"
+        if offset["cleared_after"] is None
+        else f"`fault_status` 0 {_ms(offset['cleared_after'])} ms after the offset cleared"
+    )
+    return (
+        f"**Fallback** ({rep['fallback_step'] * 1e3:g} ms, stepwise): fused RMSE over the fault / stiffness "
+        f"model's RMSE, stuck current 0.3 s in the apply {ratio('CurrentStuck')}, NaN {ratio('CurrentNan')}, "
+        f"zero {ratio('CurrentZero')}, +2 A offset from its detection on {ratio('CurrentOffset')} (target at most "
+        f"1.1). After a stuck, NaN or zero current clears, `fault_status` is 0 {' / '.join(times)} ms later, and "
+        f"from 100 ms after the clearing the fused estimate differs from the estimator's alone on the same inputs "
+        f"by at most {worst * 100:.2f} % of the force (at least 1 kN; target 5 %). An offset's verdict is renewed only by "
+        f"the next free motions of both directions: here {offset_cleared}, the fused estimate up to "
+        f"{offset['worst_difference'] * 100:.0f} % from the estimator's alone in the meantime (the stiffness model)."
+    )
+
+
+# ------------------------------------------------------------------------ communication steps
+
+
+def steps_report() -> dict:
+    """steps.json of `emb-calibrate steps` (./build-fmu)."""
+    return json.loads(cosim.require(STEPS_JSON).read_text())
+
+
+def step_figures(rep: dict) -> str:
+    """The README's figures: the fused RMSE on stepwise at 0.2, 1 and 2 ms, on abs at 0.2 and
+    1 ms."""
+    rows = {r["profile"]: r["cells"] for r in rep["rows"]}
+    at = lambda profile, case: f"{rows[profile][rep['cases'].index(case)]['fused']:.1f} N at {case}"
+    return (
+        f"Fused RMSE, stepwise: {at('stepwise', '0.2 ms')}, {at('stepwise', '1 ms')}, {at('stepwise', '2 ms')}; "
+        f"abs: {at('abs', '0.2 ms')}, {at('abs', '1 ms')}."
+    )
+
+
 # ------------------------------------------------------------------------ blocks
+
+NAMED = {RESULTS, CLOSED_LOOP, ESTIMATOR_PARAMETERS, ADAPTIVE, ADAPTIVE_VARIANTS, FAULTS, FAULT_DETECTION, FAULT_FALLBACK, FALSE_ALARMS, STEPS, STEP_FIGURES}
+"""The blocks whose marker is their name (the variable tables' is `variables NAME`)."""
 
 
 def _marker(name: str) -> str:
-    return name if name in (RESULTS, CLOSED_LOOP, ESTIMATOR_PARAMETERS, ADAPTIVE, ADAPTIVE_VARIANTS) else f"variables {name}"
+    return name if name in NAMED else f"variables {name}"
 
 
 def begin(name: str) -> str:
@@ -228,6 +382,18 @@ def content(name: str) -> str:
         return "\n".join(adaptive_table())
     if name == ADAPTIVE:
         return adaptive_selection(adaptive_table())
+    if name == FAULTS:
+        return faults_table(faults_report())
+    if name == FAULT_DETECTION:
+        return "\n".join(_table_lines(FAULTS_MD))
+    if name == FAULT_FALLBACK:
+        return fault_fallback(faults_report())
+    if name == FALSE_ALARMS:
+        return false_alarms(faults_report())
+    if name == STEPS:
+        return "\n".join(_table_lines(STEPS_MD))
+    if name == STEP_FIGURES:
+        return step_figures(steps_report())
     if name == CLOSED_LOOP:
         return closed_loop.paired_table(closed_loop.measure())
     if name == ESTIMATOR_PARAMETERS:
@@ -239,6 +405,8 @@ def content(name: str) -> str:
 
 def marked(name: str) -> str:
     """Block `name` between its markers, as DOCS[name] must hold it."""
+    if name in INLINE:
+        return f"{begin(name)}{content(name)}{end(name)}"
     return f"{begin(name)}\n{content(name)}\n{end(name)}"
 
 
@@ -255,7 +423,10 @@ def write(names=None) -> list[str]:
     for name in names:
         path = DOCS[name]
         text = path.read_text()
-        pattern = re.compile(re.escape(begin(name)) + r"\n.*?" + re.escape(end(name)), re.S)
+        if name in INLINE:
+            pattern = re.compile(re.escape(begin(name)) + r"[^\n]*?" + re.escape(end(name)))
+        else:
+            pattern = re.compile(re.escape(begin(name)) + r"\n.*?" + re.escape(end(name)), re.S)
         found = pattern.findall(text)
         if len(found) != 1:
             raise ValueError(f"{path}: expected one '{begin(name)}' ... '{end(name)}' pair, found {len(found)}")

@@ -10,12 +10,14 @@ every step, since the blend tuned on stepwise already does at 0.2 ms): the deman
 current controller's transient repeat at the step rate, and the estimator, sampling in step
 with it, never sees its mean (docs/estimator.md); its own discretisation is not the cause, since
 the estimator alone on the 0.2 ms recording decimated to 1 and 2 ms holds the bound (the last
-test)."""
+test). The step tables of docs/estimator.md and the README are generated from the native
+co-simulation of `emb-calibrate steps` (target/fmu/report/steps.json); these fmpy runs check
+that it gives their figures and uses their bounds."""
 
 import numpy as np
 import pytest
 
-from harness import cosim
+from harness import cosim, readme_tables
 from harness.cosim import ESTIMATOR_REAL_OUTPUTS, H, PLANT_OUTPUTS, Slave
 
 PROFILES = ("stepwise", "ramp", "abs", "panic", "random")
@@ -95,6 +97,20 @@ def test_figures_at_0_2_ms_are_the_recording_harness_ones(figures, stepwise):
     assert figures["stepwise", "0.2 ms"]["fused"] == pytest.approx(
         cosim.rmse(stepwise)["clamp_force_estimate"], rel=1e-12
     )
+
+
+def test_the_generated_step_figures_are_the_fmpy_ones(figures):
+    """steps.json of `emb-calibrate steps` (./build-fmu): the same profiles, cases and bounds,
+    and every RMSE that of the FMUs stepped through fmpy (to rounding: the sums differ in
+    order)."""
+    rep = readme_tables.steps_report()
+    assert rep["cases"] == list(STEPS)
+    assert [row["profile"] for row in rep["rows"]] == list(PROFILES)
+    assert dict(zip(rep["cases"], rep["bounds"])) == {case: LIMITS.get(case) for case in STEPS}
+    for row in rep["rows"]:
+        for case, cell in zip(rep["cases"], row["cells"]):
+            for name in ("fused", "stiffness", "torque"):
+                assert cell[name] == pytest.approx(figures[row["profile"], case][name], rel=1e-9), (row["profile"], case, name)
 
 
 CASES = [

@@ -15,11 +15,17 @@
 //! over the recorded encoder angle and q-axis current, one update per sample; the GA's
 //! objective runs the sensor's models once and then only its filter step,
 //! [`fuse`](emb_force::estimator::fuse), per evaluation.
+//!
+//! Beside the calibration, two measurements of the calibrated estimator on the virtual bench
+//! whose figures the documentation's tables are generated from: [`faults`] (sensor fault
+//! detection and fallback) and [`steps`] (the fused error at other communication steps).
 
 pub mod adaptive;
+pub mod faults;
 pub mod identify;
 pub mod recording;
 pub mod report;
+pub mod steps;
 pub mod tune;
 pub mod virtual_bench;
 

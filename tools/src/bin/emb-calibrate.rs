@@ -1,5 +1,6 @@
 //! `emb-calibrate`: identification of the two models, GA tuning of Q and R and the method's RMSE
-//! table, from test-rig logs or end to end on the built-in virtual bench (`all`); and the
+//! table, from test-rig logs or end to end on the built-in virtual bench (`all`); the
+//! calibrated estimator measured on the virtual bench (`adaptive`, `faults`, `steps`); and the
 //! timing of the GA (`bench`).
 
 use std::io::IsTerminal;
@@ -11,9 +12,11 @@ use anyhow::{bail, Context};
 use calibration::adaptive::{
     judge, markdown, stiffness_step_tracking, tune_adaptive, variants, Variant,
 };
+use calibration::faults::FaultReport;
 use calibration::identify::{identify, Identification};
 use calibration::recording::{Column, LogOptions, Recording};
 use calibration::report::{self, Log, Report, Row, Traces, TuningSummary};
+use calibration::steps::StepReport;
 use calibration::tune::{
     self as tuning, tune, GeneScale, Kernel, ModelOutputs, TuneOptions, Tuning,
 };
@@ -178,6 +181,26 @@ enum Command {
         prior: Option<f64>,
         #[command(flatten)]
         plant: PlantArgs,
+    },
+    /// Sensor fault detection on the virtual bench with a parameter file: the detection delay
+    /// of every fault case at 0.2, 1 and 2 ms, the fallback accuracy and the false alarms of
+    /// the fault-free runs; writes faults.json and faults.md (the tables of docs/faults.md).
+    Faults {
+        /// Parameter file (params.json of `all`).
+        #[arg(long)]
+        params: PathBuf,
+        #[arg(long)]
+        out_dir: PathBuf,
+    },
+    /// The fused RMSE of every bench profile at the communication steps 0.1-2 ms, constant and
+    /// alternating, co-simulated natively as through fmpy, with a parameter file; writes
+    /// steps.json and steps.md (the step table of docs/estimator.md).
+    Steps {
+        /// Parameter file (params.json of `all`).
+        #[arg(long)]
+        params: PathBuf,
+        #[arg(long)]
+        out_dir: PathBuf,
     },
 }
 
@@ -485,6 +508,32 @@ fn run(command: Command) -> anyhow::Result<()> {
             (time_constant, prior),
             &plant.set_plant,
         ),
+        Command::Faults { params, out_dir } => {
+            let start = Instant::now();
+            let faults = FaultReport::measure(&parameters::read(&params)?)?;
+            std::fs::create_dir_all(&out_dir).map_err(|e| CalibrationError::io(&out_dir, e))?;
+            faults.write(&out_dir.join("faults.md"), &out_dir.join("faults.json"))?;
+            print!("{}", faults.markdown());
+            println!(
+                "wrote faults.md and faults.json into {} in {:.1} s",
+                out_dir.display(),
+                start.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        Command::Steps { params, out_dir } => {
+            let start = Instant::now();
+            let steps = StepReport::measure(&parameters::read(&params)?);
+            std::fs::create_dir_all(&out_dir).map_err(|e| CalibrationError::io(&out_dir, e))?;
+            steps.write(&out_dir.join("steps.md"), &out_dir.join("steps.json"))?;
+            print!("{}", steps.markdown());
+            println!(
+                "wrote steps.md and steps.json into {} in {:.1} s",
+                out_dir.display(),
+                start.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
     }
 }
 

@@ -1,0 +1,670 @@
+//! Sensor fault detection, isolation and fallback (`emb_force::fault`) measured on the virtual
+//! bench run natively: the plant with its injected faults (`plant` crate, `fault_kind`), its
+//! force loop on its own force sensor, and the estimator with a calibration at the
+//! communication step `h`, fed as the estimator FMU's `fmi2DoStep` feeds it. Measured: the
+//! detection delay of every case of [`CASES`] against its target ([`detection`]), the fused
+//! error during and after a current fault ([`fallback`]), and the alarms of every fault-free
+//! run ([`fault_free`]). `emb-calibrate faults` writes them as `faults.json` and `faults.md`
+//! ([`FaultReport`]); the tables of docs/faults.md and the README are generated from them.
+
+use std::path::Path;
+
+use emb_force::estimator::{EstimatorParams, VirtualSensor};
+use emb_force::fault::{status, FaultDetector};
+use plant::{FaultKind, Inputs, Plant, PlantParams, Profile};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::CalibrationError;
+
+/// One run: per sample, the exact force, the fused estimate with detection, the stiffness
+/// model, the fused estimate of the estimator alone on the same inputs, and `fault_status`.
+pub struct Trace {
+    /// The communication step [s].
+    pub h: f64,
+    pub exact: Vec<f64>,
+    pub fused: Vec<f64>,
+    pub stiffness: Vec<f64>,
+    pub plain: Vec<f64>,
+    pub status: Vec<u32>,
+}
+
+/// Runs `profile` on `plant` at the constant step `h` with the estimator `p` and its fault
+/// detector, and beside it the estimator alone; keeps the samples of `span` [s] (from, to).
+pub fn run(
+    p: &EstimatorParams,
+    profile: Profile,
+    plant: PlantParams,
+    h: f64,
+    span: (f64, f64),
+) -> Trace {
+    let d = p.at_step(h);
+    let mut rig = Plant::new(plant);
+    let (mut sensor, mut plain) = (VirtualSensor::new(p), VirtualSensor::new(p));
+    let mut detector = FaultDetector::default();
+    let n = (span.1 / h).round() as usize;
+    let first = (span.0 / h).round() as usize;
+    let mut trace = Trace {
+        h,
+        exact: Vec::with_capacity(n),
+        fused: Vec::with_capacity(n),
+        stiffness: Vec::with_capacity(n),
+        plain: Vec::with_capacity(n),
+        status: Vec::with_capacity(n),
+    };
+    for k in 0..n {
+        let t = k as f64 * h;
+        let inputs = Inputs {
+            force_demand: profile.demand(t),
+            vehicle_speed: profile.vehicle_speed(t),
+            ..Inputs::default()
+        };
+        let out = rig.outputs();
+        let e = *detector.step(&mut sensor, p, &d, out.motor_angle, out.motor_current_q);
+        let alone = plain.step(p, &d, out.motor_angle, out.motor_current_q);
+        if k >= first {
+            trace.exact.push(out.clamp_force);
+            trace.fused.push(e.clamp_force);
+            trace.stiffness.push(e.stiffness);
+            trace.plain.push(alone.clamp_force);
+            trace.status.push(detector.status());
+        }
+        rig.advance_by(h, &inputs);
+    }
+    trace
+}
+
+/// The default plant with the fault `kind` of `magnitude` from `start` [s] for `duration` [s].
+pub fn faulted(kind: FaultKind, start: f64, duration: f64, magnitude: f64) -> PlantParams {
+    PlantParams {
+        fault_kind: kind as u32,
+        fault_start: start,
+        fault_duration: duration,
+        fault_magnitude: magnitude,
+        ..PlantParams::default()
+    }
+}
+
+fn rmse(a: &[f64], b: &[f64]) -> f64 {
+    (a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>() / a.len() as f64).sqrt()
+}
+
+/// Onsets on the stepwise profile: during the apply 1.25 -> 7 kN of 4.0896 s, in the hold at
+/// 1.25 kN before it, and ahead of the free motions (pads off the disc) of the release to 0
+/// at 1.809 s and of the apply from 0 at 2.761 s.
+pub const APPLY: f64 = 4.092;
+pub const HOLD: f64 = 3.5;
+pub const RELEASE: f64 = 1.809;
+pub const FROM_ZERO: f64 = 2.761;
+
+/// One fault of the detection table, on the stepwise profile.
+#[derive(Clone, Copy, Debug)]
+pub struct Case {
+    pub kind: FaultKind,
+    /// `fault_magnitude` (A, rad or a factor, by kind).
+    pub magnitude: f64,
+    /// `fault_start` [s].
+    pub onset: f64,
+    /// `fault_duration` [s].
+    pub duration: f64,
+    /// The `fault_status` bit that isolates it.
+    pub bit: u32,
+    /// The target [s] for the delay from `reference` (None: none set).
+    pub target: Option<f64>,
+    /// The target is known to be missed (docs/faults.md says why): reported, not asserted.
+    pub known_miss: bool,
+    /// What the delay is measured from [s]: the onset, or for an offset or gain error the
+    /// start of the next free motion.
+    pub reference: f64,
+    /// The row's name in docs/faults.md.
+    pub label: &'static str,
+}
+
+const fn case(
+    kind: FaultKind,
+    magnitude: f64,
+    (onset, duration): (f64, f64),
+    target: Option<f64>,
+    reference: f64,
+    label: &'static str,
+) -> Case {
+    let bit = match kind {
+        FaultKind::EncoderJump | FaultKind::EncoderStuck => status::ENCODER,
+        _ => status::CURRENT,
+    };
+    Case {
+        kind,
+        magnitude,
+        onset,
+        duration,
+        bit,
+        target,
+        known_miss: false,
+        reference,
+        label,
+    }
+}
+
+/// `c` with its target known to be missed.
+const fn known_miss(mut c: Case) -> Case {
+    c.known_miss = true;
+    c
+}
+
+use FaultKind::{
+    CurrentGain, CurrentNan, CurrentOffset, CurrentStuck, CurrentZero, EncoderJump, EncoderStuck,
+};
+
+const MS10: Option<f64> = Some(0.01);
+const MS50: Option<f64> = Some(0.05);
+const MS100: Option<f64> = Some(0.1);
+
+/// The detection table's faults and the targets.
+pub const CASES: [Case; 17] = [
+    case(
+        CurrentStuck,
+        1.0,
+        (APPLY, 0.3),
+        MS10,
+        APPLY,
+        "current stuck, apply 1.25 -> 7 kN (4.092 s)",
+    ),
+    case(
+        CurrentStuck,
+        1.0,
+        (HOLD, 0.3),
+        MS10,
+        HOLD,
+        "current stuck, hold 1.25 kN (3.5 s)",
+    ),
+    case(
+        CurrentNan,
+        1.0,
+        (APPLY, 0.3),
+        MS10,
+        APPLY,
+        "current NaN, apply",
+    ),
+    case(
+        CurrentNan,
+        1.0,
+        (HOLD, 0.3),
+        MS10,
+        HOLD,
+        "current NaN, hold",
+    ),
+    case(
+        CurrentZero,
+        1.0,
+        (APPLY, 0.3),
+        MS10,
+        APPLY,
+        "current zero, apply",
+    ),
+    case(
+        CurrentZero,
+        1.0,
+        (HOLD, 0.3),
+        MS10,
+        HOLD,
+        "current zero, hold",
+    ),
+    case(
+        EncoderJump,
+        1.0,
+        (APPLY, 0.3),
+        MS10,
+        APPLY,
+        "encoder jump +1 rad, apply",
+    ),
+    case(
+        EncoderJump,
+        1.0,
+        (HOLD, 0.3),
+        MS10,
+        HOLD,
+        "encoder jump +1 rad, hold",
+    ),
+    case(
+        EncoderJump,
+        -1.0,
+        (HOLD, 0.3),
+        MS10,
+        HOLD,
+        "encoder jump -1 rad, hold",
+    ),
+    case(
+        EncoderStuck,
+        1.0,
+        (APPLY, 0.3),
+        MS50,
+        APPLY,
+        "encoder frozen, apply",
+    ),
+    case(
+        EncoderStuck,
+        1.0,
+        (HOLD, 0.8),
+        None,
+        HOLD,
+        "encoder frozen, hold 1.25 kN (3.5 s)",
+    ),
+    case(
+        CurrentOffset,
+        2.0,
+        (1.5, 1.0),
+        MS100,
+        RELEASE,
+        "offset +2 A from a 4 kN hold (1.5 s), release at 1.809 s",
+    ),
+    case(
+        CurrentOffset,
+        -2.0,
+        (1.5, 1.0),
+        MS100,
+        RELEASE,
+        "offset -2 A, same",
+    ),
+    case(
+        CurrentOffset,
+        2.0,
+        (2.2, 1.0),
+        MS100,
+        FROM_ZERO,
+        "offset +2 A released (2.2 s), apply at 2.761 s",
+    ),
+    case(
+        CurrentGain,
+        0.8,
+        (2.2, 1.0),
+        MS100,
+        FROM_ZERO,
+        "gain x0.8 released (2.2 s), apply at 2.761 s",
+    ),
+    known_miss(case(
+        CurrentGain,
+        1.2,
+        (1.5, 1.0),
+        MS100,
+        RELEASE,
+        "gain x1.2 from a 4 kN hold, release at 1.809 s",
+    )),
+    known_miss(case(
+        CurrentGain,
+        1.2,
+        (2.2, 1.0),
+        MS100,
+        FROM_ZERO,
+        "gain x1.2 released, apply at 2.761 s",
+    )),
+];
+
+/// The steps of the detection table [s].
+pub const DETECTION_STEPS: [f64; 3] = [2e-4, 1e-3, 2e-3];
+
+/// One measured cell of the detection table.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    /// The step [s].
+    pub h: f64,
+    /// The delay of the case's bit from its reference [s]; None: missed.
+    pub delay: Option<f64>,
+    /// The other bit rose too, during the fault.
+    pub other_bit: bool,
+}
+
+/// One row of the detection table: a [`Case`] measured.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DetectionRow {
+    pub label: String,
+    /// `fault_kind`'s name.
+    pub kind: String,
+    pub magnitude: f64,
+    pub onset: f64,
+    pub duration: f64,
+    pub reference: f64,
+    pub target: Option<f64>,
+    pub known_miss: bool,
+    /// One per step of [`DETECTION_STEPS`].
+    pub cells: Vec<Cell>,
+}
+
+impl DetectionRow {
+    /// The target holds at the first step (0.2 ms); true where none is set.
+    pub fn meets_target(&self) -> bool {
+        self.target.is_none_or(|target| {
+            self.cells[0]
+                .delay
+                .is_some_and(|d| (0.0..=target).contains(&d))
+        })
+    }
+}
+
+/// The first sample at or after `from` [s] with `bit` set, as a delay from `reference` [s].
+fn delay(t: &Trace, from: f64, reference: f64, bit: u32) -> Option<f64> {
+    let k0 = (from / t.h).round() as usize;
+    let k = t.status[k0..].iter().position(|&s| s & bit != 0)?;
+    Some((k0 + k) as f64 * t.h - reference)
+}
+
+/// The detection delay of every case of [`CASES`] at every step of [`DETECTION_STEPS`], and
+/// whether the other bit rose during the fault.
+pub fn detection(p: &EstimatorParams) -> Vec<DetectionRow> {
+    CASES
+        .par_iter()
+        .map(|c| DetectionRow {
+            label: c.label.to_owned(),
+            kind: format!("{:?}", c.kind),
+            magnitude: c.magnitude,
+            onset: c.onset,
+            duration: c.duration,
+            reference: c.reference,
+            target: c.target,
+            known_miss: c.known_miss,
+            cells: DETECTION_STEPS
+                .iter()
+                .map(|&h| {
+                    let t = run(
+                        p,
+                        Profile::Stepwise,
+                        faulted(c.kind, c.onset, c.duration, c.magnitude),
+                        h,
+                        (0.0, c.onset + c.duration + 0.3),
+                    );
+                    let other = delay(&t, c.onset, 0.0, !c.bit & 3)
+                        .is_some_and(|d| d < c.onset + c.duration);
+                    Cell {
+                        h,
+                        delay: delay(&t, c.onset, c.reference, c.bit),
+                        other_bit: other,
+                    }
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// The step of the fallback runs [s].
+pub const FALLBACK_STEP: f64 = 2e-4;
+
+/// A fallback run goes on this long after the fault clears [s].
+pub const FALLBACK_AFTER: f64 = 0.4;
+
+/// The current faults of the fallback runs: (kind, magnitude, onset [s], duration [s]).
+pub const FALLBACK_CASES: [(FaultKind, f64, f64, f64); 4] = [
+    (CurrentStuck, 1.0, APPLY, 0.3),
+    (CurrentNan, 1.0, APPLY, 0.3),
+    (CurrentZero, 1.0, APPLY, 0.3),
+    (CurrentOffset, 2.0, 1.5, 1.5),
+];
+
+/// The fused estimate during and after a current fault.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fallback {
+    pub kind: String,
+    pub magnitude: f64,
+    /// The fused RMSE over the fault over the stiffness model's (an offset: from its
+    /// detection on).
+    pub rmse_ratio: f64,
+    /// `fault_status` is 0 this long after the fault clears [s] (None: not within
+    /// [`FALLBACK_AFTER`]).
+    pub cleared_after: Option<f64>,
+    /// From 100 ms after the fault clears, the largest `|fused - estimator alone|` over
+    /// `max(|estimator alone|, 1 kN)`.
+    pub worst_difference: f64,
+}
+
+/// [`FALLBACK_CASES`] at [`FALLBACK_STEP`] on the stepwise profile.
+///
+/// # Errors
+/// [`CalibrationError::Data`] if a current fault is never detected.
+pub fn fallback(p: &EstimatorParams) -> Result<Vec<Fallback>, CalibrationError> {
+    let h = FALLBACK_STEP;
+    FALLBACK_CASES
+        .par_iter()
+        .map(|&(kind, m, onset, duration)| {
+            let t = run(
+                p,
+                Profile::Stepwise,
+                faulted(kind, onset, duration, m),
+                h,
+                (0.0, onset + duration + FALLBACK_AFTER),
+            );
+            let k0 = (onset / h).round() as usize;
+            let k1 = ((onset + duration) / h).round() as usize;
+            let detected = k0
+                + t.status[k0..]
+                    .iter()
+                    .position(|&s| s & status::CURRENT != 0)
+                    .ok_or_else(|| {
+                        CalibrationError::data(
+                            &format!("fallback {kind:?} {m}"),
+                            "the current fault is never detected",
+                        )
+                    })?;
+            let from = if kind == CurrentOffset { detected } else { k0 };
+            let ratio = rmse(&t.fused[from..k1], &t.exact[from..k1])
+                / rmse(&t.stiffness[from..k1], &t.exact[from..k1]);
+            let back = k1 + (0.1 / h).round() as usize;
+            let worst = (back..t.fused.len())
+                .map(|k| (t.fused[k] - t.plain[k]).abs() / t.plain[k].abs().max(1000.0))
+                .fold(0.0, f64::max);
+            let cleared = t.status[k1..].iter().position(|&s| s == 0);
+            Ok(Fallback {
+                kind: format!("{kind:?}"),
+                magnitude: m,
+                rmse_ratio: ratio,
+                cleared_after: cleared.map(|k| k as f64 * h),
+                worst_difference: worst,
+            })
+        })
+        .collect()
+}
+
+/// The plant presets and variants of the fault-free runs, by name.
+fn variants() -> Vec<(String, PlantParams)> {
+    let presets = ["@hot", "@worn", "@method-like"].map(str::to_owned);
+    let settings = [
+        ("stiffness_scale", [0.8, 1.25].as_slice()),
+        ("encoder_offset", &[-2.0, -0.5, 0.5, 2.0]),
+        ("friction_scale", &[0.5, 2.0]),
+    ]
+    .into_iter()
+    .flat_map(|(name, values)| values.iter().map(move |v| format!("{name}={v}")));
+    presets
+        .into_iter()
+        .chain(settings)
+        .map(|s| {
+            let plant = plant_fmu::plant_params(std::slice::from_ref(&s))
+                .expect("a built-in plant preset or variant");
+            (s, plant)
+        })
+        .collect()
+}
+
+/// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles on the
+/// default plant at 0.1-2 ms; the stepwise profile at 0.2 and 2 ms on the presets and
+/// variants; the panic profile at 0.2 ms on the plant of tests/test_plant_fmu.py (the
+/// stiffness model 2x off in the holds).
+pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
+    let mut cases = Vec::new();
+    for profile in [
+        Profile::Stepwise,
+        Profile::Ramp,
+        Profile::Abs,
+        Profile::Panic,
+        Profile::Random,
+    ] {
+        for h in [1e-4, 2e-4, 5e-4, 1e-3, 2e-3] {
+            cases.push(("default".into(), profile, PlantParams::default(), h));
+        }
+    }
+    cases.push((
+        "noise_seed=7 friction_scale=1.3 air_gap=0.35 mm stiffness_scale=0.9 current_offset=-0.05"
+            .into(),
+        Profile::Panic,
+        plant_fmu::plant_params(&[
+            "noise_seed=7",
+            "friction_scale=1.3",
+            "air_gap=0.00035",
+            "stiffness_scale=0.9",
+            "current_offset=-0.05",
+        ])
+        .expect("the plant settings of tests/test_plant_fmu.py"),
+        2e-4,
+    ));
+    for (name, plant) in variants() {
+        for h in [2e-4, 2e-3] {
+            cases.push((name.clone(), Profile::Stepwise, plant.clone(), h));
+        }
+    }
+    cases
+}
+
+/// One fault-free run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FaultFree {
+    /// Profile, plant and step.
+    pub run: String,
+    /// Samples with `fault_status` != 0.
+    pub alarms: usize,
+    /// The first of them [s].
+    pub first: Option<f64>,
+}
+
+/// Every run of [`fault_free_cases`], whole profiles.
+pub fn fault_free(p: &EstimatorParams) -> Vec<FaultFree> {
+    fault_free_cases()
+        .into_par_iter()
+        .map(|(name, profile, plant, h)| {
+            let t = run(p, profile, plant, h, (0.0, profile.duration()));
+            FaultFree {
+                run: format!("{profile} {name} h={h}"),
+                alarms: t.status.iter().filter(|&&s| s != 0).count(),
+                first: t.status.iter().position(|&s| s != 0).map(|k| k as f64 * h),
+            }
+        })
+        .collect()
+}
+
+/// Everything measured: `faults.json`, and its tables as `faults.md`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FaultReport {
+    pub detection: Vec<DetectionRow>,
+    pub fallback_step: f64,
+    pub fallback_after: f64,
+    pub fallback: Vec<Fallback>,
+    pub fault_free: Vec<FaultFree>,
+}
+
+impl FaultReport {
+    /// Measures everything with the estimator `p`.
+    ///
+    /// # Errors
+    /// As [`fallback`].
+    pub fn measure(p: &EstimatorParams) -> Result<Self, CalibrationError> {
+        Ok(FaultReport {
+            detection: detection(p),
+            fallback_step: FALLBACK_STEP,
+            fallback_after: FALLBACK_AFTER,
+            fallback: fallback(p)?,
+            fault_free: fault_free(p),
+        })
+    }
+
+    /// The detection table (docs/faults.md), the fallback figures and the fault-free runs.
+    pub fn markdown(&self) -> String {
+        format!(
+            "{}\n{}\n{}",
+            detection_table(&self.detection),
+            fallback_lines(&self.fallback, self.fallback_after),
+            fault_free_lines(&self.fault_free)
+        )
+    }
+
+    /// Writes [`Self::markdown`] to `markdown` and the report as JSON to `json`, each
+    /// atomically.
+    ///
+    /// # Errors
+    /// [`CalibrationError::Io`] naming the file that could not be written.
+    pub fn write(&self, markdown: &Path, json: &Path) -> Result<(), CalibrationError> {
+        crate::recording::write_atomic(markdown, |out| {
+            std::io::Write::write_all(out, self.markdown().as_bytes())
+        })
+        .map_err(|e| CalibrationError::io(markdown, e))?;
+        crate::write_json(json, self)
+    }
+}
+
+/// The runs of `runs` with an alarm.
+pub fn false_alarms(runs: &[FaultFree]) -> impl Iterator<Item = &FaultFree> {
+    runs.iter().filter(|r| r.alarms > 0)
+}
+
+/// The detection table of docs/faults.md: a delay per step, "missed", the other bit noted, a
+/// target missed at 0.2 ms in bold.
+pub fn detection_table(rows: &[DetectionRow]) -> String {
+    let mut md = String::from("| fault, onset | target | 0.2 ms | 1 ms | 2 ms |\n");
+    md.push_str("|---|---|---|---|---|\n");
+    for row in rows {
+        let cells: Vec<String> = row
+            .cells
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                let d = c
+                    .delay
+                    .map_or("missed".to_owned(), |d| format!("{:.1} ms", d * 1e3));
+                let d = if i == 0 && !row.meets_target() {
+                    format!("**{d}**")
+                } else {
+                    d
+                };
+                format!("{d}{}", if c.other_bit { " (+ other bit)" } else { "" })
+            })
+            .collect();
+        md.push_str(&format!(
+            "| {} | {} | {} |\n",
+            row.label,
+            row.target
+                .map_or("-".into(), |t| format!("{:.0} ms", t * 1e3)),
+            cells.join(" | ")
+        ));
+    }
+    md
+}
+
+/// One line per fallback run; `after` [s] as [`FALLBACK_AFTER`].
+pub fn fallback_lines(runs: &[Fallback], after: f64) -> String {
+    runs.iter()
+        .map(|f| {
+            format!(
+                "{} {}: fused RMSE / stiffness RMSE during the fault {:.3}; fault_status 0 {} after it clears; from 100 ms after it, |fused - estimator alone| <= {:.2} % (of max(|F|, 1 kN))\n",
+                f.kind,
+                f.magnitude,
+                f.rmse_ratio,
+                f.cleared_after.map_or_else(
+                    || format!("not within {:.0} ms", after * 1e3),
+                    |c| format!("{:.1} ms", c * 1e3)
+                ),
+                f.worst_difference * 100.0
+            )
+        })
+        .collect()
+}
+
+/// The count of fault-free runs and of those with an alarm, and a line per such run.
+pub fn fault_free_lines(runs: &[FaultFree]) -> String {
+    let mut md = format!(
+        "fault-free runs: {}, runs with a false alarm: {}\n",
+        runs.len(),
+        false_alarms(runs).count()
+    );
+    for r in false_alarms(runs) {
+        md.push_str(&format!(
+            "  {}: {} samples with fault_status != 0, the first at {:?} s\n",
+            r.run, r.alarms, r.first
+        ));
+    }
+    md
+}
