@@ -1,6 +1,7 @@
 """The documentation states what the build produces: each generated block (the variable
-tables of both FMUs, the results table) appears, current, in the file that holds it
-(`readme_tables.DOCS`; regenerate with `python -m harness.readme_tables --write`)."""
+tables of both FMUs, the results, adaptive-mode, closed-loop, sensor-fault and communication-step
+figures) appears, current, in the file that holds it (`readme_tables.DOCS`; regenerate with
+`python -m harness.readme_tables --write`)."""
 
 import re
 import subprocess
