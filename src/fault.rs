@@ -73,7 +73,9 @@ const FREE_MARGIN: f64 = 6.0;
 const FIT_MAX_STEP: f64 = 2.5e-4;
 /// A free-motion fit judges after this much motion [s].
 const FIT_TIME: f64 = 5e-3;
-/// ... and judges the gain only when `km i_f / gamma` spreads by this (standard deviation) [N].
+/// ... and measures the gain only when `km i_f / gamma` spreads by this (standard deviation)
+/// [N]: a release's free motion is slow and even (measured: 0.6-0.8 kN on the stepwise
+/// profile), its slope says nothing of the gain.
 const FIT_SPREAD: f64 = 2000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
@@ -185,19 +187,16 @@ impl Fit {
         self.xr += h * x * r;
     }
 
-    /// `(b0, b1)` (`b1` = 0 while `x` spreads too little), after `FIT_TIME` of motion.
-    fn coefficients(&self) -> Option<(f64, f64)> {
+    /// `(b0, b1)` after `FIT_TIME` of motion; `b1` `None` (and `b0` the mean residual) while
+    /// `x` spreads less than `FIT_SPREAD`.
+    fn coefficients(&self) -> Option<(f64, Option<f64>)> {
         if self.time < FIT_TIME {
             return None;
         }
         let (mx, mr) = (self.x / self.time, self.r / self.time);
         let var = (self.xx / self.time - mx * mx).max(0.0);
-        let b1 = if var.sqrt() >= FIT_SPREAD {
-            (self.xr / self.time - mx * mr) / var
-        } else {
-            0.0
-        };
-        Some((mr - b1 * mx, b1))
+        let b1 = (var.sqrt() >= FIT_SPREAD).then(|| (self.xr / self.time - mx * mr) / var);
+        Some((mr - b1.unwrap_or(0.0) * mx, b1))
     }
 }
 
@@ -240,9 +239,9 @@ pub struct FaultDetector {
     invalid: f64,
     invalids: u32,
     /// The free-motion fit under way, and the last fit `(b0, b1)` of each direction (closing,
-    /// opening).
+    /// opening), `b1` `None` where `x` spread too little.
     fit: Fit,
-    fitted: [Option<(f64, f64)>; 2],
+    fitted: [Option<(f64, Option<f64>)>; 2],
     /// Seconds since the last invalid or stuck current (the fit waits `recovery_time`).
     direct_quiet: f64,
     current_fault: Flag,
@@ -292,7 +291,7 @@ impl FaultDetector {
             ("fit", fit.time + fit.x + fit.xx + fit.r + fit.xr),
             ("fitted", {
                 let ((a, b), (c, d)) = (closing.unwrap_or_default(), opening.unwrap_or_default());
-                a + b + c + d
+                a + b.unwrap_or_default() + c + d.unwrap_or_default()
             }),
             ("quiet", self.current_fault.quiet + self.encoder_fault.quiet),
             (
@@ -411,14 +410,19 @@ impl FaultDetector {
         } else {
             self.fit = Fit::default();
         }
-        // The mean of the two directions: the friction's error, of opposite signs, cancels.
-        let residual_evidence = match self.fitted {
-            [Some((a0, a1)), Some((r0, r1))] => {
-                let (b0, b1) = (0.5 * (a0 + r0), 0.5 * (a1 + r1));
-                b0.abs() > fp.residual_threshold || b1.abs() > fp.gain_threshold
-            }
+        // The offset: the mean of the two directions, the friction's error (of opposite signs)
+        // cancels. The gain: the mean of the slopes measured (the friction's error, constant
+        // within a stroke, is in `b0`); a release alone measures none.
+        let offset_evidence = match self.fitted {
+            [Some((a0, _)), Some((r0, _))] => (0.5 * (a0 + r0)).abs() > fp.residual_threshold,
             _ => false,
         };
+        let gain_evidence = match self.fitted.map(|f| f.and_then(|(_, b1)| b1)) {
+            [Some(a1), Some(r1)] => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
+            [Some(b1), None] | [None, Some(b1)] => b1.abs() > fp.gain_threshold,
+            [None, None] => false,
+        };
+        let residual_evidence = offset_evidence || gain_evidence;
 
         self.current_fault
             .update(!valid || stuck || residual_evidence, h, fp.recovery_time);

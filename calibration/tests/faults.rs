@@ -375,7 +375,7 @@ const CASES: [Case; 17] = [
         2.2,
         1.0,
         status::CURRENT,
-        None,
+        Some(0.1),
         FROM_ZERO,
         "gain x1.2, released, then apply",
     ),
