@@ -22,8 +22,10 @@
 //!   angle, where the stiffness model is 0 and the clamp force truly is), the torque model's
 //!   force is its own error alone: friction and inertia, no force-dependent term. It is fitted
 //!   per episode as `b0 + b1 * km i_f / gamma`: an offset shows in `b0` (km/gamma = 1.15 kN per
-//!   A), a gain error `g` in `b1 = (g - 1)/g`. `|b0|` beyond `residual_threshold` or `|b1|`
-//!   beyond `gain_threshold` is a current fault, until an episode fits healthy again.
+//!   A), a gain error `g` in `b1 = (g - 1)/g`. `b0` is averaged over the last episode of each
+//!   direction, `b1` over those in which `km i_f / gamma` spreads (an apply's acceleration; a
+//!   release's even motion measures none). `|b0|` beyond `residual_threshold` or `|b1|` beyond
+//!   `gain_threshold` is a current fault, until an episode fits healthy again.
 //!   (In contact a current offset cannot be told from a stiffness-model error of the same size
 //!   by the residual: both bias one model against the other in both directions.)
 //!
@@ -67,9 +69,9 @@ const MOTION_SPEED: f64 = 20.0;
 /// Free motion: this far below the contact angle at least [rad] (the encoder's zero error and
 /// the wear of a field brake move the true contact by a few rad).
 const FREE_MARGIN: f64 = 6.0;
-/// The free-motion fit runs at steps up to this [s]: at longer ones the differentiator's
-/// acceleration in the hard accelerations of free motion is too coarse (measured: the fit's
-/// offset of a healthy sensor reaches 2-9 kN per episode at 1-2 ms, 1 kN at 0.2 ms).
+/// The free-motion fit runs at steps up to this [s]: at longer ones the current read once a step
+/// misses the current's steps and its response to the step's held inputs (measured: a healthy
+/// sensor's mean fit offset reaches 1.8 kN at 1 ms, 4.3 kN at 2 ms, 0.75 kN at 0.2 ms).
 const FIT_MAX_STEP: f64 = 2.5e-4;
 /// A free-motion fit judges after this much motion [s].
 const FIT_TIME: f64 = 5e-3;
