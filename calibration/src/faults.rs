@@ -289,14 +289,14 @@ pub const CASES: [Case; 17] = [
         RELEASE,
         "gain x1.2 from a 4 kN hold, release at 1.809 s",
     )),
-    known_miss(case(
+    case(
         CurrentGain,
         1.2,
         (2.2, 1.0),
         MS100,
         FROM_ZERO,
         "gain x1.2 released, apply at 2.761 s",
-    )),
+    ),
 ];
 
 /// The steps of the detection table [s].
