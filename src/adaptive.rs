@@ -140,6 +140,7 @@ impl AdaptiveParams {
     };
 
     /// Whether the adaptive mode is selected.
+    #[inline]
     pub fn adaptive(&self) -> bool {
         self.estimator_mode == 1
     }
@@ -278,6 +279,7 @@ impl Adaptation {
     }
 
     /// Eq. (14) on the adapted curve: `calibrated` (for the step) scaled and shifted.
+    #[inline]
     pub fn curve(&self, calibrated: &StiffnessParams) -> StiffnessParams {
         StiffnessParams {
             a3: self.scale * calibrated.a3,

@@ -8,10 +8,10 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::adaptive::{Adaptation, AdaptiveParams};
-use crate::fault::FaultParams;
+use crate::fault::{FaultConstants, FaultParams};
 use crate::kalman::KalmanFilter;
 use crate::stiffness::StiffnessParams;
-use crate::torque_balance::{Differentiator, TorqueBalanceParams};
+use crate::torque_balance::{AtRest, Differentiator, TorqueBalanceParams};
 
 /// The bounds of every parameter, `(min, max)` both included, `None` for unbounded: the one
 /// declaration of each. The FMU's variable table writes them into modelDescription.xml and
@@ -124,6 +124,10 @@ pub struct Discretisation {
     /// The differentiator's substeps: their number and length [s].
     pub substeps: u32,
     pub substep: f64,
+    /// The torque balance model at rest, for the fault detector ([`crate::fault`]).
+    pub at_rest: AtRest,
+    /// The fault detector's constants for the step.
+    pub fault: FaultConstants,
 }
 
 /// Relative tolerance within which a step counts as a whole multiple or fraction of the
@@ -318,6 +322,8 @@ impl EstimatorParams {
             } else {
                 step / f64::from(substeps)
             },
+            at_rest: self.torque_balance.at_rest(),
+            fault: FaultConstants::new(&self.fault, step),
         }
     }
 }
@@ -590,6 +596,7 @@ impl VirtualSensor {
     }
 
     /// The outputs of the last sample (held over rejected samples, with their status).
+    #[inline]
     pub fn estimate(&self) -> &Estimate {
         &self.last
     }
@@ -600,6 +607,7 @@ impl VirtualSensor {
     }
 
     /// Freezes (`true`) or releases the adaptive mode's curve: while frozen its estimates hold.
+    #[inline]
     pub fn freeze_adaptation(&mut self, frozen: bool) {
         self.adaptation_frozen = frozen;
     }
@@ -623,12 +631,14 @@ impl VirtualSensor {
     }
 
     /// The encoder speed [rad/s] and the filtered current [A] of the last sample.
+    #[inline]
     pub fn speed_and_current(&self) -> (f64, f64) {
         self.differentiator.speed_and_current()
     }
 
     /// Replaces the fused estimate of the last sample, and the filter's state, by `force`, and
     /// its status by `status` (the fallback of [`crate::fault`] on a sensor fault).
+    #[inline]
     pub fn fall_back(&mut self, force: f64, status: SampleStatus) {
         self.filter.x[0] = force;
         self.last.clamp_force = force;
@@ -644,6 +654,18 @@ impl VirtualSensor {
     /// Processes one sample taken `d.step` seconds after the previous one, `d` being
     /// [`p.at_step`](EstimatorParams::at_step) of that interval.
     pub fn step(
+        &mut self,
+        p: &EstimatorParams,
+        d: &Discretisation,
+        motor_angle: f64,
+        current_q: f64,
+    ) -> &Estimate {
+        self.step_inlined(p, d, motor_angle, current_q)
+    }
+
+    /// [`VirtualSensor::step`], inlined where it is called (the fault detector's sample).
+    #[inline(always)]
+    pub(crate) fn step_inlined(
         &mut self,
         p: &EstimatorParams,
         d: &Discretisation,

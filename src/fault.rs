@@ -154,6 +154,30 @@ impl Default for FaultParams {
     }
 }
 
+/// The detector's constants for one step `h` (in [`Discretisation`], evaluated once per step
+/// size): the expressions of [`FaultDetector::step`] they stand for, so the same bits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FaultConstants {
+    /// The jump test's bound after an interval of `h` as well.
+    jump_bound: f64,
+}
+
+impl FaultConstants {
+    /// The constants for the step `h`.
+    pub fn new(fp: &FaultParams, h: f64) -> Self {
+        FaultConstants {
+            jump_bound: jump_bound(fp, h, h),
+        }
+    }
+}
+
+/// The largest |second difference| of the angle over the intervals `h1` then `h` [rad]: the
+/// quantisation margin and the motion `acceleration_limit` allows.
+#[inline]
+fn jump_bound(fp: &FaultParams, h: f64, h1: f64) -> f64 {
+    fp.angle_tolerance * (1.0 + h / h1) + fp.acceleration_limit * h * (h + h1) / 2.0
+}
+
 /// The encoder history of the jump and freeze tests.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 struct Encoder {
@@ -253,12 +277,14 @@ pub struct FaultDetector {
 
 impl FaultDetector {
     /// `fault_status`: [`status`] bits.
+    #[inline]
     pub fn status(&self) -> u32 {
         u32::from(self.current_fault.active) * status::CURRENT
             + u32::from(self.encoder_fault.active) * status::ENCODER
     }
 
     /// Whether a fault is active: what an adaptive estimator must not learn from.
+    #[inline]
     pub fn fault_active(&self) -> bool {
         self.status() != 0
     }
@@ -314,6 +340,7 @@ impl FaultDetector {
     /// One sample through `sensor` ([`VirtualSensor::step`]) with detection, isolation and
     /// fallback; with `p.fault.detection == 0`, or an angle that the sensor skips, the sensor
     /// alone.
+    #[inline(always)]
     pub fn step<'a>(
         &mut self,
         sensor: &'a mut VirtualSensor,
@@ -355,7 +382,7 @@ impl FaultDetector {
                 e.rate = None;
             }
         }
-        let (angle, jumped, overran) = self.encoder_check(fp, motor_angle, h);
+        let (angle, jumped, overran) = self.encoder_check(fp, d, motor_angle, h);
         let previous = self.current;
         if valid {
             if previous.is_some_and(|c| c.to_bits() == current_q.to_bits()) {
@@ -374,11 +401,11 @@ impl FaultDetector {
         };
         let stuck = valid && lasted(self.repeated, fp.stuck_time) && self.repeats >= MIN_REPEATS;
 
-        let e = *sensor.step(p, d, angle, current);
+        let e = *sensor.step_inlined(p, d, angle, current);
         let (speed, filtered) = sensor.speed_and_current();
 
         // A still encoder against a torque imbalance: frozen.
-        let at_rest = p.torque_balance.force(filtered, 0.0, 0.0);
+        let at_rest = d.at_rest.force(filtered);
         let imbalance = fp.imbalance_force + IMBALANCE_SHARE * e.stiffness.abs();
         if self.still > 0.0 && valid && (at_rest - e.stiffness).abs() > imbalance {
             self.imbalanced += h;
@@ -436,8 +463,15 @@ impl FaultDetector {
             (false, true) if self.frozen => at_rest,
             (false, true) => e.clamp_force,
             (true, true) => self.output,
-        }
-        .clamp(-p.force_limit, p.force_limit);
+        };
+        // `clamp` without its check of the bounds' order (`force_limit > 0`).
+        let output = if output < -p.force_limit {
+            -p.force_limit
+        } else if output > p.force_limit {
+            p.force_limit
+        } else {
+            output
+        };
         let status = if !current_q.is_finite() {
             SampleStatus::NonFinite
         } else if !valid {
@@ -455,7 +489,14 @@ impl FaultDetector {
     /// The jump and freeze tests on a finite raw angle: the corrected angle, whether it jumped
     /// (the jump is removed) and whether it has been still for longer than a motor moving at
     /// the last speed can stop in.
-    fn encoder_check(&mut self, fp: &FaultParams, raw: f64, h: f64) -> (f64, bool, bool) {
+    #[inline]
+    fn encoder_check(
+        &mut self,
+        fp: &FaultParams,
+        d: &Discretisation,
+        raw: f64,
+        h: f64,
+    ) -> (f64, bool, bool) {
         let Some(prev) = self.encoder else {
             self.encoder = Some(Encoder {
                 raw,
@@ -484,8 +525,11 @@ impl FaultDetector {
             // beyond the acceleration a working current loop allows: no jump then.
             if let (Some((v1, h1)), false) = (prev.rate, self.frozen || self.current_fault.active) {
                 let excess = angle - (prev.angle + v1 * h);
-                let bound = fp.angle_tolerance * (1.0 + h / h1)
-                    + fp.acceleration_limit * h * (h + h1) / 2.0;
+                let bound = if h1 == h {
+                    d.fault.jump_bound
+                } else {
+                    jump_bound(fp, h, h1)
+                };
                 if excess.abs() > bound {
                     self.correction -= excess;
                     angle -= excess;
@@ -494,7 +538,12 @@ impl FaultDetector {
                 }
             }
             rate = Some((v, h));
-            moving_speed = (angle - prev.angle).abs() / span;
+            // |a| / h is |a / h| bit for bit: no second division over a single interval.
+            moving_speed = if jumped || span != h {
+                (angle - prev.angle).abs() / span
+            } else {
+                v.abs()
+            };
         }
         self.encoder = Some(Encoder {
             raw,

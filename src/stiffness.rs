@@ -26,17 +26,20 @@ pub struct StiffnessParams {
 
 impl StiffnessParams {
     /// The angle of Eq. (14): motor angle past the contact point.
+    #[inline]
     pub fn compression_angle(&self, motor_angle: f64) -> f64 {
         (motor_angle - self.contact_angle).max(0.0)
     }
 
     /// `B*u` of Eq. (20): the input part of Eq. (14), `a3*th^3 + a2*th^2 + a1*th`.
+    #[inline]
     pub fn input_force(&self, motor_angle: f64) -> f64 {
         let th = self.compression_angle(motor_angle);
         ((self.a3 * th + self.a2) * th + self.a1) * th
     }
 
     /// Eq. (14): `F(k) = a3*th^3 + a2*th^2 + a1*th + a0*F(k-1)`.
+    #[inline]
     pub fn force(&self, motor_angle: f64, previous_force: f64) -> f64 {
         self.input_force(motor_angle) + self.a0 * previous_force
     }

@@ -39,11 +39,42 @@ pub struct TorqueBalanceParams {
 impl TorqueBalanceParams {
     /// Eq. (8) with the friction term of Eq. (9): the force that balances the motor torque,
     /// given the motor speed `w` and acceleration `w_dot` from the encoder.
+    #[inline]
     pub fn force(&self, current_q: f64, w: f64, w_dot: f64) -> f64 {
         let s = (w / self.standstill_speed).clamp(-1.0, 1.0);
         let drive =
             self.torque_constant * current_q - self.inertia * w_dot - s * self.friction_torque;
         drive / (self.gear_gain + s * self.friction_load_coefficient)
+    }
+
+    /// [`TorqueBalanceParams::force`] at rest (`w = w_dot = 0`, Eq. 10) with its terms that do
+    /// not depend on the current evaluated once.
+    pub fn at_rest(&self) -> AtRest {
+        let s = (0.0 / self.standstill_speed).clamp(-1.0, 1.0);
+        AtRest {
+            torque_constant: self.torque_constant,
+            inertia_torque: self.inertia * 0.0,
+            friction_torque: s * self.friction_torque,
+            gain: self.gear_gain + s * self.friction_load_coefficient,
+        }
+    }
+}
+
+/// Eq. (8)-(10) at rest: the operations of [`TorqueBalanceParams::force`]`(i, 0, 0)` in its
+/// order, those without the current done once, so that [`AtRest::force`] has its bits.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AtRest {
+    torque_constant: f64,
+    inertia_torque: f64,
+    friction_torque: f64,
+    gain: f64,
+}
+
+impl AtRest {
+    /// The force at rest for the q-axis current `current_q` [A].
+    #[inline]
+    pub fn force(&self, current_q: f64) -> f64 {
+        (self.torque_constant * current_q - self.inertia_torque - self.friction_torque) / self.gain
     }
 }
 
@@ -63,11 +94,13 @@ impl LowPass {
     }
 
     /// The filtered signal `y`.
+    #[inline]
     pub fn value(&self) -> f64 {
         self.value
     }
 
     /// Integrates over `dt` towards `u`; returns `(y', y'')`.
+    #[inline]
     pub fn update(&mut self, u: f64, bandwidth: f64, dt: f64) -> (f64, f64) {
         let acceleration = bandwidth * (bandwidth * (u - self.value) - 2.0 * self.rate);
         self.rate += dt * acceleration;
@@ -112,6 +145,7 @@ impl Differentiator {
     /// Feeds one sample of angle [rad] and current [A] taken `n * dt` seconds after the previous
     /// one. The first sample sets both filters at rest on it, so that a non-zero initial angle
     /// or current causes no transient.
+    #[inline]
     pub fn update(&mut self, angle: f64, current: f64, bandwidth: f64, n: u32, dt: f64) -> Motion {
         let (angle_0, current_0) = *self.previous.get_or_insert_with(|| {
             self.angle = LowPass::at(angle);
@@ -137,6 +171,7 @@ impl Differentiator {
     }
 
     /// The speed [rad/s] and the filtered current [A] of the last sample.
+    #[inline]
     pub fn speed_and_current(&self) -> (f64, f64) {
         (self.angle.rate, self.current.value)
     }

@@ -671,21 +671,22 @@ impl Model for EstimatorFmu {
     /// after it one line saying how long it lasted.
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
         let interval = self.elapsed.unwrap_or(step);
-        let d = match self.discretisation {
-            Some((given, d)) if given == interval => d,
-            _ => {
-                self.discretisation
-                    .insert((interval, self.params.at_step(interval)))
-                    .1
-            }
+        // The cached discretisation by reference: it is not copied per step.
+        let d = match &mut self.discretisation {
+            Some((given, d)) if *given == interval => d,
+            slot => &mut slot.insert((interval, self.params.at_step(interval))).1,
         };
-        let e = *self.detector.step(
-            &mut self.sensor,
-            &self.params,
-            &d,
-            self.motor_angle,
-            self.motor_current_q,
-        );
+        // Only the two outputs the log lines name are kept, not a copy of the estimate.
+        let (clamp_force, status) = {
+            let e = self.detector.step(
+                &mut self.sensor,
+                &self.params,
+                d,
+                self.motor_angle,
+                self.motor_current_q,
+            );
+            (e.clamp_force, e.status)
+        };
         self.elapsed = Some(step);
         let faults = self.detector.status();
         if faults != self.fault_logged {
@@ -693,12 +694,11 @@ impl Model for EstimatorFmu {
                 if faults == 0 { Status::Ok } else { Status::Warning },
                 format_args!(
                     "fmi2DoStep: at t = {time} s fault_status {faults} (was {}): motor_angle = {:e}, motor_current_q = {:e}, clamp_force = {:e}",
-                    self.fault_logged, self.motor_angle, self.motor_current_q, e.clamp_force
+                    self.fault_logged, self.motor_angle, self.motor_current_q, clamp_force
                 ),
             );
             self.fault_logged = faults;
         }
-        let status = e.status;
         match self.episode {
             None if status == SampleStatus::Ok => Status::Ok,
             Some((previous, steps)) if status == SampleStatus::Ok => {
@@ -723,7 +723,7 @@ impl Model for EstimatorFmu {
                         status as u8,
                         self.motor_angle,
                         self.motor_current_q,
-                        e.clamp_force,
+                        clamp_force,
                         match status {
                             SampleStatus::Diverged => "the filter restarted from the stiffness model",
                             _ if faults & emb_force::fault::status::CURRENT != 0 && self.motor_angle.is_finite() => {

@@ -208,16 +208,23 @@ impl<M: Model> Instance<M> {
     }
 
     /// `Ok` if `f` is legal now, else the logged `fmi2Error`.
+    #[inline]
     pub(crate) fn check(&mut self, f: Function) -> Result<(), Status> {
         if f.is_legal_in(self.core.state) {
             Ok(())
         } else {
-            let state = self.core.state;
-            Err(self.fail(format_args!(
-                "{}: illegal call sequence (not allowed in state {state:?})",
-                f.name()
-            )))
+            Err(self.illegal(f))
         }
+    }
+
+    /// The logged `fmi2Error` of a call `f` illegal in the current state.
+    #[cold]
+    fn illegal(&mut self, f: Function) -> Status {
+        let state = self.core.state;
+        self.fail(format_args!(
+            "{}: illegal call sequence (not allowed in state {state:?})",
+            f.name()
+        ))
     }
 
     pub(crate) fn setup_experiment(&mut self, start_time: f64, stop_time: Option<f64>) -> Status {
@@ -330,8 +337,10 @@ impl<M: Model> Instance<M> {
         ))
     }
 
+    #[inline]
     pub(crate) fn do_step(&mut self, time: f64, step: f64) -> Status {
-        if !(step > 0.0 && step.is_finite()) {
+        // `step < INFINITY` is `is_finite` for a positive step, in one comparison.
+        if !(step > 0.0 && step < f64::INFINITY) {
             return self.fail(format_args!(
                 "fmi2DoStep: communication step size must be > 0 but was {step}"
             ));

@@ -143,6 +143,7 @@ impl Function {
         }
     }
 
+    #[inline]
     pub fn is_legal_in(self, state: State) -> bool {
         self.legal_states() & state.bit() != 0
     }
