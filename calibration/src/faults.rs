@@ -330,10 +330,10 @@ pub struct DetectionRow {
 }
 
 impl DetectionRow {
-    /// The target holds at the first step (0.2 ms); true where none is set.
-    pub fn meets_target(&self) -> bool {
+    /// The target holds at the `i`-th step of [`DETECTION_STEPS`]; true where none is set.
+    pub fn meets_target(&self, i: usize) -> bool {
         self.target.is_none_or(|target| {
-            self.cells[0]
+            self.cells[i]
                 .delay
                 .is_some_and(|d| (0.0..=target).contains(&d))
         })
@@ -602,7 +602,7 @@ pub fn false_alarms(runs: &[FaultFree]) -> impl Iterator<Item = &FaultFree> {
 }
 
 /// The detection table of docs/faults.md: a delay per step, "missed", the other bit noted, a
-/// target missed at 0.2 ms in bold.
+/// target missed in bold.
 pub fn detection_table(rows: &[DetectionRow]) -> String {
     let mut md = String::from("| fault, onset | target | 0.2 ms | 1 ms | 2 ms |\n");
     md.push_str("|---|---|---|---|---|\n");
@@ -615,7 +615,7 @@ pub fn detection_table(rows: &[DetectionRow]) -> String {
                 let d = c
                     .delay
                     .map_or("missed".to_owned(), |d| format!("{:.1} ms", d * 1e3));
-                let d = if i == 0 && !row.meets_target() {
+                let d = if !row.meets_target(i) {
                     format!("**{d}**")
                 } else {
                     d

@@ -38,7 +38,7 @@ fn detection_times_meet_the_targets_at_0_2_ms() {
     print!("{}", faults::detection_table(&rows));
     for row in &rows {
         if !row.known_miss {
-            assert!(row.meets_target(), "{}: {:?}", row.label, row.cells[0]);
+            assert!(row.meets_target(0), "{}: {:?}", row.label, row.cells[0]);
         }
     }
 }
