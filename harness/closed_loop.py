@@ -21,7 +21,14 @@ Tracking is judged on the plant's exact force F against the demand d:
     of the hold: a limit cycle reverses, a relaxing hold does not move.
   Each is reported as its worst (largest) value over the holds.
 
+Sensor faults on the loop closed on the estimate (`measure_faults`, docs/faults.md): each
+current and encoder fault of the plant's fault injection (FAULTS), FAULT_DURATION long from
+FAULT_ONSET in the stepwise profile's apply from 1.25 to 7 kN (its first FAULT_PROFILE_END
+seconds), judged by `fault_tracking`: the peak exact force over the largest demand, and mean
+|F - d| over the rest of the 7 kN hold from FAULT_SETTLE after the fault.
+
     python -m harness.closed_loop [PROFILE ...]    # prints the table of both loops
+    python -m harness.closed_loop --faults         # prints the sensor-fault table
 """
 
 import argparse
@@ -157,10 +164,93 @@ def measure(profiles=PROFILES) -> dict:
     }
 
 
+def rmse_ratio(rows: dict, profile: str) -> float:
+    """Tracking RMSE of the loop on the estimate over the loop on the force sensor."""
+    return rows[profile, "estimate"]["rmse"] / rows[profile, "force sensor"]["rmse"]
+
+
+# ------------------------------------------------------------------------ sensor faults
+
+FAULT_PROFILE_END = 8.0
+"""The fault runs co-simulate the first seconds of the stepwise profile [s]."""
+FAULT_ONSET, FAULT_DURATION = 4.092, 0.3
+"""Each fault's start, in the apply from 1.25 to 7 kN, and its length [s]."""
+FAULT_SETTLE = 0.5
+"""The hold error is judged from this long after the fault has cleared [s] ..."""
+FAULT_HOLD_END = 5.05
+"""... to the end of the 7 kN hold [s]."""
+FAULTS = {
+    1: ("stuck", 1.0),
+    2: ("offset +2 A", 2.0),
+    3: ("gain x1.2", 1.2),
+    4: ("NaN", 1.0),
+    5: ("zero", 1.0),
+    6: ("jump +1 rad", 1.0),
+    7: ("frozen encoder", 1.0),
+}
+"""The plant's `fault_kind` -> (the table's name, `fault_magnitude`)."""
+FAULT_PEAK = 1.2
+"""Target: the exact force peaks at most this times the largest demand."""
+
+
+def run_fault(kind: int | None) -> dict:
+    """The loop on the estimate over the fault runs' stretch, with fault `kind` (None: none)."""
+    demand = cosim.profile("stepwise")[: int(FAULT_PROFILE_END / cosim.H)]
+    fault = {}
+    if kind is not None:
+        fault = {
+            "fault_kind": kind,
+            "fault_start": FAULT_ONSET,
+            "fault_duration": FAULT_DURATION,
+            "fault_magnitude": FAULTS[kind][1],
+        }
+    parameters = {"feedback_source": 1, **fault}
+    return cosim.cosimulate(demand, parameters, None, force_feedback=lambda _k, row: row[ESTIMATE])
+
+
+def fault_tracking(recording: dict) -> tuple[float, float]:
+    """(peak force / largest demand, mean |F - d| over the rest of the hold after the fault)."""
+    f, d, t = recording["clamp_force"], recording["force_demand"], recording["time"]
+    after = (t > FAULT_ONSET + FAULT_DURATION + FAULT_SETTLE) & (t < FAULT_HOLD_END)
+    return float(f.max() / d.max()), float(np.mean(np.abs(f[after] - d[after])))
+
+
+@functools.cache
+def measure_faults() -> dict:
+    """{fault kind, None for the fault-free run: `fault_tracking`} (computed once per process:
+    the docs check and the fault tests share it)."""
+    return {kind: fault_tracking(run_fault(kind)) for kind in (None, *FAULTS)}
+
+
+def fault_free(rows: dict) -> str:
+    """The fault-free run's figures: peak ratio, hold error."""
+    peak, error = rows[None]
+    return f"{peak:.3f}, {error:.0f} N"
+
+
+def fault_table(rows: dict) -> str:
+    """Markdown table of `measure_faults()`'s rows, one column per fault, peaks beyond
+    FAULT_PEAK in bold."""
+    peak = lambda p: f"**{p:.3f}**" if p > FAULT_PEAK else f"{p:.3f}"
+    return "\n".join(
+        [
+            "| fault | " + " | ".join(name for name, _ in FAULTS.values()) + " |",
+            "|---|" + "---|" * len(FAULTS),
+            f"| peak / largest demand (target {FAULT_PEAK:g}) | " + " | ".join(peak(rows[k][0]) for k in FAULTS) + " |",
+            "| hold error after [N] | " + " | ".join(f"{rows[k][1]:.0f}" for k in FAULTS) + " |",
+        ]
+    )
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("profiles", nargs="*", default=PROFILES)
+    parser.add_argument("--faults", action="store_true", help="the sensor-fault table instead")
     args = parser.parse_args(argv)
+    if args.faults:
+        rows = measure_faults()
+        print(f"fault-free: {fault_free(rows)}\n\n{fault_table(rows)}")
+        return 0
     print(table(measure(tuple(args.profiles))))
     return 0
 

@@ -15,7 +15,11 @@ builds:
   variants -->` ...), a selection of its rows in README.md (`<!-- adaptive -->` ...);
 - the closed-loop table, from the fmpy co-simulations of `harness.closed_loop` (the force loop
   on the force sensor and on the estimate), in README.md between `<!-- closed-loop -->` and
-  `<!-- end closed-loop -->`;
+  `<!-- end closed-loop -->`, and from the same runs the README's ratio of the two loops' RMSE
+  on random (`<!-- random rmse ratio -->` ..., inline);
+- the sensor faults on the loop closed on the estimate, from the fmpy co-simulations of
+  `harness.closed_loop.measure_faults`: the table (`<!-- fault closed loop -->` ...) and the
+  fault-free run's figures (`<!-- fault-free closed loop -->` ..., inline) in docs/faults.md;
 - the sensor faults, from target/fmu/report/faults.md and faults.json (`emb-calibrate faults`,
   run by `./build-fmu`): the detection table (`<!-- fault detection -->` ...), the fallback
   figures (`<!-- fault fallback -->` ...) and the false-alarm count (`<!-- false alarms -->`
@@ -52,7 +56,14 @@ REPORT_JSON = cosim.FMU_DIR / "report" / "report.json"
 RESULTS = "results"
 """Name of the results block."""
 CLOSED_LOOP = "closed-loop"
-"""Name of the closed-loop block."""
+RMSE_RATIO = "random rmse ratio"
+"""Names of the closed-loop blocks: the table, the ratio of the RMSE on random."""
+RATIO_PROFILE = "random"
+"""The profile whose RMSE ratio the README states."""
+FAULT_LOOP = "fault closed loop"
+FAULT_FREE_LOOP = "fault-free closed loop"
+"""Names of docs/faults.md's blocks of the faults on the loop closed on the estimate: the
+table, the fault-free figures."""
 ESTIMATOR_PARAMETERS = "parameters EmbForceEstimator"
 """Name of the block of the estimator's parameters."""
 ADAPTIVE_VARIANTS = "adaptive variants"
@@ -84,7 +95,7 @@ STEP_FIGURES = "step figures"
 """Names of the communication-step blocks: docs/estimator.md's table, the README's figures."""
 STEPS_MD = cosim.FMU_DIR / "report" / "steps.md"
 STEPS_JSON = cosim.FMU_DIR / "report" / "steps.json"
-INLINE = {FALSE_ALARMS, STEP_FIGURES}
+INLINE = {FALSE_ALARMS, STEP_FIGURES, RMSE_RATIO, FAULT_FREE_LOOP}
 """The blocks that are one line of text inside a paragraph."""
 PRESETS = ("method-like", "hot", "worn")
 """The plant presets whose stepwise rows the results table gains (./build-fmu calibrates them)."""
@@ -101,10 +112,13 @@ DOCS = {
     ADAPTIVE: ROOT / "README.md",
     ADAPTIVE_VARIANTS: ROOT / "docs" / "adaptive.md",
     CLOSED_LOOP: ROOT / "README.md",
+    RMSE_RATIO: ROOT / "README.md",
     FAULTS: ROOT / "README.md",
     FAULT_DETECTION: ROOT / "docs" / "faults.md",
     FAULT_FALLBACK: ROOT / "docs" / "faults.md",
     FALSE_ALARMS: ROOT / "docs" / "faults.md",
+    FAULT_LOOP: ROOT / "docs" / "faults.md",
+    FAULT_FREE_LOOP: ROOT / "docs" / "faults.md",
     STEPS: ROOT / "docs" / "estimator.md",
     STEP_FIGURES: ROOT / "README.md",
 }
@@ -358,7 +372,22 @@ def step_figures(rep: dict) -> str:
 
 # ------------------------------------------------------------------------ blocks
 
-NAMED = {RESULTS, CLOSED_LOOP, ESTIMATOR_PARAMETERS, ADAPTIVE, ADAPTIVE_VARIANTS, FAULTS, FAULT_DETECTION, FAULT_FALLBACK, FALSE_ALARMS, STEPS, STEP_FIGURES}
+NAMED = {
+    RESULTS,
+    CLOSED_LOOP,
+    RMSE_RATIO,
+    ESTIMATOR_PARAMETERS,
+    ADAPTIVE,
+    ADAPTIVE_VARIANTS,
+    FAULTS,
+    FAULT_DETECTION,
+    FAULT_FALLBACK,
+    FALSE_ALARMS,
+    FAULT_LOOP,
+    FAULT_FREE_LOOP,
+    STEPS,
+    STEP_FIGURES,
+}
 """The blocks whose marker is their name (the variable tables' is `variables NAME`)."""
 
 
@@ -396,6 +425,12 @@ def content(name: str) -> str:
         return step_figures(steps_report())
     if name == CLOSED_LOOP:
         return closed_loop.paired_table(closed_loop.measure())
+    if name == RMSE_RATIO:
+        return f"{closed_loop.rmse_ratio(closed_loop.measure(), RATIO_PROFILE):.1f}"
+    if name == FAULT_LOOP:
+        return closed_loop.fault_table(closed_loop.measure_faults())
+    if name == FAULT_FREE_LOOP:
+        return closed_loop.fault_free(closed_loop.measure_faults())
     if name == ESTIMATOR_PARAMETERS:
         return table(cosim.require(cosim.ESTIMATOR_FMU), ("parameter",))
     if name == "EmbForceEstimator":

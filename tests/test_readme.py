@@ -1,5 +1,6 @@
 """The documentation states what the build produces: each generated block (the variable
-tables of both FMUs, the results, adaptive-mode, closed-loop, sensor-fault and communication-step
+tables of both FMUs, the results, adaptive-mode, closed-loop (with the RMSE ratio on random and
+the sensor faults on the loop closed on the estimate), sensor-fault and communication-step
 figures) appears, current, in the file that holds it (`readme_tables.DOCS`; regenerate with
 `python -m harness.readme_tables --write`)."""
 
