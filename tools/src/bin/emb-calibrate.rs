@@ -511,30 +511,41 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Faults { params, out_dir } => {
             let start = Instant::now();
             let faults = FaultReport::measure(&parameters::read(&params)?)?;
-            std::fs::create_dir_all(&out_dir).map_err(|e| CalibrationError::io(&out_dir, e))?;
-            faults.write(&out_dir.join("faults.md"), &out_dir.join("faults.json"))?;
-            print!("{}", faults.markdown());
-            println!(
-                "wrote faults.md and faults.json into {} in {:.1} s",
-                out_dir.display(),
-                start.elapsed().as_secs_f64()
-            );
-            Ok(())
+            write_report(&out_dir, "faults", start, &faults.markdown(), |md, json| {
+                faults.write(md, json)
+            })
         }
         Command::Steps { params, out_dir } => {
             let start = Instant::now();
             let steps = StepReport::measure(&parameters::read(&params)?);
-            std::fs::create_dir_all(&out_dir).map_err(|e| CalibrationError::io(&out_dir, e))?;
-            steps.write(&out_dir.join("steps.md"), &out_dir.join("steps.json"))?;
-            print!("{}", steps.markdown());
-            println!(
-                "wrote steps.md and steps.json into {} in {:.1} s",
-                out_dir.display(),
-                start.elapsed().as_secs_f64()
-            );
-            Ok(())
+            write_report(&out_dir, "steps", start, &steps.markdown(), |md, json| {
+                steps.write(md, json)
+            })
         }
     }
+}
+
+/// Writes a measurement's `NAME.md` and `NAME.json` into `out_dir` with `write`, prints its
+/// table and the time since `start`.
+fn write_report(
+    out_dir: &Path,
+    name: &str,
+    start: Instant,
+    markdown: &str,
+    write: impl FnOnce(&Path, &Path) -> Result<(), CalibrationError>,
+) -> anyhow::Result<()> {
+    std::fs::create_dir_all(out_dir).map_err(|e| CalibrationError::io(out_dir, e))?;
+    write(
+        &out_dir.join(format!("{name}.md")),
+        &out_dir.join(format!("{name}.json")),
+    )?;
+    print!("{markdown}");
+    println!(
+        "wrote {name}.md and {name}.json into {} in {:.1} s",
+        out_dir.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
 }
 
 /// `emb-calibrate adaptive`.
