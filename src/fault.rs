@@ -17,7 +17,8 @@
 //! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
 //!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
-//!   `stuck_time` and at least 6 times (a noisy sensor repeats a few times by chance).
+//!   `stuck_time` and at least 6 times, or 5 times at samples where the angle moved (a noisy
+//!   sensor repeats a few times by chance; a moving motor's current changes more).
 //! - **Current offset or gain error**: in free motion (the motor moving below the contact
 //!   angle, where the stiffness model is 0 and the clamp force truly is), the torque model's
 //!   force is its own error alone: friction and inertia, no force-dependent term. It is fitted
@@ -84,6 +85,9 @@ const FIT_SPREAD: f64 = 2000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
 const MIN_REPEATS: u32 = 6;
+/// ... or this many at samples where the angle moved (fault-free runs at 0.5-2 ms, 150 noise
+/// seeds included: 3 such repeats in 5 of 48 runs, 4 in 2 of 150, 5 in none).
+const MIN_MOVING_REPEATS: u32 = 5;
 /// A bad current is a dropout only after this many samples in a row as well (a log's odd
 /// NaN field, two at 1 kHz, stays a skipped sample).
 const MIN_INVALID: u32 = 3;
@@ -264,6 +268,8 @@ pub struct FaultDetector {
     current: Option<f64>,
     repeated: f64,
     repeats: u32,
+    /// Of those repeats, the ones at a sample where the angle moved.
+    moving_repeats: u32,
     invalid: f64,
     invalids: u32,
     /// The free-motion fit under way, and the last fit `(b0, b1)` of each direction (closing,
@@ -391,9 +397,13 @@ impl FaultDetector {
             if previous.is_some_and(|c| c.to_bits() == current_q.to_bits()) {
                 self.repeated += h;
                 self.repeats = self.repeats.saturating_add(1);
+                if self.still == 0.0 {
+                    self.moving_repeats = self.moving_repeats.saturating_add(1);
+                }
             } else {
                 self.repeated = 0.0;
                 self.repeats = 0;
+                self.moving_repeats = 0;
             }
             self.current = Some(current_q);
         }
@@ -402,7 +412,9 @@ impl FaultDetector {
         } else {
             previous.unwrap_or(0.0)
         };
-        let stuck = valid && lasted(self.repeated, fp.stuck_time) && self.repeats >= MIN_REPEATS;
+        let stuck = valid
+            && lasted(self.repeated, fp.stuck_time)
+            && (self.repeats >= MIN_REPEATS || self.moving_repeats >= MIN_MOVING_REPEATS);
 
         let e = *sensor.step_inlined(p, d, angle, current);
         let (speed, filtered) = sensor.speed_and_current();

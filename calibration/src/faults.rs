@@ -330,12 +330,13 @@ pub struct DetectionRow {
 }
 
 impl DetectionRow {
-    /// The target holds at the `i`-th step of [`DETECTION_STEPS`]; true where none is set.
+    /// The target holds at the `i`-th step of [`DETECTION_STEPS`] (up to the rounding of a
+    /// sum of steps); true where none is set.
     pub fn meets_target(&self, i: usize) -> bool {
         self.target.is_none_or(|target| {
             self.cells[i]
                 .delay
-                .is_some_and(|d| (0.0..=target).contains(&d))
+                .is_some_and(|d| (0.0..=target * (1.0 + 1e-9)).contains(&d))
         })
     }
 }
