@@ -17,8 +17,8 @@
 //! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
 //!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
-//!   `stuck_time` and at least 6 times, or 5 times at samples where the angle moved (a noisy
-//!   sensor repeats a few times by chance; a moving motor's current changes more).
+//!   `stuck_time` and 5 times at samples where the angle moved, or 6 times and 5 ms (a noisy
+//!   sensor repeats a few times by chance, a still motor's current most often).
 //! - **Current offset or gain error**: in free motion (the motor moving below the contact
 //!   angle, where the stiffness model is 0 and the clamp force truly is), the torque model's
 //!   force is its own error alone: friction and inertia, no force-dependent term. It is fitted
@@ -85,9 +85,12 @@ const FIT_SPREAD: f64 = 2000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
 const MIN_REPEATS: u32 = 6;
-/// ... or this many at samples where the angle moved (fault-free runs at 0.5-2 ms, 150 noise
-/// seeds included: 3 such repeats in 5 of 48 runs, 4 in 2 of 150, 5 in none).
+/// ... or this many at samples where the angle moved (chance repeats in the fault-free runs
+/// at 0.5-2 ms: 3 in 5 of 48 runs, 4 in 2 of 150 with other noise seeds, 5 in none).
 const MIN_MOVING_REPEATS: u32 = 5;
+/// Short of those, a repeated current is stuck only after this long as well [s]: a still
+/// motor's current repeats by chance (6 times at 0.5 ms, once in 250 fault-free runs).
+const STILL_STUCK_TIME: f64 = 5e-3;
 /// A bad current is a dropout only after this many samples in a row as well (a log's odd
 /// NaN field, two at 1 kHz, stays a skipped sample).
 const MIN_INVALID: u32 = 3;
@@ -135,7 +138,7 @@ impl FaultParams {
         frozen_time: 5e-3,
         imbalance_force: 3000.0,
         residual_threshold: 1000.0,
-        gain_threshold: 0.08,
+        gain_threshold: 0.1,
         recovery_time: 0.05,
     };
 
@@ -414,7 +417,8 @@ impl FaultDetector {
         };
         let stuck = valid
             && lasted(self.repeated, fp.stuck_time)
-            && (self.repeats >= MIN_REPEATS || self.moving_repeats >= MIN_MOVING_REPEATS);
+            && (self.moving_repeats >= MIN_MOVING_REPEATS
+                || (self.repeats >= MIN_REPEATS && lasted(self.repeated, STILL_STUCK_TIME)));
 
         let e = *sensor.step_inlined(p, d, angle, current);
         let (speed, filtered) = sensor.speed_and_current();
@@ -454,16 +458,20 @@ impl FaultDetector {
             self.fit = Fit::default();
         }
         // The offset: the mean of the two directions, the friction's error (of opposite signs)
-        // cancels. The gain: the mean of the slopes measured (the friction's error, constant
-        // within a stroke, is in `b0`); a release alone measures none.
+        // cancels. The gain, once both directions are fitted too: the mean of the slopes
+        // measured (the friction's error, constant within a stroke, is in `b0`); a release
+        // alone measures none.
         let offset_evidence = match self.fitted {
             [Some((a0, _)), Some((r0, _))] => (0.5 * (a0 + r0)).abs() > fp.residual_threshold,
             _ => false,
         };
-        let gain_evidence = match self.fitted.map(|f| f.and_then(|(_, b1)| b1)) {
-            [Some(a1), Some(r1)] => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
-            [Some(b1), None] | [None, Some(b1)] => b1.abs() > fp.gain_threshold,
-            [None, None] => false,
+        let gain_evidence = match self.fitted {
+            [Some((_, a1)), Some((_, r1))] => match (a1, r1) {
+                (Some(a1), Some(r1)) => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
+                (Some(b1), None) | (None, Some(b1)) => b1.abs() > fp.gain_threshold,
+                (None, None) => false,
+            },
+            _ => false,
         };
         let residual_evidence = offset_evidence || gain_evidence;
 

@@ -486,7 +486,8 @@ fn variants() -> Vec<(String, PlantParams)> {
 /// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles on the
 /// default plant at 0.1-2 ms; the stepwise profile at 0.2 and 2 ms on the presets and
 /// variants; the panic profile at 0.2 ms on the plant of tests/test_plant_fmu.py (the
-/// stiffness model 2x off in the holds).
+/// stiffness model 2x off in the holds); the five profiles at 0.1-2 ms again with noise seeds
+/// 2-11 (a chance repeat or a noisy slope).
 pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
     let mut cases = Vec::new();
     for profile in [
@@ -517,6 +518,28 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
     for (name, plant) in variants() {
         for h in [2e-4, 2e-3] {
             cases.push((name.clone(), Profile::Stepwise, plant.clone(), h));
+        }
+    }
+    for noise_seed in 2..=11 {
+        let plant = PlantParams {
+            noise_seed,
+            ..PlantParams::default()
+        };
+        for profile in [
+            Profile::Stepwise,
+            Profile::Ramp,
+            Profile::Abs,
+            Profile::Panic,
+            Profile::Random,
+        ] {
+            for h in [1e-4, 2e-4, 5e-4, 1e-3, 2e-3] {
+                cases.push((
+                    format!("noise_seed={noise_seed}"),
+                    profile,
+                    plant.clone(),
+                    h,
+                ));
+            }
         }
     }
     cases
