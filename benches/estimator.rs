@@ -2,7 +2,7 @@
 //! adaptive mode), of one
 //! `fmi2DoStep` of 0.2 ms through the exported C API (alone and after `fmi2SetReal` of both
 //! inputs; in either `estimator_mode`, the fault detector on as shipped: held inputs are a
-//! stuck current sensor after 1.5 ms), and of 32 s of native plant + estimator co-simulation (the virtual bench, no FMI).
+//! stuck current sensor after 5 ms), and of 32 s of native plant + estimator co-simulation (the virtual bench, no FMI).
 //! Before criterion measures each, a quick median of its own is printed with its ratio to the
 //! native estimator update (or, for the co-simulation, to 32 s of real time), measured in the
 //! same run.
