@@ -483,6 +483,16 @@ fn variants() -> Vec<(String, PlantParams)> {
         .collect()
 }
 
+/// The bench profiles and the steps [s] of the fault-free runs of every noise seed.
+const FAULT_FREE_PROFILES: [Profile; 5] = [
+    Profile::Stepwise,
+    Profile::Ramp,
+    Profile::Abs,
+    Profile::Panic,
+    Profile::Random,
+];
+const FAULT_FREE_STEPS: [f64; 5] = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3];
+
 /// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles on the
 /// default plant at 0.1-2 ms; the stepwise profile at 0.2 and 2 ms on the presets and
 /// variants; the panic profile at 0.2 ms on the plant of tests/test_plant_fmu.py (the
@@ -490,14 +500,8 @@ fn variants() -> Vec<(String, PlantParams)> {
 /// 2-11 (a chance repeat or a noisy slope).
 pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
     let mut cases = Vec::new();
-    for profile in [
-        Profile::Stepwise,
-        Profile::Ramp,
-        Profile::Abs,
-        Profile::Panic,
-        Profile::Random,
-    ] {
-        for h in [1e-4, 2e-4, 5e-4, 1e-3, 2e-3] {
+    for profile in FAULT_FREE_PROFILES {
+        for h in FAULT_FREE_STEPS {
             cases.push(("default".into(), profile, PlantParams::default(), h));
         }
     }
@@ -525,14 +529,8 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
             noise_seed,
             ..PlantParams::default()
         };
-        for profile in [
-            Profile::Stepwise,
-            Profile::Ramp,
-            Profile::Abs,
-            Profile::Panic,
-            Profile::Random,
-        ] {
-            for h in [1e-4, 2e-4, 5e-4, 1e-3, 2e-3] {
+        for profile in FAULT_FREE_PROFILES {
+            for h in FAULT_FREE_STEPS {
                 cases.push((
                     format!("noise_seed={noise_seed}"),
                     profile,
