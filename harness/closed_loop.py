@@ -191,6 +191,8 @@ FAULTS = {
 """The plant's `fault_kind` -> (the table's name, `fault_magnitude`)."""
 FAULT_PEAK = 1.2
 """Target: the exact force peaks at most this times the largest demand."""
+FAULT_HOLD_MARGIN = 150.0
+"""Target: the hold error after a fault at most this above the fault-free run's [N]."""
 
 
 def run_fault(kind: int | None) -> dict:
@@ -229,15 +231,17 @@ def fault_free(rows: dict) -> str:
 
 
 def fault_table(rows: dict) -> str:
-    """Markdown table of `measure_faults()`'s rows, one column per fault, peaks beyond
-    FAULT_PEAK in bold."""
+    """Markdown table of `measure_faults()`'s rows, one column per fault, figures beyond
+    their target (FAULT_PEAK, FAULT_HOLD_MARGIN) in bold."""
     peak = lambda p: f"**{p:.3f}**" if p > FAULT_PEAK else f"{p:.3f}"
+    limit = rows[None][1] + FAULT_HOLD_MARGIN
+    error = lambda e: f"**{e:.0f}**" if e > limit else f"{e:.0f}"
     return "\n".join(
         [
             "| fault | " + " | ".join(name for name, _ in FAULTS.values()) + " |",
             "|---|" + "---|" * len(FAULTS),
             f"| peak / largest demand (target {FAULT_PEAK:g}) | " + " | ".join(peak(rows[k][0]) for k in FAULTS) + " |",
-            "| hold error after [N] | " + " | ".join(f"{rows[k][1]:.0f}" for k in FAULTS) + " |",
+            f"| hold error after [N] (target fault-free + {FAULT_HOLD_MARGIN:.0f}) | " + " | ".join(error(rows[k][1]) for k in FAULTS) + " |",
         ]
     )
 

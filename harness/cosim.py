@@ -225,7 +225,8 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
     """Runs len(demand) communication steps and returns the recording as {column: array}.
 
     `force_feedback(k, row)`, if given, sets the plant's `force_feedback` input from the row
-    recorded at step k (used with `feedback_source = 1`), right before the plant's doStep.
+    recorded at step k (used with `feedback_source = 1`), right before the plant's doStep, and
+    the estimator's `fault_status` of step k its `sensor_fault_status`.
     `speed`, if given, is the plant's `vehicle_speed` input per step, set with the demand."""
     demand = np.asarray(demand, dtype=float)
     n = len(demand)
@@ -238,8 +239,11 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
         p_out = plant.reals(PLANT_OUTPUTS)
         e_in = estimator.reals(["motor_angle", "motor_current_q"])
         e_out = estimator.reals(ESTIMATOR_REAL_OUTPUTS)
-        e_status_vr = (fmi2ValueReference * 1)(estimator.vr("estimator_status"))
-        e_status = (fmi2Integer * 1)()
+        e_status_vr = (fmi2ValueReference * 2)(estimator.vr("estimator_status"), estimator.vr("fault_status"))
+        e_status = (fmi2Integer * 2)()
+        p_fault_vr = (fmi2ValueReference * 1)(plant.vr("sensor_fault_status"))
+        p_fault = (fmi2Integer * 1)()
+        pfmu = plant.fmu
         efmu = estimator.fmu
         rows = np.empty((n, len(COLUMNS)))
         for k in range(n):
@@ -249,10 +253,12 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
             e_in.set(outputs[0], outputs[1])
             estimator.do_step(t, H)
             estimates = e_out.get()
-            efmu.fmi2GetInteger(efmu.component, e_status_vr, 1, e_status)
+            efmu.fmi2GetInteger(efmu.component, e_status_vr, 2, e_status)
             rows[k] = [t, demand[k], *outputs, *estimates, e_status[0]]
             if force_feedback is not None:
                 p_feedback.set(force_feedback(k, rows[k]))
+                p_fault[0] = e_status[1]
+                pfmu.fmi2SetInteger(pfmu.component, p_fault_vr, 1, p_fault)
             plant.do_step(t, H)
     finally:
         estimator.close()

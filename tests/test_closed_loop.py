@@ -39,9 +39,8 @@ def loops(estimator_fmu, plant_fmu) -> dict:
 
 
 SENSORLESS_RMSE_FAILS = {
-    "random": "measured 442 N against 120 N with the sensor loop (3.7 x): the loop tracks the"
-    " estimate, and the estimator's own error on random (490 N, README results) is larger than"
-    " the sensor loop's tracking error",
+    "random": "the loop tracks the estimate, and the estimator's own error on random (README"
+    " results) is larger than the sensor loop's tracking error (the ratio: README, Sensorless)",
 }
 
 
@@ -124,7 +123,7 @@ def test_libcosim_closes_the_loop_from_the_shipped_ssp(libcosim_run, loops, repo
 @pytest.mark.xfail(
     strict=True,
     reason="with the Jacobi master's extra step of loop delay the rotor hunts in the 500 N holds"
-    " (483 reversals measured against 72 on the sensor loop under fmpy)",
+    " (the counts: this run's report, the sensor loop's in the README)",
 )
 def test_libcosim_loop_on_the_estimate_adds_no_limit_cycle(libcosim_run, loops):
     assert libcosim_run[0]["hold_reversals"] <= loops["stepwise", "force sensor"]["hold_reversals"]

@@ -9,8 +9,8 @@ below the stiffness model alone; at 0.2 ms the figures are those of the recordin
 every step, since the blend tuned on stepwise already does at 0.2 ms): the demand held over the step makes the
 current controller's transient repeat at the step rate, and the estimator, sampling in step
 with it, never sees its mean (docs/estimator.md); its own discretisation is not the cause, since
-the estimator alone on the 0.2 ms recording decimated to 1 and 2 ms holds the bound (the last
-test). The step tables of docs/estimator.md and the README are generated from the native
+the estimator alone on the 0.2 ms recording decimated to 1 and 2 ms holds the bound on every
+profile (the last test; abs but for "below the stiffness model"). The step tables of docs/estimator.md and the README are generated from the native
 co-simulation of `emb-calibrate steps` (target/fmu/report/steps.json); these fmpy runs check
 that it gives their figures and uses their bounds."""
 
@@ -140,17 +140,36 @@ def test_fused_rmse_holds_at_other_communication_steps(figures, profile, case):
     assert here["fused"] < here["stiffness"], here
 
 
-@pytest.mark.parametrize("decimation,limit", [(5, 1.1), (10, 1.25)])
-def test_the_estimator_alone_on_a_decimated_recording_holds_the_bound(estimator_fmu, stepwise, decimation, limit):
-    """The stepwise co-simulation's inputs every 1 or 2 ms instead of 0.2 ms, fed to the
-    estimator FMU stepped at that period: the fused RMSE at those instants against the 0.2 ms
-    run's."""
-    exact = stepwise["clamp_force"]
-    full = np.sqrt(np.mean((stepwise["clamp_force_estimate"] - exact) ** 2))
-    sub = slice(None, None, decimation)
-    run = cosim.run_estimator(
-        estimator_fmu, stepwise["motor_angle"][sub], stepwise["motor_current_q"][sub], decimation * H
-    )
-    fused = np.sqrt(np.mean((run["clamp_force"] - exact[sub]) ** 2))
-    stiffness = np.sqrt(np.mean((run["clamp_force_stiffness"] - exact[sub]) ** 2))
-    assert fused <= limit * full and fused < stiffness, (full, fused, stiffness)
+ALONE = {"1 ms": 5, "2 ms": 10}
+"""The estimator alone at these steps: every fifth or tenth sample of the 0.2 ms run."""
+
+
+@pytest.mark.parametrize(
+    "profile",
+    [
+        pytest.param(p, marks=pytest.mark.xfail(strict=True, reason="abs: fused above the stiffness model at 0.2 ms already"))
+        if p == "abs"
+        else p
+        for p in PROFILES
+    ],
+)
+def test_the_estimator_alone_on_a_decimated_recording_holds_the_bound(estimator_fmu, stepwise, profile):
+    """The 0.2 ms co-simulation's inputs every 1 or 2 ms, fed to the estimator FMU stepped at
+    that period: the fused RMSE at those instants within the case's bound of the 0.2 ms run's
+    and below the stiffness model's, and equal to the "alone" figures of steps.json."""
+    recording = stepwise if profile == "stepwise" else cosim.run_profile(profile)
+    exact = recording["clamp_force"]
+    full = np.sqrt(np.mean((recording["clamp_force_estimate"] - exact) ** 2))
+    rep = readme_tables.steps_report()
+    assert rep["alone"] == list(ALONE)
+    generated = {row["profile"]: row["alone"] for row in rep["rows"]}[profile]
+    measured = {}
+    for (case, decimation), cell in zip(ALONE.items(), generated):
+        sub = slice(None, None, decimation)
+        run = cosim.run_estimator(
+            estimator_fmu, recording["motor_angle"][sub], recording["motor_current_q"][sub], decimation * H
+        )
+        measured[case] = [np.sqrt(np.mean((run[name] - exact[sub]) ** 2)) for name in ("clamp_force", "clamp_force_stiffness")]
+        assert [cell["fused"], cell["stiffness"]] == pytest.approx(measured[case], rel=1e-9), case
+    for case, (fused, stiffness) in measured.items():
+        assert fused <= LIMITS[case] * full and fused < stiffness, (case, full, fused, stiffness)

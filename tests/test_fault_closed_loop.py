@@ -4,16 +4,14 @@ prints): each current and encoder fault of the plant's fault injection, 0.3 s lo
 in the stepwise profile's apply from 1.25 to 7 kN (first 8 s of the profile, fmpy, 0.2 ms). The
 brake stays controllable: the exact force peaks at most 1.2 x the largest demand, and over the
 rest of the 7 kN hold (from 0.5 s after the fault) it tracks the demand as well as without the
-fault, within 150 N of mean |F - d|. A frozen encoder is not survived: the plant's own speed
-loop runs on the same encoder."""
+fault, within 150 N of mean |F - d|. The loop carries the estimator's `fault_status` to the
+plant's `sensor_fault_status` as well: on a reported encoder fault its speed loop runs on the
+back-EMF speed, its speed commands limited (a frozen encoder otherwise drives the speed loop, on
+the same encoder, to more than twice the demand)."""
 
 import pytest
 
 from harness import closed_loop
-
-HOLD_ERROR_MARGIN = 150.0
-"""The hold error after a fault at most this above the fault-free run's [N]."""
-
 
 @pytest.fixture(scope="module")
 def faults(plant_fmu, estimator_fmu) -> dict:
@@ -21,20 +19,7 @@ def faults(plant_fmu, estimator_fmu) -> dict:
     return closed_loop.measure_faults()
 
 
-@pytest.mark.parametrize(
-    "kind",
-    [
-        *sorted(k for k in closed_loop.FAULTS if k != 7),
-        pytest.param(
-            7,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="measured: a frozen encoder drives the plant's speed loop (on the same encoder) "
-                "far past 1.2 x (docs/faults.md); the estimator cannot close the loop the plant itself opens",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("kind", sorted(closed_loop.FAULTS))
 def test_a_fault_leaves_the_sensorless_brake_controllable(kind, faults, report):
     peak, error = faults[kind]
     clean = faults[None]
@@ -43,4 +28,4 @@ def test_a_fault_leaves_the_sensorless_brake_controllable(kind, faults, report):
         f"peak {peak:.3f} x the largest demand; hold error after the fault {error:.0f} N (fault-free {clean[1]:.0f} N)",
     )
     assert peak <= closed_loop.FAULT_PEAK
-    assert error <= clean[1] + HOLD_ERROR_MARGIN
+    assert error <= clean[1] + closed_loop.FAULT_HOLD_MARGIN

@@ -56,6 +56,10 @@ pub const CASES: [StepCase; 6] = [
     ("0.1 ms", Steps::Constant(1e-4), Some(1.1)),
 ];
 
+/// The estimator alone at a longer step on the plant's 0.2 ms run ([`alone`]): the case of
+/// [`CASES`] whose step and bound it shares, and how many 0.2 ms samples make its step.
+pub const ALONE: [(&str, usize); 2] = [("1 ms", 5), ("2 ms", 10)];
+
 /// The profiles of the step table.
 pub const PROFILES: [Profile; 5] = [
     Profile::Stepwise,
@@ -124,34 +128,95 @@ pub fn cosimulate(
     }
 }
 
+/// The estimator alone, fed every `n`-th sample of the plant's 0.2 ms run of `profile` (the
+/// demand on its own 0.2 ms grid) and discretised for `n` x 0.2 ms, once per `n` of
+/// `decimations`: the RMSE at the samples it is fed. This separates the estimator's own
+/// discretisation from the plant's response to a demand held over a longer step.
+pub fn alone(
+    p: &EstimatorParams,
+    profile: Profile,
+    plant: &PlantParams,
+    decimations: &[usize],
+) -> Vec<StepRmse> {
+    let mut rig = Plant::new(plant.clone());
+    let run: Vec<(f64, f64, f64)> = (0..profile.sample_count())
+        .map(|k| {
+            let out = rig.outputs();
+            let inputs = Inputs {
+                force_demand: profile.demand(k as f64 * SAMPLE_INTERVAL),
+                ..Inputs::default()
+            };
+            rig.advance_by(SAMPLE_INTERVAL, &inputs);
+            (out.motor_angle, out.motor_current_q, out.clamp_force)
+        })
+        .collect();
+    decimations
+        .iter()
+        .map(|&n| {
+            let d = p.at_step(n as f64 * SAMPLE_INTERVAL);
+            let mut sensor = VirtualSensor::new(p);
+            let mut detector = FaultDetector::default();
+            let (mut count, mut fused, mut stiffness, mut torque) = (0.0, 0.0, 0.0, 0.0);
+            for &(angle, current, exact) in run.iter().step_by(n) {
+                let e = *detector.step(&mut sensor, p, &d, angle, current);
+                let square = |x: f64| (x - exact) * (x - exact);
+                count += 1.0;
+                fused += square(e.clamp_force);
+                stiffness += square(e.stiffness);
+                torque += square(e.torque);
+            }
+            StepRmse {
+                fused: (fused / count).sqrt(),
+                stiffness: (stiffness / count).sqrt(),
+                torque: (torque / count).sqrt(),
+            }
+        })
+        .collect()
+}
+
 /// One profile at every step case.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StepRow {
     pub profile: Profile,
     /// One per case of [`CASES`].
     pub cells: Vec<StepRmse>,
+    /// The estimator alone, one per [`ALONE`].
+    pub alone: Vec<StepRmse>,
 }
 
 impl StepRow {
     /// Whether the case `i` of [`CASES`] meets its targets: the fused RMSE below the stiffness
     /// model's and within the case's bound of the 0.2 ms figure.
     pub fn meets(&self, i: usize) -> bool {
-        let cell = self.cells[i];
+        self.within(self.cells[i], CASES[i].2)
+    }
+
+    /// Whether the estimator alone at [`ALONE`]`[i]` meets the targets of its case.
+    pub fn alone_meets(&self, i: usize) -> bool {
+        self.within(self.alone[i], bound_of(ALONE[i].0))
+    }
+
+    fn within(&self, cell: StepRmse, bound: Option<f64>) -> bool {
         cell.fused < cell.stiffness
-            && CASES[i]
-                .2
-                .is_none_or(|bound| cell.fused <= bound * self.cells[0].fused)
+            && bound.is_none_or(|bound| cell.fused <= bound * self.cells[0].fused)
     }
 }
 
-/// Every profile of [`PROFILES`] at every case of [`CASES`]: `steps.json`, and its table as
-/// `steps.md`.
+/// The bound of the case of [`CASES`] named `name`.
+fn bound_of(name: &str) -> Option<f64> {
+    CASES.iter().find(|c| c.0 == name).and_then(|c| c.2)
+}
+
+/// Every profile of [`PROFILES`] at every case of [`CASES`] and the estimator alone at
+/// [`ALONE`]: `steps.json`, and its table as `steps.md`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StepReport {
     /// The names of [`CASES`].
     pub cases: Vec<String>,
     /// Their bounds, as multiples of the 0.2 ms figure.
     pub bounds: Vec<Option<f64>>,
+    /// The steps of [`ALONE`].
+    pub alone: Vec<String>,
     pub rows: Vec<StepRow>,
 }
 
@@ -166,40 +231,50 @@ impl StepReport {
             .into_par_iter()
             .map(|(profile, steps)| cosimulate(p, profile, &plant, steps))
             .collect();
+        let decimations = ALONE.map(|a| a.1);
+        let alone: Vec<Vec<StepRmse>> = PROFILES
+            .par_iter()
+            .map(|&profile| alone(p, profile, &plant, &decimations))
+            .collect();
         StepReport {
             cases: CASES.iter().map(|c| c.0.to_owned()).collect(),
             bounds: CASES.iter().map(|c| c.2).collect(),
+            alone: ALONE.iter().map(|a| a.0.to_owned()).collect(),
             rows: PROFILES
                 .iter()
                 .zip(runs.chunks(CASES.len()))
-                .map(|(&profile, cells)| StepRow {
+                .zip(alone)
+                .map(|((&profile, cells), alone)| StepRow {
                     profile,
                     cells: cells.to_vec(),
+                    alone,
                 })
                 .collect(),
         }
     }
 
-    /// The table of docs/estimator.md: the fused RMSE [N] per profile and case, in bold where
-    /// the case misses a target, and the stiffness model's at 0.2 ms.
+    /// The table of docs/estimator.md: the fused RMSE [N] per profile and case, then of the
+    /// estimator alone, in bold where a target is missed, and the stiffness model's at 0.2 ms.
     pub fn markdown(&self) -> String {
+        let alone: Vec<String> = self.alone.iter().map(|a| format!("{a} alone")).collect();
         let mut md = format!(
-            "| profile | {} | stiffness model |\n",
-            self.cases.join(" | ")
+            "| profile | {} | {} | stiffness model |\n",
+            self.cases.join(" | "),
+            alone.join(" | ")
         );
-        md.push_str(&format!("|---|{}---|\n", "---|".repeat(self.cases.len())));
+        let columns = self.cases.len() + alone.len();
+        md.push_str(&format!("|---|{}---|\n", "---|".repeat(columns)));
+        let cell = |c: &StepRmse, meets: bool| {
+            if meets {
+                format!("{:.1}", c.fused)
+            } else {
+                format!("**{:.1}**", c.fused)
+            }
+        };
         for row in &self.rows {
-            let cells: Vec<String> = row
-                .cells
-                .iter()
-                .enumerate()
-                .map(|(i, c)| {
-                    if row.meets(i) {
-                        format!("{:.1}", c.fused)
-                    } else {
-                        format!("**{:.1}**", c.fused)
-                    }
-                })
+            let cells: Vec<String> = (row.cells.iter().enumerate())
+                .map(|(i, c)| cell(c, row.meets(i)))
+                .chain((row.alone.iter().enumerate()).map(|(i, c)| cell(c, row.alone_meets(i))))
                 .collect();
             md.push_str(&format!(
                 "| {} | {} | {:.1} |\n",

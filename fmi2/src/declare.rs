@@ -122,6 +122,22 @@ macro_rules! integer_output {
     };
 }
 
+/// A discrete Integer input, any value accepted, kept in an `i32` field; see [`crate::declare`].
+#[macro_export]
+macro_rules! integer_input {
+    {
+        vr: $vr:expr, name: $name:expr, description: $description:expr,
+        field: $head:ident $(. $tail:ident)* $([$index:expr])? $(,)?
+    } => {
+        $crate::__variable!($vr, $name, $description, Input, Discrete, $crate::Kind::Integer {
+            min: None,
+            max: None,
+            get: |m| m.$head $(.$tail)* $([$index])?,
+            set: Some(|m, v| m.$head $(.$tail)* $([$index])? = v),
+        })
+    };
+}
+
 /// An Integer parameter with bounds `min ..= max`, kept in an integer field of any type; see
 /// [`crate::declare`].
 #[macro_export]

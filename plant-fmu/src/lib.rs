@@ -19,7 +19,7 @@ Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt
 <li>Friction, Eq. (7): Stribeck + Coulomb + viscous (grease, varying with the winding temperature), plus load-dependent gear/screw friction <code>c F</code> from the screw's efficiencies: <code>c = gamma (1/eta - 1)</code> applying, <code>gamma (1 - eta')</code> releasing, <code>eta = tan(a)/tan(a + phi)</code>, <code>eta' = tan(a - phi)/tan(a)</code>; Karnopp stick/slip. <code>gamma</code> is pure kinematics.</li>
 <li>Caliper: air gap, then <code>F_e = s (k1 d + k3 d^3)</code>; two Maxwell branches <code>dF_i/dt = g_i dF_e/dt - F_i/tau_i</code>; elasto-plastic hysteresis bounded by <code>h0 + h F_e</code>; <code>F = max(F_e + F_1 + F_2 + F_h, 0)</code>.</li>
 <li>Drifts: disc/pad temperature from the braking power <code>2 mu F r_f v / r_w</code> (<code>vehicle_speed</code>) cooling to ambient; winding temperature from <code>R i^2</code>; pad wear by friction work. They move the contact point (wear, expansion), the stiffness <code>s</code> (pad compressibility, thinner pad), <code>km</code>, <code>ke</code>, <code>R</code>, the grease friction and the current offset. Per release: contact scatter and, while driving, knock-back. Disc thickness variation at wheel frequency.</li>
-<li>Control: cascaded PI force, speed and current loops with limits and anti-windup; the speed loop on an angle-tracking observer on the encoder; clearance mode below <code>clearance_threshold</code>; hold modes (PI, dead band, ramp-down).</li>
+<li>Control: cascaded PI force, speed and current loops with limits and anti-windup; the speed loop on an angle-tracking observer on the encoder (on the back-EMF speed while <code>sensor_fault_status</code> reports an encoder fault); clearance mode below <code>clearance_threshold</code>; hold modes (PI, dead band, ramp-down).</li>
 <li>Sensors: encoder of <code>encoder_counts</code> per turn with a zero error <code>encoder_offset</code>; current sensor with noise, drifting offset, electrical-frequency ripple and ADC quantisation; force sensor with a first-order lag, placement hysteresis and noise.</li>
 <li>Fault injection: <code>fault_kind</code> changes one sensor reading (what the controller and an estimator see) on <code>[fault_start, fault_start + fault_duration)</code>: stuck (the last reading before the onset), offset, gain, NaN or zero current; encoder jump (persists) or stuck; force sensor stuck or offset. The controller holds its last finite current over a NaN.</li>
 <li><code>stiffness_scale</code>, <code>pad_wear</code>, <code>encoder_offset</code>, <code>ambient_temperature</code> are tunable: a master may set them between steps.</li>
@@ -36,6 +36,8 @@ pub struct PlantFmu {
     force_demand: f64,
     force_feedback: f64,
     vehicle_speed: f64,
+    /// An estimator's `fault_status`: bit 1 (2) reports an encoder fault.
+    sensor_fault_status: i32,
     /// The last finite inputs, held over refused ones.
     held: Inputs,
     /// Per input (`force_demand`, `force_feedback`, `vehicle_speed`): the steps of the episode
@@ -54,18 +56,20 @@ impl Default for PlantFmu {
             force_demand: 0.0,
             force_feedback: 0.0,
             vehicle_speed: 0.0,
+            sensor_fault_status: 0,
             held: Inputs::default(),
             refusing: [0; 3],
         }
     }
 }
 
-/// The value references of the variables: inputs 0-2, outputs 10-19, parameters from 100
+/// The value references of the variables: inputs 0-3, outputs 10-19, parameters from 100
 /// (the injected sensor fault from 200).
 pub mod vr {
     pub const FORCE_DEMAND: u32 = 0;
     pub const FORCE_FEEDBACK: u32 = 1;
     pub const VEHICLE_SPEED: u32 = 2;
+    pub const SENSOR_FAULT_STATUS: u32 = 3;
     pub const MOTOR_ANGLE: u32 = 10;
     pub const MOTOR_CURRENT_Q: u32 = 11;
     pub const MOTOR_SPEED: u32 = 12;
@@ -136,6 +140,7 @@ pub mod vr {
     pub const HOLD_MODE: u32 = 165;
     pub const HOLD_BAND: u32 = 166;
     pub const HOLD_RAMP_RATE: u32 = 167;
+    pub const ENCODER_FAULT_SPEED_LIMIT: u32 = 168;
     pub const PAD_WEAR: u32 = 170;
     pub const WEAR_RATE: u32 = 171;
     pub const PAD_THICKNESS: u32 = 172;
@@ -174,7 +179,7 @@ impl Model for PlantFmu {
         model_identifier: "EmbPlant",
         description: "EMB virtual test bench: PMSM, planetary gear and ball screw, caliper with air gap, viscoelasticity and hysteresis, cascaded PI control, encoder, current and force sensors",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 3,
+        state_version: 4,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -199,6 +204,12 @@ impl Model for PlantFmu {
             unit: "m/s",
             description: "Vehicle speed (0 on a bench; taken as at most 100 m/s): braking power, disc thickness variation, knock-back",
             field: vehicle_speed,
+        },
+        fmi2::integer_input! {
+            vr: vr::SENSOR_FAULT_STATUS,
+            name: "sensor_fault_status",
+            description: "Sensor faults reported by an estimator (its fault_status): bit 1 (2) = encoder fault, the speed loop then runs on the back-EMF speed and the clearance loop on its integral; other bits ignored",
+            field: sensor_fault_status,
         },
         fmi2::real_output! {
             vr: vr::MOTOR_ANGLE,
@@ -685,6 +696,15 @@ impl Model for PlantFmu {
             field: params.release_speed_limit,
         },
         fmi2::real_parameter! {
+            vr: vr::ENCODER_FAULT_SPEED_LIMIT,
+            name: "encoder_fault_speed_limit",
+            unit: "rad/s",
+            variability: Fixed,
+            bounds: bounds::POSITIVE,
+            description: "Speed-command limit while sensor_fault_status reports an encoder fault",
+            field: params.encoder_fault_speed_limit,
+        },
+        fmi2::real_parameter! {
             vr: vr::APPROACH_SPEED,
             name: "approach_speed",
             unit: "rad/s",
@@ -1111,6 +1131,7 @@ impl Model for PlantFmu {
             }
         }
         self.held.use_external_feedback = self.feedback_source == 1;
+        self.held.encoder_fault = self.sensor_fault_status & 2 != 0;
         self.plant.set_tunables(Tunables::of(&self.params));
         self.plant.advance_by(step, &self.held);
         status

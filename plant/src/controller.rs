@@ -27,6 +27,12 @@
 //!   force leaves the band; the PI loops take over from the reached current.
 //! - Current loop on the measured q-current: PI with Kp = L*omega_bw, Ki = R*omega_bw and
 //!   back-EMF feed-forward ke*omega (Eq. (1)), voltage limited to +-`supply_voltage`.
+//! - Encoder fault reported (`Measurements::encoder_fault`, e.g. an estimator's verdict): the
+//!   speed loop runs on the back-EMF speed, Eq. (1) solved for omega from the voltage command
+//!   and the measured current (low-passed at `speed_observer_bandwidth`), every speed command
+//!   is limited to +-`encoder_fault_speed_limit`, and the observer's angle integrates that
+//!   speed from the last trusted angle, which the clearance loop then uses; when the report
+//!   clears, the observer pulls back to the encoder.
 
 use crate::params::PlantParams;
 use serde::{Deserialize, Serialize};
@@ -84,6 +90,28 @@ fn pi(
     out
 }
 
+/// The back-EMF speed: Eq. (1), `ke w = v - R i - L di/dt`, with the nominal R, L and ke,
+/// through a first-order low-pass of bandwidth `speed_observer_bandwidth` (the derivative
+/// taken as the current's distance to its own low-passed value).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+struct BackEmf {
+    /// The low-passed `(v - R i)/ke` \[rad/s\].
+    speed: f64,
+    /// The low-passed current \[A\].
+    current: f64,
+}
+
+impl BackEmf {
+    /// One step with `raw = (v - R i)/ke`; returns the speed estimate \[rad/s\].
+    fn step(&mut self, p: &PlantParams, raw: f64, current: f64, dt: f64) -> f64 {
+        let w = p.speed_observer_bandwidth;
+        let di_dt = w * (current - self.current);
+        self.current += dt * di_dt;
+        self.speed += dt * w * (raw - self.speed);
+        self.speed - p.inductance / p.ke * di_dt
+    }
+}
+
 /// Controller state (the three integrators, the mode and the last commands).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub(crate) struct Controller {
@@ -99,6 +127,10 @@ pub(crate) struct Controller {
     /// Angle-tracking observer on the encoder: angle and speed estimates.
     observer_angle: f64,
     pub(crate) observer_speed: f64,
+    /// The back-EMF speed estimate while an encoder fault is reported.
+    back_emf: Option<BackEmf>,
+    /// The voltage command of the last update, applied over the step since \[V\].
+    voltage: f64,
     pub(crate) mode: Mode,
     pub(crate) speed_command: f64,
     pub(crate) current_command: f64,
@@ -110,6 +142,8 @@ pub(crate) struct Measurements {
     pub(crate) force_feedback: f64,
     pub(crate) encoder_angle: f64,
     pub(crate) current: f64,
+    /// The encoder is reported faulty: the controller runs on the back-EMF speed.
+    pub(crate) encoder_fault: bool,
 }
 
 impl Controller {
@@ -125,6 +159,8 @@ impl Controller {
             current_integral: 0.0,
             observer_angle: 0.0,
             observer_speed: 0.0,
+            back_emf: None,
+            voltage: 0.0,
             mode: Mode::Clearance,
             speed_command: 0.0,
             current_command: 0.0,
@@ -150,12 +186,41 @@ impl Controller {
         self.observer_speed
     }
 
+    /// One step of the back-EMF speed estimate, started on the first call after an unreported
+    /// step from the unfiltered `(v - R i)/ke`.
+    fn back_emf(&mut self, p: &PlantParams, current: f64, dt: f64) -> f64 {
+        let raw = (self.voltage - p.resistance * current) / p.ke;
+        self.back_emf
+            .get_or_insert(BackEmf {
+                speed: raw,
+                current,
+            })
+            .step(p, raw, current, dt)
+    }
+
     /// Run the cascade once and return the q-axis voltage command.
     #[inline]
     pub(crate) fn update(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
-        let speed = self.observe(p, m.encoder_angle, dt);
+        self.voltage = self.cascade(p, m, dt);
+        self.voltage
+    }
+
+    fn cascade(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
+        let (speed, angle) = if m.encoder_fault {
+            let emf_speed = self.back_emf(p, m.current, dt);
+            self.observer_speed = emf_speed;
+            self.observer_angle += dt * emf_speed;
+            (emf_speed, self.observer_angle)
+        } else {
+            self.back_emf = None;
+            (self.observe(p, m.encoder_angle, dt), m.encoder_angle)
+        };
         let schedule = self.stiffness_schedule(p, m.force_feedback);
-        let limit = self.speed_cap;
+        let limit = if m.encoder_fault {
+            self.speed_cap.min(p.encoder_fault_speed_limit)
+        } else {
+            self.speed_cap
+        };
         let error = m.force_demand - m.force_feedback;
         let holding = p.hold_mode != 0
             && m.force_demand >= p.clearance_threshold
@@ -200,10 +265,7 @@ impl Controller {
         } else {
             self.mode = Mode::Clearance;
             self.force_integral = 0.0;
-            saturate(
-                -p.position_kp * m.encoder_angle,
-                p.release_speed_limit.min(limit),
-            )
+            saturate(-p.position_kp * angle, p.release_speed_limit.min(limit))
         };
         self.current_command = pi(
             p.speed_kp,

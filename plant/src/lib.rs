@@ -105,6 +105,9 @@ pub struct Inputs {
     pub force_feedback: f64,
     /// Close the force loop on `force_feedback` instead of the plant's force sensor.
     pub use_external_feedback: bool,
+    /// The encoder is reported faulty (e.g. by an estimator): the speed loop runs on the
+    /// back-EMF speed and the clearance loop on its integral.
+    pub encoder_fault: bool,
     /// Vehicle speed \[m/s\] (0 on a bench): drives the braking power (heating, wear), the disc
     /// thickness variation at wheel frequency and knock-back.
     pub vehicle_speed: f64,
@@ -365,6 +368,7 @@ impl Plant {
             } else {
                 self.fault.held().current
             },
+            encoder_fault: inputs.encoder_fault,
         };
         let d = &mut self.drifts;
         self.voltage = self.controller.update(p, &measurements, dt);

@@ -289,6 +289,11 @@ pub struct PlantParams {
     pub position_kp: f64,
     /// Clearance-mode speed-command limit \[rad/s\]. Chosen for this bench.
     pub release_speed_limit: f64,
+    /// Speed-command limit while an encoder fault is reported \[rad/s\]: the force feedback
+    /// of an estimator without the encoder misses the rotor's inertia, so the rotor's kinetic
+    /// energy, which then overshoots the force, is kept small. Chosen for this bench: 100
+    /// rad/s (an apply of 1.25 -> 7 kN in about 4 ms of travel).
+    pub encoder_fault_speed_limit: f64,
     /// Minimum closing speed command while the fed-back force is below `approach_force`
     /// (fast gap closing for small demands) \[rad/s\]. Chosen for this bench.
     pub approach_speed: f64,
@@ -400,6 +405,7 @@ impl Default for PlantParams {
             clearance_threshold: 20.0,
             position_kp: 30.0,
             release_speed_limit: 800.0,
+            encoder_fault_speed_limit: 100.0,
             approach_speed: 300.0,
             approach_force: 100.0,
             fault_kind: 0,

@@ -460,3 +460,52 @@ fn current_sensor_ripple_and_drift_follow_the_rotor_angle_and_winding_temperatur
     }
     assert!(plant.drift().motor_temperature > 20.0);
 }
+
+/// A frozen encoder in an apply to 7 kN from a 1.25 kN hold, reported 5 ms after its onset
+/// (the estimator's detection delay) until 50 ms after it ends (its recovery): with the report
+/// the controller runs on the back-EMF speed, within 60 rad/s of the rotor's (hundreds of
+/// rad/s in the apply), the peak stays within 1 % of the demand and the force is back on it 0.5 s
+/// after the fault; without it the speed loop, reading a still rotor, drives the force to
+/// 1.8 x the demand.
+#[test]
+fn a_reported_frozen_encoder_leaves_the_brake_controllable() {
+    let onset = 1.0;
+    let duration = 0.3;
+    let run = |report: bool| {
+        let params = PlantParams {
+            fault_kind: 7,
+            fault_start: onset,
+            fault_duration: duration,
+            ..PlantParams::default()
+        };
+        let mut plant = Plant::new(params);
+        let (mut peak, mut speed_error, mut end) = (0.0_f64, 0.0_f64, 0.0);
+        let n = (1.8 / SAMPLE_INTERVAL).round() as usize;
+        for k in 1..=n {
+            let t = k as f64 * SAMPLE_INTERVAL;
+            let inputs = Inputs {
+                force_demand: if t < onset { 1250.0 } else { 7000.0 },
+                encoder_fault: report && t >= onset + 5e-3 && t < onset + duration + 0.05,
+                ..Inputs::default()
+            };
+            plant.advance(t, &inputs);
+            let o = plant.outputs();
+            peak = peak.max(o.clamp_force);
+            if inputs.encoder_fault {
+                let i = plant.internals();
+                speed_error = speed_error.max((i.observed_speed - o.motor_speed).abs());
+            }
+            end = o.clamp_force;
+        }
+        (peak, speed_error, end)
+    };
+    let (peak, speed_error, end) = run(true);
+    assert!(peak <= 1.01 * 7000.0, "peak {peak} N");
+    assert!(speed_error < 60.0, "back-EMF speed {speed_error} rad/s off");
+    assert!((end - 7000.0).abs() < 100.0, "force {end} N at the end");
+    let (unreported, _, _) = run(false);
+    assert!(
+        unreported > 1.7 * 7000.0,
+        "peak {unreported} N without the report"
+    );
+}
