@@ -195,8 +195,13 @@ FAULT_HOLD_MARGIN = 150.0
 """Target: the hold error after a fault at most this above the fault-free run's [N]."""
 
 
-def run_fault(kind: int | None) -> dict:
-    """The loop on the estimate over the fault runs' stretch, with fault `kind` (None: none)."""
+UNREPORTED = "frozen encoder, not reported"
+"""The frozen encoder once more, the estimator's fault_status not passed to the plant."""
+
+
+def run_fault(kind: int | None, report: bool = True) -> dict:
+    """The loop on the estimate over the fault runs' stretch, with fault `kind` (None: none),
+    the estimator's fault_status passed to the plant's sensor_fault_status if `report`."""
     demand = cosim.profile("stepwise")[: int(FAULT_PROFILE_END / cosim.H)]
     fault = {}
     if kind is not None:
@@ -207,7 +212,7 @@ def run_fault(kind: int | None) -> dict:
             "fault_magnitude": FAULTS[kind][1],
         }
     parameters = {"feedback_source": 1, **fault}
-    return cosim.cosimulate(demand, parameters, None, force_feedback=lambda _k, row: row[ESTIMATE])
+    return cosim.cosimulate(demand, parameters, None, force_feedback=lambda _k, row: row[ESTIMATE], report_faults=report)
 
 
 def fault_tracking(recording: dict) -> tuple[float, float]:
@@ -219,9 +224,11 @@ def fault_tracking(recording: dict) -> tuple[float, float]:
 
 @functools.cache
 def measure_faults() -> dict:
-    """{fault kind, None for the fault-free run: `fault_tracking`} (computed once per process:
-    the docs check and the fault tests share it)."""
-    return {kind: fault_tracking(run_fault(kind)) for kind in (None, *FAULTS)}
+    """{fault kind, None for the fault-free run, UNREPORTED: `fault_tracking`} (computed once
+    per process: the docs check and the fault tests share it)."""
+    rows = {kind: fault_tracking(run_fault(kind)) for kind in (None, *FAULTS)}
+    rows[UNREPORTED] = fault_tracking(run_fault(7, report=False))
+    return rows
 
 
 def fault_free(rows: dict) -> str:
@@ -236,12 +243,13 @@ def fault_table(rows: dict) -> str:
     peak = lambda p: f"**{p:.3f}**" if p > FAULT_PEAK else f"{p:.3f}"
     limit = rows[None][1] + FAULT_HOLD_MARGIN
     error = lambda e: f"**{e:.0f}**" if e > limit else f"{e:.0f}"
+    columns = [*FAULTS, UNREPORTED]
     return "\n".join(
         [
-            "| fault | " + " | ".join(name for name, _ in FAULTS.values()) + " |",
-            "|---|" + "---|" * len(FAULTS),
-            f"| peak / largest demand (target {FAULT_PEAK:g}) | " + " | ".join(peak(rows[k][0]) for k in FAULTS) + " |",
-            f"| hold error after [N] (target fault-free + {FAULT_HOLD_MARGIN:.0f}) | " + " | ".join(error(rows[k][1]) for k in FAULTS) + " |",
+            "| fault | " + " | ".join(FAULTS[k][0] if k in FAULTS else k for k in columns) + " |",
+            "|---|" + "---|" * len(columns),
+            f"| peak / largest demand (target {FAULT_PEAK:g}) | " + " | ".join(peak(rows[k][0]) for k in columns) + " |",
+            f"| hold error after [N] (target fault-free + {FAULT_HOLD_MARGIN:.0f}) | " + " | ".join(error(rows[k][1]) for k in columns) + " |",
         ]
     )
 

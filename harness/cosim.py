@@ -221,12 +221,13 @@ class Reals:
         return self.values[:]
 
 
-def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_feedback=None, speed=None) -> dict:
+def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_feedback=None, speed=None, report_faults=True) -> dict:
     """Runs len(demand) communication steps and returns the recording as {column: array}.
 
     `force_feedback(k, row)`, if given, sets the plant's `force_feedback` input from the row
     recorded at step k (used with `feedback_source = 1`), right before the plant's doStep, and
-    the estimator's `fault_status` of step k its `sensor_fault_status`.
+    (unless `report_faults` is false) the estimator's `fault_status` of step k its
+    `sensor_fault_status`.
     `speed`, if given, is the plant's `vehicle_speed` input per step, set with the demand."""
     demand = np.asarray(demand, dtype=float)
     n = len(demand)
@@ -257,8 +258,9 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
             rows[k] = [t, demand[k], *outputs, *estimates, e_status[0]]
             if force_feedback is not None:
                 p_feedback.set(force_feedback(k, rows[k]))
-                p_fault[0] = e_status[1]
-                pfmu.fmi2SetInteger(pfmu.component, p_fault_vr, 1, p_fault)
+                if report_faults:
+                    p_fault[0] = e_status[1]
+                    pfmu.fmi2SetInteger(pfmu.component, p_fault_vr, 1, p_fault)
             plant.do_step(t, H)
     finally:
         estimator.close()

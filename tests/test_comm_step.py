@@ -144,6 +144,40 @@ ALONE = {"1 ms": 5, "2 ms": 10}
 """The estimator alone at these steps: every fifth or tenth sample of the 0.2 ms run."""
 
 
+@pytest.fixture(scope="module")
+def alone(estimator_fmu, stepwise) -> dict:
+    """{profile: (the fused RMSE of the 0.2 ms run, {case: (fused, stiffness) RMSE})}: the
+    0.2 ms co-simulation's inputs every 1 or 2 ms, fed to the estimator FMU stepped at that
+    period, judged at those instants."""
+    out = {}
+    for profile in PROFILES:
+        recording = stepwise if profile == "stepwise" else cosim.run_profile(profile)
+        exact = recording["clamp_force"]
+        full = np.sqrt(np.mean((recording["clamp_force_estimate"] - exact) ** 2))
+        cases = {}
+        for case, decimation in ALONE.items():
+            sub = slice(None, None, decimation)
+            run = cosim.run_estimator(
+                estimator_fmu, recording["motor_angle"][sub], recording["motor_current_q"][sub], decimation * H
+            )
+            cases[case] = tuple(np.sqrt(np.mean((run[name] - exact[sub]) ** 2)) for name in ("clamp_force", "clamp_force_stiffness"))
+        out[profile] = (full, cases)
+    return out
+
+
+@pytest.mark.parametrize("profile", PROFILES)
+def test_the_estimator_alone_at_a_longer_step_holds_the_bound(alone, profile):
+    """Within the case's bound of the 0.2 ms run on every profile, and equal to the "alone"
+    figures of steps.json."""
+    full, cases = alone[profile]
+    rep = readme_tables.steps_report()
+    assert rep["alone"] == list(ALONE)
+    generated = {row["profile"]: row["alone"] for row in rep["rows"]}[profile]
+    for (case, (fused, stiffness)), cell in zip(cases.items(), generated):
+        assert (cell["fused"], cell["stiffness"]) == pytest.approx((fused, stiffness), rel=1e-9), case
+        assert fused <= LIMITS[case] * full, (case, full, fused)
+
+
 @pytest.mark.parametrize(
     "profile",
     [
@@ -153,23 +187,6 @@ ALONE = {"1 ms": 5, "2 ms": 10}
         for p in PROFILES
     ],
 )
-def test_the_estimator_alone_on_a_decimated_recording_holds_the_bound(estimator_fmu, stepwise, profile):
-    """The 0.2 ms co-simulation's inputs every 1 or 2 ms, fed to the estimator FMU stepped at
-    that period: the fused RMSE at those instants within the case's bound of the 0.2 ms run's
-    and below the stiffness model's, and equal to the "alone" figures of steps.json."""
-    recording = stepwise if profile == "stepwise" else cosim.run_profile(profile)
-    exact = recording["clamp_force"]
-    full = np.sqrt(np.mean((recording["clamp_force_estimate"] - exact) ** 2))
-    rep = readme_tables.steps_report()
-    assert rep["alone"] == list(ALONE)
-    generated = {row["profile"]: row["alone"] for row in rep["rows"]}[profile]
-    measured = {}
-    for (case, decimation), cell in zip(ALONE.items(), generated):
-        sub = slice(None, None, decimation)
-        run = cosim.run_estimator(
-            estimator_fmu, recording["motor_angle"][sub], recording["motor_current_q"][sub], decimation * H
-        )
-        measured[case] = [np.sqrt(np.mean((run[name] - exact[sub]) ** 2)) for name in ("clamp_force", "clamp_force_stiffness")]
-        assert [cell["fused"], cell["stiffness"]] == pytest.approx(measured[case], rel=1e-9), case
-    for case, (fused, stiffness) in measured.items():
-        assert fused <= LIMITS[case] * full and fused < stiffness, (case, full, fused, stiffness)
+def test_the_estimator_alone_at_a_longer_step_beats_the_stiffness_model(alone, profile):
+    for case, (fused, stiffness) in alone[profile][1].items():
+        assert fused < stiffness, (case, fused, stiffness)

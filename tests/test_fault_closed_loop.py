@@ -6,8 +6,8 @@ brake stays controllable: the exact force peaks at most 1.2 x the largest demand
 rest of the 7 kN hold (from 0.5 s after the fault) it tracks the demand as well as without the
 fault, within 150 N of mean |F - d|. The loop carries the estimator's `fault_status` to the
 plant's `sensor_fault_status` as well: on a reported encoder fault its speed loop runs on the
-back-EMF speed, its speed commands limited (a frozen encoder otherwise drives the speed loop, on
-the same encoder, to more than twice the demand)."""
+back-EMF speed, its speed commands limited (unreported, a frozen encoder drives the speed loop,
+on the same encoder, beyond the peak target: the last test)."""
 
 import pytest
 
@@ -29,3 +29,9 @@ def test_a_fault_leaves_the_sensorless_brake_controllable(kind, faults, report):
     )
     assert peak <= closed_loop.FAULT_PEAK
     assert error <= clean[1] + closed_loop.FAULT_HOLD_MARGIN
+
+
+def test_unreported_a_frozen_encoder_is_not_survived(faults):
+    """Without the estimator's verdict the plant's speed loop runs on the frozen encoder: what
+    passing fault_status to the plant buys."""
+    assert faults[closed_loop.UNREPORTED][0] > closed_loop.FAULT_PEAK

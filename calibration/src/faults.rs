@@ -497,10 +497,10 @@ const FAULT_FREE_STEPS: [f64; 5] = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3];
 const FAULT_FREE_LONG: [Profile; 2] = [Profile::City, Profile::Downhill];
 
 /// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles and the two
-/// multi-stop ones on the default plant at 0.1-2 ms; the stepwise profile at 0.2 and 2 ms on the presets and
-/// variants; the panic profile at 0.2 ms on the plant of tests/test_plant_fmu.py (the
-/// stiffness model 2x off in the holds); the five profiles at 0.1-2 ms again with noise seeds
-/// 2-11 (a chance repeat or a noisy slope).
+/// multi-stop ones on the default plant at 0.1-2 ms; the stepwise profile at 0.2 and 2 ms on
+/// the presets and variants; the panic profile at 0.2 ms on the plant of
+/// tests/test_plant_fmu.py (the stiffness model 2x off in the holds); the five bench profiles
+/// at 0.1-2 ms again with noise seeds 2-11 (a chance repeat or a noisy slope).
 pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
     let mut cases = Vec::new();
     for profile in FAULT_FREE_PROFILES.into_iter().chain(FAULT_FREE_LONG) {

@@ -122,16 +122,17 @@ macro_rules! integer_output {
     };
 }
 
-/// A discrete Integer input, any value accepted, kept in an `i32` field; see [`crate::declare`].
+/// A discrete Integer input with bounds `min ..= max`, kept in an `i32` field; see
+/// [`crate::declare`].
 #[macro_export]
 macro_rules! integer_input {
     {
-        vr: $vr:expr, name: $name:expr, description: $description:expr,
-        field: $head:ident $(. $tail:ident)* $([$index:expr])? $(,)?
+        vr: $vr:expr, name: $name:expr, min: $min:expr, max: $max:expr,
+        description: $description:expr, field: $head:ident $(. $tail:ident)* $([$index:expr])? $(,)?
     } => {
         $crate::__variable!($vr, $name, $description, Input, Discrete, $crate::Kind::Integer {
-            min: None,
-            max: None,
+            min: Some($min),
+            max: Some($max),
             get: |m| m.$head $(.$tail)* $([$index])?,
             set: Some(|m, v| m.$head $(.$tail)* $([$index])? = v),
         })

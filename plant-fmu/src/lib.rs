@@ -208,6 +208,8 @@ impl Model for PlantFmu {
         fmi2::integer_input! {
             vr: vr::SENSOR_FAULT_STATUS,
             name: "sensor_fault_status",
+            min: 0,
+            max: i32::MAX,
             description: "Sensor faults reported by an estimator (its fault_status): bit 1 (2) = encoder fault, the speed loop then runs on the back-EMF speed and the clearance loop on its integral; other bits ignored",
             field: sensor_fault_status,
         },

@@ -31,8 +31,8 @@
 //!   speed loop runs on the back-EMF speed, Eq. (1) solved for omega from the voltage command
 //!   and the measured current (low-passed at `speed_observer_bandwidth`), every speed command
 //!   is limited to +-`encoder_fault_speed_limit`, and the observer's angle integrates that
-//!   speed from the last trusted angle, which the clearance loop then uses; when the report
-//!   clears, the observer pulls back to the encoder.
+//!   speed from its value when the report rises, which the clearance loop then uses; when the
+//!   report clears, the observer restarts from the encoder's angle at the back-EMF speed.
 
 use crate::params::PlantParams;
 use serde::{Deserialize, Serialize};
@@ -212,7 +212,9 @@ impl Controller {
             self.observer_angle += dt * emf_speed;
             (emf_speed, self.observer_angle)
         } else {
-            self.back_emf = None;
+            if self.back_emf.take().is_some() {
+                self.observer_angle = m.encoder_angle;
+            }
             (self.observe(p, m.encoder_angle, dt), m.encoder_angle)
         };
         let schedule = self.stiffness_schedule(p, m.force_feedback);

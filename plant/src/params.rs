@@ -292,7 +292,7 @@ pub struct PlantParams {
     /// Speed-command limit while an encoder fault is reported \[rad/s\]: the force feedback
     /// of an estimator without the encoder misses the rotor's inertia, so the rotor's kinetic
     /// energy, which then overshoots the force, is kept small. Chosen for this bench: 100
-    /// rad/s (an apply of 1.25 -> 7 kN in about 4 ms of travel).
+    /// rad/s.
     pub encoder_fault_speed_limit: f64,
     /// Minimum closing speed command while the fed-back force is below `approach_force`
     /// (fast gap closing for small demands) \[rad/s\]. Chosen for this bench.

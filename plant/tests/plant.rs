@@ -465,8 +465,8 @@ fn current_sensor_ripple_and_drift_follow_the_rotor_angle_and_winding_temperatur
 /// (the estimator's detection delay) until 50 ms after it ends (its recovery): with the report
 /// the controller runs on the back-EMF speed, within 60 rad/s of the rotor's (hundreds of
 /// rad/s in the apply), the peak stays within 1 % of the demand and the force is back on it 0.5 s
-/// after the fault; without it the speed loop, reading a still rotor, drives the force to
-/// 1.8 x the demand.
+/// after the fault; without it the speed loop, reading a still rotor, drives the force past
+/// 1.7 x the demand.
 #[test]
 fn a_reported_frozen_encoder_leaves_the_brake_controllable() {
     let onset = 1.0;
