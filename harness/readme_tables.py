@@ -24,6 +24,10 @@ builds:
   run by `./build-fmu`): the detection table (`<!-- fault detection -->` ...), the fallback
   figures (`<!-- fault fallback -->` ...) and the false-alarm count (`<!-- false alarms -->`
   ..., inline) in docs/faults.md, the README's summary table (`<!-- faults -->` ...);
+- the identification on the virtual bench, from target/fmu/report/report.json: the
+  identified contact angle and friction (`<!-- identified -->` ..., inline) and the
+  standstill-speed and bandwidth candidates (`<!-- identification candidates -->` ...) in
+  docs/calibration.md;
 - the communication steps, from target/fmu/report/steps.md and steps.json (`emb-calibrate
   steps`, run by `./build-fmu`; tests/test_comm_step.py checks them against fmpy): the table in
   docs/estimator.md (`<!-- steps -->` ...), the README's figures (`<!-- step figures -->` ...,
@@ -95,7 +99,11 @@ STEP_FIGURES = "step figures"
 """Names of the communication-step blocks: docs/estimator.md's table, the README's figures."""
 STEPS_MD = cosim.FMU_DIR / "report" / "steps.md"
 STEPS_JSON = cosim.FMU_DIR / "report" / "steps.json"
-INLINE = {FALSE_ALARMS, STEP_FIGURES, RMSE_RATIO, FAULT_FREE_LOOP}
+IDENTIFIED = "identified"
+CANDIDATES = "identification candidates"
+"""Names of the identification blocks of docs/calibration.md: the identified constants, the
+standstill-speed and bandwidth candidates."""
+INLINE = {FALSE_ALARMS, STEP_FIGURES, RMSE_RATIO, FAULT_FREE_LOOP, IDENTIFIED}
 """The blocks that are one line of text inside a paragraph."""
 PRESETS = ("method-like", "hot", "worn")
 """The plant presets whose stepwise rows the results table gains (./build-fmu calibrates them)."""
@@ -121,6 +129,8 @@ DOCS = {
     FAULT_FREE_LOOP: ROOT / "docs" / "faults.md",
     STEPS: ROOT / "docs" / "estimator.md",
     STEP_FIGURES: ROOT / "README.md",
+    IDENTIFIED: ROOT / "docs" / "calibration.md",
+    CANDIDATES: ROOT / "docs" / "calibration.md",
 }
 """Which file holds which block."""
 
@@ -229,6 +239,44 @@ def results(rep: dict, presets: dict | None = None) -> str:
         f"Baked: Q = {_exp(q, 4)} N², R = {_exp(r, 4)} N², Q/R = {_exp(q / r, 3)}{gain}, "
         f"standstill speed {t['torque_balance']['standstill_speed']:g} rad/s, "
         f"differentiator bandwidth {t['differentiator_bandwidth']:g} rad/s.{bench}{named}"
+    )
+
+
+def identified(rep: dict) -> str:
+    """The identified contact angle and friction half-band of report.json."""
+    t = rep["tuned"]
+    tb = t["torque_balance"]
+    return (
+        f"contact angle {t['stiffness']['contact_angle']:.3f} rad, "
+        f"`Tf0 = {_exp(tb['friction_torque'], 4)} N m`, `Tf1 = {_exp(tb['friction_load_coefficient'], 4)} N m/N`"
+    )
+
+
+def candidates(rep: dict) -> str:
+    """The two rounds of report.json's candidates as two tables, the GA-tuned RMSE against the
+    force sensor on the tuning recording (the least in bold): the standstill speeds at the
+    first bandwidth tried, then the bandwidths at the chosen standstill speed."""
+    tried = rep["candidates"]
+    first = tried[0]["bandwidth"]
+    chosen = rep["tuned"]["torque_balance"]["standstill_speed"]
+    best = min(c["tuned"] for c in tried)
+
+    def rows(cells: list, key: str, label: str) -> list[str]:
+        cells = sorted(cells, key=lambda c: c[key])
+        tuned = (f"**{c['tuned']:.3f}**" if c["tuned"] == best else f"{c['tuned']:.3f}" for c in cells)
+        return [
+            f"| {label} | " + " | ".join(f"{c[key]:g}" for c in cells) + " |",
+            "| --- |" + " ---: |" * len(cells),
+            "| torque balance model [N] | " + " | ".join(f"{c['torque_balance']:.1f}" for c in cells) + " |",
+            "| GA-tuned filter [N] | " + " | ".join(tuned) + " |",
+        ]
+
+    speeds = [c for c in tried if c["bandwidth"] == first]
+    bandwidths = [c for c in tried if c["standstill_speed"] == chosen]
+    return "\n".join(
+        rows(speeds, "standstill_speed", f"standstill speed [rad/s] at {first:g} rad/s")
+        + [""]
+        + rows(bandwidths, "bandwidth", f"bandwidth [rad/s] at {chosen:g} rad/s")
     )
 
 
@@ -387,6 +435,8 @@ NAMED = {
     FAULT_FREE_LOOP,
     STEPS,
     STEP_FIGURES,
+    IDENTIFIED,
+    CANDIDATES,
 }
 """The blocks whose marker is their name (the variable tables' is `variables NAME`)."""
 
@@ -423,6 +473,10 @@ def content(name: str) -> str:
         return "\n".join(_table_lines(STEPS_MD))
     if name == STEP_FIGURES:
         return step_figures(steps_report())
+    if name == IDENTIFIED:
+        return identified(report())
+    if name == CANDIDATES:
+        return candidates(report())
     if name == CLOSED_LOOP:
         return closed_loop.paired_table(closed_loop.measure())
     if name == RMSE_RATIO:
