@@ -51,13 +51,23 @@ METRICS = ("rmse", "peak_ratio", "overshoot", "settling", "hold_error", "hold_dr
 ESTIMATE = cosim.COLUMNS.index("clamp_force_estimate")
 
 
-def run(profile: str, sensorless: bool, plant_parameters=None, estimator_parameters=None) -> dict:
-    """One co-simulation of `profile` with the force loop on the force sensor or on the estimate."""
+def run(profile: str, sensorless: bool, plant_parameters=None, estimator_parameters=None, delayed=False) -> dict:
+    """One co-simulation of `profile` with the force loop on the force sensor or on the estimate;
+    `delayed`: the plant gets the estimate of the step before (0 at the first step), the one
+    step more of loop delay of a Jacobi master."""
     demand = cosim.profile(profile)
     if not sensorless:
         return cosim.cosimulate(demand, plant_parameters, estimator_parameters)
     parameters = {**(plant_parameters or {}), "feedback_source": 1}
-    return cosim.cosimulate(demand, parameters, estimator_parameters, force_feedback=lambda _k, row: row[ESTIMATE])
+    previous = [0.0]
+
+    def feedback(_k, row):
+        if not delayed:
+            return row[ESTIMATE]
+        previous.append(row[ESTIMATE])
+        return previous.pop(0)
+
+    return cosim.cosimulate(demand, parameters, estimator_parameters, force_feedback=feedback)
 
 
 def holds(demand: np.ndarray) -> list:
@@ -161,6 +171,25 @@ def measure(profiles=PROFILES) -> dict:
         (profile, loop): tracking(run(profile, sensorless))
         for profile in profiles
         for loop, sensorless in (("force sensor", False), ("estimate", True))
+    }
+
+
+JACOBI_PROCESS_NOISE = 2e-4
+"""A process_noise that weights the torque model about a fifth as much as the calibration's."""
+JACOBI_RUNS = {
+    "estimate, fmpy order": (False, None),
+    "estimate, one step more": (True, None),
+    f"estimate, one step more, process_noise {JACOBI_PROCESS_NOISE:g}": (True, {"process_noise": JACOBI_PROCESS_NOISE}),
+}
+"""The loop on the estimate on stepwise with a Jacobi master's extra step of delay (docs/compatibility.md)."""
+
+
+@functools.cache
+def measure_jacobi() -> dict:
+    """{("stepwise", run name): metrics} of JACOBI_RUNS (computed once per process)."""
+    return {
+        ("stepwise", name): tracking(run("stepwise", True, None, parameters, delayed))
+        for name, (delayed, parameters) in JACOBI_RUNS.items()
     }
 
 

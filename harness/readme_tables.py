@@ -17,6 +17,8 @@ builds:
   on the force sensor and on the estimate), in README.md between `<!-- closed-loop -->` and
   `<!-- end closed-loop -->`, and from the same runs the README's ratio of the two loops' RMSE
   on random (`<!-- random rmse ratio -->` ..., inline);
+- the loop on the estimate with one step more of delay, from the fmpy co-simulations of
+  `harness.closed_loop.measure_jacobi`, in docs/compatibility.md (`<!-- jacobi loop -->` ...);
 - the sensor faults on the loop closed on the estimate, from the fmpy co-simulations of
   `harness.closed_loop.measure_faults`: the table (`<!-- fault closed loop -->` ...) and the
   fault-free run's figures (`<!-- fault-free closed loop -->` ..., inline) in docs/faults.md;
@@ -99,6 +101,8 @@ STEP_FIGURES = "step figures"
 """Names of the communication-step blocks: docs/estimator.md's table, the README's figures."""
 STEPS_MD = cosim.FMU_DIR / "report" / "steps.md"
 STEPS_JSON = cosim.FMU_DIR / "report" / "steps.json"
+JACOBI = "jacobi loop"
+"""Name of the block of the loop on the estimate with one step more of delay."""
 IDENTIFIED = "identified"
 CANDIDATES = "identification candidates"
 """Names of the identification blocks of docs/calibration.md: the identified constants, the
@@ -131,6 +135,7 @@ DOCS = {
     STEP_FIGURES: ROOT / "README.md",
     IDENTIFIED: ROOT / "docs" / "calibration.md",
     CANDIDATES: ROOT / "docs" / "calibration.md",
+    JACOBI: ROOT / "docs" / "compatibility.md",
 }
 """Which file holds which block."""
 
@@ -437,6 +442,7 @@ NAMED = {
     STEP_FIGURES,
     IDENTIFIED,
     CANDIDATES,
+    JACOBI,
 }
 """The blocks whose marker is their name (the variable tables' is `variables NAME`)."""
 
@@ -473,6 +479,8 @@ def content(name: str) -> str:
         return "\n".join(_table_lines(STEPS_MD))
     if name == STEP_FIGURES:
         return step_figures(steps_report())
+    if name == JACOBI:
+        return closed_loop.table(closed_loop.measure_jacobi())
     if name == IDENTIFIED:
         return identified(report())
     if name == CANDIDATES:

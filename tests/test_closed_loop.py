@@ -120,10 +120,19 @@ def test_libcosim_closes_the_loop_from_the_shipped_ssp(libcosim_run, loops, repo
     assert ours["peak_ratio"] <= PEAK_RATIO
 
 
+def test_the_delayed_fmpy_loop_is_the_libcosim_loop(libcosim_run):
+    """The fmpy loop with the estimate one step late (docs/compatibility.md) stands for a
+    Jacobi master: libcosim's run on the shipped SSP system gives its figures."""
+    ours = libcosim_run[0]
+    emulated = closed_loop.measure_jacobi()["stepwise", "estimate, one step more"]
+    assert ours["rmse"] == pytest.approx(emulated["rmse"], rel=0.01)
+    assert ours["hold_reversals"] == pytest.approx(emulated["hold_reversals"], rel=0.1)
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="with the Jacobi master's extra step of loop delay the rotor hunts in the 500 N holds"
-    " (the counts: this run's report, the sensor loop's in the README)",
+    " (the counts: this run's report, the sensor loop's in the README; docs/compatibility.md)",
 )
 def test_libcosim_loop_on_the_estimate_adds_no_limit_cycle(libcosim_run, loops):
     assert libcosim_run[0]["hold_reversals"] <= loops["stepwise", "force sensor"]["hold_reversals"]
