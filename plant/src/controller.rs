@@ -129,8 +129,6 @@ pub(crate) struct Controller {
     pub(crate) observer_speed: f64,
     /// The back-EMF speed estimate while an encoder fault is reported.
     back_emf: Option<BackEmf>,
-    /// The voltage command of the last update, applied over the step since \[V\].
-    voltage: f64,
     pub(crate) mode: Mode,
     pub(crate) speed_command: f64,
     pub(crate) current_command: f64,
@@ -144,6 +142,8 @@ pub(crate) struct Measurements {
     pub(crate) current: f64,
     /// The encoder is reported faulty: the controller runs on the back-EMF speed.
     pub(crate) encoder_fault: bool,
+    /// The voltage command applied over the last step \[V\].
+    pub(crate) voltage: f64,
 }
 
 impl Controller {
@@ -160,7 +160,6 @@ impl Controller {
             observer_angle: 0.0,
             observer_speed: 0.0,
             back_emf: None,
-            voltage: 0.0,
             mode: Mode::Clearance,
             speed_command: 0.0,
             current_command: 0.0,
@@ -188,8 +187,8 @@ impl Controller {
 
     /// One step of the back-EMF speed estimate, started on the first call after an unreported
     /// step from the unfiltered `(v - R i)/ke`.
-    fn back_emf(&mut self, p: &PlantParams, current: f64, dt: f64) -> f64 {
-        let raw = (self.voltage - p.resistance * current) / p.ke;
+    fn back_emf(&mut self, p: &PlantParams, voltage: f64, current: f64, dt: f64) -> f64 {
+        let raw = (voltage - p.resistance * current) / p.ke;
         self.back_emf
             .get_or_insert(BackEmf {
                 speed: raw,
@@ -201,13 +200,8 @@ impl Controller {
     /// Run the cascade once and return the q-axis voltage command.
     #[inline]
     pub(crate) fn update(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
-        self.voltage = self.cascade(p, m, dt);
-        self.voltage
-    }
-
-    fn cascade(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
         let (speed, angle) = if m.encoder_fault {
-            let emf_speed = self.back_emf(p, m.current, dt);
+            let emf_speed = self.back_emf(p, m.voltage, m.current, dt);
             self.observer_speed = emf_speed;
             self.observer_angle += dt * emf_speed;
             (emf_speed, self.observer_angle)

@@ -369,6 +369,7 @@ impl Plant {
                 self.fault.held().current
             },
             encoder_fault: inputs.encoder_fault,
+            voltage: self.voltage,
         };
         let d = &mut self.drifts;
         self.voltage = self.controller.update(p, &measurements, dt);
