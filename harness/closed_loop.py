@@ -19,7 +19,8 @@ Tracking is judged on the plant's exact force F against the demand d:
     a held angle, or a loop hunting);
   - `hold_reversals`: motor direction reversals (|speed| > REVERSAL_SPEED) over the second half
     of the hold: a limit cycle reverses, a relaxing hold does not move.
-  Each is reported as its worst (largest) value over the holds.
+  Each is reported as its worst (largest) value over the holds;
+- `fault_alarms`: samples with the estimator's fault_status set (NaN if not recorded).
 
 Sensor faults on the loop closed on the estimate (`measure_faults`, docs/faults.md): each
 current and encoder fault of the plant's fault injection (FAULTS), FAULT_DURATION long from
@@ -47,7 +48,6 @@ SETTLE_FLOOR = 50.0
 """Settling band: 5 % of the step, at least 50 N [N]."""
 REVERSAL_SPEED = 0.5
 """Motor speed below which the rotor counts as at rest [rad/s] (the plant sticks at 0)."""
-METRICS = ("rmse", "peak_ratio", "overshoot", "settling", "hold_error", "hold_drift", "hold_reversals")
 ESTIMATE = cosim.COLUMNS.index("clamp_force_estimate")
 
 
@@ -94,6 +94,7 @@ def tracking(recording: dict) -> dict:
         "hold_error": float("nan"),
         "hold_drift": float("nan"),
         "hold_reversals": float("nan"),
+        "fault_alarms": float("nan") if "fault_status" not in recording else int(np.count_nonzero(recording["fault_status"])),
     }
     segments = holds(demand)
     if not segments:

@@ -222,7 +222,8 @@ class Reals:
 
 
 def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_feedback=None, speed=None, report_faults=True) -> dict:
-    """Runs len(demand) communication steps and returns the recording as {column: array}.
+    """Runs len(demand) communication steps and returns the recording as {column: array}, the
+    columns COLUMNS and the estimator's `fault_status`.
 
     `force_feedback(k, row)`, if given, sets the plant's `force_feedback` input from the row
     recorded at step k (used with `feedback_source = 1`), right before the plant's doStep, and
@@ -247,6 +248,7 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
         pfmu = plant.fmu
         efmu = estimator.fmu
         rows = np.empty((n, len(COLUMNS)))
+        faults = np.empty(n, dtype=int)
         for k in range(n):
             t = k * H
             p_demand.set(demand[k], speed[k])
@@ -256,6 +258,7 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
             estimates = e_out.get()
             efmu.fmi2GetInteger(efmu.component, e_status_vr, 2, e_status)
             rows[k] = [t, demand[k], *outputs, *estimates, e_status[0]]
+            faults[k] = e_status[1]
             if force_feedback is not None:
                 p_feedback.set(force_feedback(k, rows[k]))
                 if report_faults:
@@ -265,7 +268,7 @@ def cosimulate(demand, plant_parameters=None, estimator_parameters=None, force_f
     finally:
         estimator.close()
         plant.close()
-    return {name: rows[:, i].copy() for i, name in enumerate(COLUMNS)}
+    return {**{name: rows[:, i].copy() for i, name in enumerate(COLUMNS)}, "fault_status": faults}
 
 
 PLANT_COLUMNS = ("time", "force_demand") + PLANT_OUTPUTS

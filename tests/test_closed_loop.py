@@ -62,6 +62,14 @@ def test_sensorless_tracks_the_demand_like_the_sensor_loop(loops, profile, repor
     assert sensorless["rmse"] <= RMSE_RATIO * sensor["rmse"], (sensorless["rmse"], sensor["rmse"])
 
 
+@pytest.mark.parametrize("profile", closed_loop.PROFILES)
+def test_no_sensor_fault_is_reported_on_either_loop(loops, profile):
+    """Fault-free: the estimator's fault_status stays 0 throughout, so the plant's encoder-fault
+    mode (sensor_fault_status) never acts on the loop on the estimate."""
+    for loop in ("force sensor", "estimate"):
+        assert loops[profile, loop]["fault_alarms"] == 0, loop
+
+
 @pytest.mark.parametrize("profile", ["stepwise", "abs", "panic"])
 def test_the_estimate_adds_no_limit_cycle_in_holds(loops, profile):
     """In the second half of each hold the rotor reverses no more often with the loop on the
