@@ -78,10 +78,10 @@ def test_the_estimate_adds_no_limit_cycle_in_holds(loops, profile):
     assert loops[profile, "estimate"]["hold_reversals"] <= loops[profile, "force sensor"]["hold_reversals"]
 
 
-@pytest.fixture(scope="session")
-def libcosim_run(tmp_path_factory):
-    """The stepwise run of the shipped SSP system under libcosim: (tracking metrics, the
-    plant's feedback_source after the run)."""
+def run_libcosim(tmp_path: Path, demand: np.ndarray, plant_start: dict | None = None) -> tuple:
+    """`demand` on the shipped SSP system under libcosim, the plant's parameters `plant_start`
+    (name -> value) set as initial values: (tracking metrics, the plant's feedback_source after
+    the run)."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -89,14 +89,15 @@ def libcosim_run(tmp_path_factory):
     from libcosimpy.CosimObserver import CosimObserver
 
     log_output_level(CosimLogLevel.WARNING)
-    tmp_path = tmp_path_factory.mktemp("sensorless")
     with zipfile.ZipFile(pack_ssp(tmp_path / "EmbSensorless.ssp")) as z:
         z.extractall(tmp_path / "ssp")
     execution = CosimExecution.from_ssp_file(str(tmp_path / "ssp"), step_size=H_NS)
     slaves = {info.name.decode(): info.index for info in execution.slave_infos()}
     plant, estimator = slaves["plant"], slaves["estimator"]
     vr = {i: {v.name.decode(): v.reference for v in execution.slave_variables(i)} for i in (plant, estimator)}
-    demand = cosim.profile("stepwise")
+    for name, value in (plant_start or {}).items():
+        set_initial = execution.integer_initial_value if isinstance(value, int) else execution.real_initial_value
+        assert set_initial(plant, vr[plant][name], value), name
     n = len(demand)
     override = CosimManipulator.create_override()
     assert execution.add_manipulator(override)
@@ -116,6 +117,12 @@ def libcosim_run(tmp_path_factory):
     # Row k of a Jacobi master holds the values after step k: the demand of step k - 1.
     recording["force_demand"] = np.concatenate([[0.0], demand[:-1]])
     return closed_loop.tracking(recording), feedback_source
+
+
+@pytest.fixture(scope="session")
+def libcosim_run(tmp_path_factory):
+    """The stepwise run of the shipped SSP system under libcosim."""
+    return run_libcosim(tmp_path_factory.mktemp("sensorless"), cosim.profile("stepwise"))
 
 
 def test_libcosim_closes_the_loop_from_the_shipped_ssp(libcosim_run, loops, report):
@@ -148,3 +155,18 @@ def test_libcosim_loop_on_the_estimate_adds_no_limit_cycle(libcosim_run, loops):
 
 if __name__ == "__main__":
     sys.exit(print(pack_ssp(Path(sys.argv[1]))))
+
+
+def test_libcosim_carries_the_encoder_fault_to_the_plant(tmp_path, estimator_fmu, plant_fmu):
+    """The frozen encoder of the closed-loop fault runs (docs/faults.md) on the shipped SSP
+    system under libcosim: the system's fault_status connection reaches the plant, which stays
+    controllable (unreported, the same fault peaks above the target: test_fault_closed_loop)."""
+    demand = cosim.profile("stepwise")[: int(closed_loop.FAULT_PROFILE_END / cosim.H)]
+    fault = {
+        "fault_kind": 7,
+        "fault_start": closed_loop.FAULT_ONSET,
+        "fault_duration": closed_loop.FAULT_DURATION,
+        "fault_magnitude": closed_loop.FAULTS[7][1],
+    }
+    ours, _ = run_libcosim(tmp_path, demand, fault)
+    assert ours["peak_ratio"] <= closed_loop.FAULT_PEAK, ours["peak_ratio"]
