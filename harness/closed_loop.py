@@ -229,18 +229,26 @@ UNREPORTED = "frozen encoder, not reported"
 """The frozen encoder once more, the estimator's fault_status not passed to the plant."""
 
 
+def fault_demand() -> np.ndarray:
+    """The demand of the fault runs: the first FAULT_PROFILE_END seconds of stepwise."""
+    return cosim.profile("stepwise")[: int(FAULT_PROFILE_END / cosim.H)]
+
+
+def fault_parameters(kind: int) -> dict:
+    """The plant's parameters of fault `kind` of the fault runs."""
+    return {
+        "fault_kind": kind,
+        "fault_start": FAULT_ONSET,
+        "fault_duration": FAULT_DURATION,
+        "fault_magnitude": FAULTS[kind][1],
+    }
+
+
 def run_fault(kind: int | None, report: bool = True) -> dict:
     """The loop on the estimate over the fault runs' stretch, with fault `kind` (None: none),
     the estimator's fault_status passed to the plant's sensor_fault_status if `report`."""
-    demand = cosim.profile("stepwise")[: int(FAULT_PROFILE_END / cosim.H)]
-    fault = {}
-    if kind is not None:
-        fault = {
-            "fault_kind": kind,
-            "fault_start": FAULT_ONSET,
-            "fault_duration": FAULT_DURATION,
-            "fault_magnitude": FAULTS[kind][1],
-        }
+    demand = fault_demand()
+    fault = {} if kind is None else fault_parameters(kind)
     parameters = {"feedback_source": 1, **fault}
     return cosim.cosimulate(demand, parameters, None, force_feedback=lambda _k, row: row[ESTIMATE], report_faults=report)
 

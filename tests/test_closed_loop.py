@@ -153,20 +153,14 @@ def test_libcosim_loop_on_the_estimate_adds_no_limit_cycle(libcosim_run, loops):
     assert libcosim_run[0]["hold_reversals"] <= loops["stepwise", "force sensor"]["hold_reversals"]
 
 
-if __name__ == "__main__":
-    sys.exit(print(pack_ssp(Path(sys.argv[1]))))
-
-
 def test_libcosim_carries_the_encoder_fault_to_the_plant(tmp_path, estimator_fmu, plant_fmu):
     """The frozen encoder of the closed-loop fault runs (docs/faults.md) on the shipped SSP
     system under libcosim: the system's fault_status connection reaches the plant, which stays
     controllable (unreported, the same fault peaks above the target: test_fault_closed_loop)."""
-    demand = cosim.profile("stepwise")[: int(closed_loop.FAULT_PROFILE_END / cosim.H)]
-    fault = {
-        "fault_kind": 7,
-        "fault_start": closed_loop.FAULT_ONSET,
-        "fault_duration": closed_loop.FAULT_DURATION,
-        "fault_magnitude": closed_loop.FAULTS[7][1],
-    }
-    ours, _ = run_libcosim(tmp_path, demand, fault)
+    ours, _ = run_libcosim(tmp_path, closed_loop.fault_demand(), closed_loop.fault_parameters(7))
     assert ours["peak_ratio"] <= closed_loop.FAULT_PEAK, ours["peak_ratio"]
+
+
+if __name__ == "__main__":
+    sys.exit(print(pack_ssp(Path(sys.argv[1]))))
+

@@ -13,6 +13,7 @@ import pytest
 
 from harness import closed_loop
 
+
 @pytest.fixture(scope="module")
 def faults(plant_fmu, estimator_fmu) -> dict:
     """{fault kind, None: fault-free: (peak ratio, hold error)}, shared with the docs check."""

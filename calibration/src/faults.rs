@@ -7,8 +7,6 @@
 //! run ([`fault_free`]). `emb-calibrate faults` writes them as `faults.json` and `faults.md`
 //! ([`FaultReport`]); the tables of docs/faults.md and the README are generated from them.
 
-use std::path::Path;
-
 use emb_force::estimator::{EstimatorParams, VirtualSensor};
 use emb_force::fault::{status, FaultDetector};
 use plant::{FaultKind, Inputs, Plant, PlantParams, Profile};
@@ -605,19 +603,6 @@ impl FaultReport {
             fallback_lines(&self.fallback, self.fallback_after),
             fault_free_lines(&self.fault_free)
         )
-    }
-
-    /// Writes [`Self::markdown`] to `markdown` and the report as JSON to `json`, each
-    /// atomically.
-    ///
-    /// # Errors
-    /// [`CalibrationError::Io`] naming the file that could not be written.
-    pub fn write(&self, markdown: &Path, json: &Path) -> Result<(), CalibrationError> {
-        crate::recording::write_atomic(markdown, |out| {
-            std::io::Write::write_all(out, self.markdown().as_bytes())
-        })
-        .map_err(|e| CalibrationError::io(markdown, e))?;
-        crate::write_json(json, self)
     }
 }
 

@@ -202,6 +202,24 @@ pub fn check_sample_period(rec: &Recording, p: &EstimatorParams) -> Result<(), C
     Ok(())
 }
 
+/// Writes a measurement's tables `markdown` to `markdown_path` and the measurement itself as
+/// JSON to `json_path`, each atomically.
+///
+/// # Errors
+/// [`CalibrationError::Io`] naming the file that could not be written.
+pub fn write_report<T: serde::Serialize>(
+    markdown_path: &Path,
+    markdown: &str,
+    json_path: &Path,
+    value: &T,
+) -> Result<(), CalibrationError> {
+    crate::recording::write_atomic(markdown_path, |out| {
+        std::io::Write::write_all(out, markdown.as_bytes())
+    })
+    .map_err(|e| CalibrationError::io(markdown_path, e))?;
+    write_json(json_path, value)
+}
+
 /// Writes any serialisable value atomically as pretty JSON.
 pub(crate) fn write_json<T: serde::Serialize>(
     path: &Path,

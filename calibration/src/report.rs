@@ -32,7 +32,7 @@ use super::tune::{GeneScale, Tuning};
 use super::{rmse, run_rmse, CalibrationError, Candidate, Reference};
 #[cfg(feature = "plots")]
 use crate::recording::{publish, Column};
-use crate::recording::{write_atomic, LogReport, Recording};
+use crate::recording::{LogReport, Recording};
 use crate::virtual_bench::estimate;
 use emb_force::estimator::{Estimate, EstimatorParams};
 
@@ -822,11 +822,7 @@ impl Report {
     /// # Errors
     /// [`CalibrationError::Io`] naming the file.
     pub fn write(&self, markdown: &Path, json: &Path) -> Result<(), CalibrationError> {
-        write_atomic(markdown, |out| {
-            std::io::Write::write_all(out, self.markdown().as_bytes())
-        })
-        .map_err(|e| CalibrationError::io(markdown, e))?;
-        super::write_json(json, self)
+        super::write_report(markdown, &self.markdown(), json, self)
     }
 }
 

@@ -6,8 +6,6 @@
 //! of every profile and step case as `steps.json` and its table as `steps.md`
 //! ([`StepReport`]): the step table of docs/estimator.md and the README's step figures.
 
-use std::path::Path;
-
 use emb_force::estimator::EstimatorParams;
 use emb_force::estimator::VirtualSensor;
 use emb_force::fault::FaultDetector;
@@ -15,8 +13,6 @@ use plant::profiles::SAMPLE_INTERVAL;
 use plant::{Inputs, Plant, PlantParams, Profile};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-
-use crate::CalibrationError;
 
 /// The communication steps of a run.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -284,18 +280,5 @@ impl StepReport {
             ));
         }
         md
-    }
-
-    /// Writes [`Self::markdown`] to `markdown` and the report as JSON to `json`, each
-    /// atomically.
-    ///
-    /// # Errors
-    /// [`CalibrationError::Io`] naming the file that could not be written.
-    pub fn write(&self, markdown: &Path, json: &Path) -> Result<(), CalibrationError> {
-        crate::recording::write_atomic(markdown, |out| {
-            std::io::Write::write_all(out, self.markdown().as_bytes())
-        })
-        .map_err(|e| CalibrationError::io(markdown, e))?;
-        crate::write_json(json, self)
     }
 }

@@ -200,23 +200,20 @@ impl Controller {
     /// Run the cascade once and return the q-axis voltage command.
     #[inline]
     pub(crate) fn update(&mut self, p: &PlantParams, m: &Measurements, dt: f64) -> f64 {
-        let (speed, angle) = if m.encoder_fault {
+        let (speed, angle, limit) = if m.encoder_fault {
             let emf_speed = self.back_emf(p, m.voltage, m.current, dt);
             self.observer_speed = emf_speed;
             self.observer_angle += dt * emf_speed;
-            (emf_speed, self.observer_angle)
+            let limit = self.speed_cap.min(p.encoder_fault_speed_limit);
+            (emf_speed, self.observer_angle, limit)
         } else {
             if self.back_emf.take().is_some() {
                 self.observer_angle = m.encoder_angle;
             }
-            (self.observe(p, m.encoder_angle, dt), m.encoder_angle)
+            let speed = self.observe(p, m.encoder_angle, dt);
+            (speed, m.encoder_angle, self.speed_cap)
         };
         let schedule = self.stiffness_schedule(p, m.force_feedback);
-        let limit = if m.encoder_fault {
-            self.speed_cap.min(p.encoder_fault_speed_limit)
-        } else {
-            self.speed_cap
-        };
         let error = m.force_demand - m.force_feedback;
         let holding = p.hold_mode != 0
             && m.force_demand >= p.clearance_threshold

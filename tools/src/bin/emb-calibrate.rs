@@ -511,33 +511,31 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Faults { params, out_dir } => {
             let start = Instant::now();
             let faults = FaultReport::measure(&parameters::read(&params)?)?;
-            write_report(&out_dir, "faults", start, &faults.markdown(), |md, json| {
-                faults.write(md, json)
-            })
+            write_report(&out_dir, "faults", start, &faults.markdown(), &faults)
         }
         Command::Steps { params, out_dir } => {
             let start = Instant::now();
             let steps = StepReport::measure(&parameters::read(&params)?);
-            write_report(&out_dir, "steps", start, &steps.markdown(), |md, json| {
-                steps.write(md, json)
-            })
+            write_report(&out_dir, "steps", start, &steps.markdown(), &steps)
         }
     }
 }
 
-/// Writes a measurement's `NAME.md` and `NAME.json` into `out_dir` with `write`, prints its
-/// table and the time since `start`.
+/// Writes a measurement's tables `markdown` as `NAME.md` and the measurement as `NAME.json`
+/// into `out_dir`, prints the tables and the time since `start`.
 fn write_report(
     out_dir: &Path,
     name: &str,
     start: Instant,
     markdown: &str,
-    write: impl FnOnce(&Path, &Path) -> Result<(), CalibrationError>,
+    measurement: &impl serde::Serialize,
 ) -> anyhow::Result<()> {
     std::fs::create_dir_all(out_dir).map_err(|e| CalibrationError::io(out_dir, e))?;
-    write(
+    calibration::write_report(
         &out_dir.join(format!("{name}.md")),
+        markdown,
         &out_dir.join(format!("{name}.json")),
+        measurement,
     )?;
     print!("{markdown}");
     println!(
