@@ -1,6 +1,7 @@
 //! The adaptive mode (`estimator_mode = 1`, beyond the method): the contact point and a scale of
 //! the stiffness curve tracked online, so that Eq. (14) follows encoder zero errors, pad wear and
-//! the caliper's temperature, and a torque model weighted less at standstill.
+//! the caliper's temperature, the torque model's friction half-band tracked and its delay
+//! compensated, and the torque model weighted less at standstill.
 //!
 //! # Observation: the apply/release principle over a cycle
 //! The brake's force curve is taken as the calibrated curve `f` of Eq. (14) scaled and shifted,
@@ -28,14 +29,25 @@
 //!
 //! # Fusion
 //! The method's filter (Eq. 15-21) on the adapted curve, `B u = s (a3 x^3 + a2 x^2 + a1 x)`,
-//! `x = max(th - c, 0)`, with its own Q and R (`adaptive_process_noise`,
-//! `adaptive_measurement_noise`, discretised for the step as the method's,
-//! [`Discretisation`](crate::estimator::Discretisation)), and R multiplied by
+//! `x = max(th - c, 0)`, measuring the torque model as Eq. (10) sees it online
+//! ([`Adaptation::measurement`]): carried from the differentiator's delayed angle to the
+//! encoder's by that curve, less the half-band of apply and release the bins measure. Its own Q
+//! and R (`adaptive_process_noise`, `adaptive_measurement_noise`, discretised for the step as
+//! the method's, [`Discretisation`](crate::estimator::Discretisation)), R multiplied by
 //! `1 + (standstill_noise_ratio - 1)(1 - |sigma|)`, `sigma = clamp(w / standstill_speed, -1, 1)`:
 //! at standstill the torque model reports the middle of the stiction band, which says nothing
 //! about where in the band the resting screw is.
 //!
-//! Per step: one bin update, and every [`PERIOD`] a decay of the bins and a fit of at most
+//! # The friction half-band
+//! Every [`PERIOD`], the half-difference of the apply mean and the release mean of each point,
+//! brought to one angle along the adapted curve, `d_b`, is fitted as `e0 + e1 z_b /`
+//! [`PRIOR_FORCE`] (weighted least squares, a prior of weight `adaptation_prior` toward 0,
+//! clamped to [`FRICTION_LIMIT`]). It is what the torque model's friction term of Eq. (9)
+//! misses, plus the caliper's own apply/release hysteresis; subtracting it with the sign of the
+//! motion leaves the apply/release mean of Eq. (10), however the friction has drifted since the
+//! calibration.
+//!
+//! Per step: one bin update, and every [`PERIOD`] a decay of the bins and two fits of at most
 //! [`BINS`] points, fixed-size nalgebra only, no allocation.
 
 use nalgebra::{Matrix2, Vector2};
@@ -44,6 +56,7 @@ use thiserror::Error;
 
 use crate::estimator::Num;
 use crate::stiffness::StiffnessParams;
+use crate::torque_balance::Motion;
 
 /// Number of angle bins.
 pub const BINS: usize = 32;
@@ -71,6 +84,8 @@ pub const PRIOR_FORCE: f64 = 5000.0;
 pub const PRIOR_SLOPE: f64 = 1000.0;
 /// Range of the stiffness scale s.
 pub const SCALE_RANGE: (f64, f64) = (0.5, 2.0);
+/// Largest |e0| and |e1| of the friction half-band [N].
+pub const FRICTION_LIMIT: f64 = PRIOR_FORCE;
 
 /// The bounds `(min, max)` of the adaptive parameters (see [`crate::estimator::bounds`]).
 pub mod bounds {
@@ -219,6 +234,21 @@ impl Default for AdaptiveParams {
 /// One bin: per direction (apply, release) the sums of time, time x angle, time x force.
 type Bin = [f64; 6];
 
+/// A bin seen in both directions for [`MIN_DWELL`] each.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Point {
+    /// The mean of the apply and the release mean angle [rad].
+    pub angle: f64,
+    /// The mean of the apply and the release mean force [N].
+    pub force: f64,
+    /// Half the apply mean force less the release mean force [N].
+    pub half_band: f64,
+    /// Half the apply mean angle less the release mean angle [rad].
+    pub half_span: f64,
+    /// `2 W_a W_r / (W_a + W_r)` [s].
+    pub weight: f64,
+}
+
 /// The state of the adaptation: the bins and the current estimate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Adaptation {
@@ -229,6 +259,8 @@ pub struct Adaptation {
     scale: f64,
     /// The contact shift c - contact_angle [rad].
     shift: f64,
+    /// The friction half-band `(e0, e1)` [N].
+    friction: (f64, f64),
 }
 
 impl Default for Adaptation {
@@ -238,6 +270,7 @@ impl Default for Adaptation {
             since_fit: 0.0,
             scale: 1.0,
             shift: 0.0,
+            friction: (0.0, 0.0),
         }
     }
 }
@@ -259,6 +292,32 @@ impl Adaptation {
     /// The contact angle c of the adapted curve [rad].
     pub fn contact_angle(&self, calibrated: &StiffnessParams) -> f64 {
         calibrated.contact_angle + self.shift
+    }
+
+    /// The friction half-band at the force `force` [N].
+    #[inline]
+    pub fn half_band(&self, force: f64) -> f64 {
+        self.friction.0 + self.friction.1 * force.max(0.0) / PRIOR_FORCE
+    }
+
+    /// The adaptive filter's measurement z: the torque model `torque`, a force at the
+    /// differentiator's low-passed angle (delayed as that angle is), carried to the encoder's
+    /// `motor_angle` along `curve`, `z_c = torque + B u(th) - B u(th_f)`, less the friction
+    /// half-band with the torque model's sign of the motion, `z_c - sigma (e0 + e1 z_c /
+    /// PRIOR_FORCE)`, `sigma = clamp(w / standstill_speed, -1, 1)`. The delay, about `2/w_c`,
+    /// otherwise reads as an error of the sign of the force rate, as large as the friction error
+    /// in fast applies and releases; the stiffness model has no such delay.
+    #[inline]
+    pub fn measurement(
+        &self,
+        torque: f64,
+        curve: &StiffnessParams,
+        motor_angle: f64,
+        motion: &Motion,
+        standstill_speed: f64,
+    ) -> f64 {
+        let z = torque + (curve.input_force(motor_angle) - curve.input_force(motion.angle));
+        z - (motion.speed / standstill_speed).clamp(-1.0, 1.0) * self.half_band(z)
     }
 
     /// Eq. (14) on the adapted curve: `calibrated` (for the step) scaled and shifted.
@@ -306,30 +365,41 @@ impl Adaptation {
         }
     }
 
-    /// The points of the bins seen in both directions for [`MIN_DWELL`] each:
-    /// `(angle, force, weight)`, the apply/release mean of angle and force, and `2 W_a W_r / (W_a
-    /// + W_r)`; returns their number.
-    pub fn points(&self, points: &mut [(f64, f64, f64); BINS]) -> usize {
+    /// The points of the bins seen in both directions; returns their number.
+    pub fn points(&self, points: &mut [Point; BINS]) -> usize {
         let mut n = 0;
         for bin in &self.bins {
             let (wa, wr) = (bin[0], bin[3]);
             if wa >= MIN_DWELL && wr >= MIN_DWELL && wa > 0.0 && wr > 0.0 {
-                let angle = 0.5 * (bin[1] / wa + bin[4] / wr);
-                let force = 0.5 * (bin[2] / wa + bin[5] / wr);
-                points[n] = (angle, force, 2.0 * wa * wr / (wa + wr));
+                let (apply, release) = (bin[2] / wa, bin[5] / wr);
+                points[n] = Point {
+                    angle: 0.5 * (bin[1] / wa + bin[4] / wr),
+                    force: 0.5 * (apply + release),
+                    half_band: 0.5 * (apply - release),
+                    half_span: 0.5 * (bin[1] / wa - bin[4] / wr),
+                    weight: 2.0 * wa * wr / (wa + wr),
+                };
                 n += 1;
             }
         }
         n
     }
 
-    /// Gauss-Newton on the bins seen in both directions, from the current estimate.
+    /// The curve (Gauss-Newton from the current estimate) and the friction half-band (linear
+    /// least squares) on the bins seen in both directions.
     fn fit(&mut self, p: &AdaptiveParams, calibrated: &StiffnessParams) {
-        let mut points = [(0.0, 0.0, 0.0); BINS];
+        let mut points = [Point::default(); BINS];
         let n = self.points(&mut points);
         if n < MIN_POINTS {
             return;
         }
+        let points = &points[..n];
+        self.fit_curve(p, calibrated, points);
+        self.fit_friction(p, calibrated, points);
+    }
+
+    /// Gauss-Newton for `(s, c)` of `z_b = b0 + s g(th_b - c)`, from the current estimate.
+    fn fit_curve(&mut self, p: &AdaptiveParams, calibrated: &StiffnessParams, points: &[Point]) {
         let c0 = calibrated.contact_angle;
         let (mut s, mut c) = (self.scale, c0 + self.shift);
         for _ in 0..ITERATIONS {
@@ -340,11 +410,11 @@ impl Adaptation {
             );
             let mut a = Matrix2::new(w0 * ws, 0.0, 0.0, w0 * wc);
             let mut g = Vector2::new(w0 * ws * (1.0 - s), w0 * wc * (c0 - c));
-            for &(angle, force, w) in &points[..n] {
-                let (f, slope) = p.torque_curve(angle - c);
+            for point in points {
+                let (f, slope) = p.torque_curve(point.angle - c);
                 let j = Vector2::new(f, -s * slope);
-                a += w * j * j.transpose();
-                g += w * (force - p.torque_curve_b0 - s * f) * j;
+                a += point.weight * j * j.transpose();
+                g += point.weight * (point.force - p.torque_curve_b0 - s * f) * j;
             }
             let Some(delta) = a.try_inverse().map(|inv| inv * g) else {
                 break;
@@ -357,6 +427,27 @@ impl Adaptation {
         }
         self.scale = s;
         self.shift = c - c0;
+    }
+
+    /// `(e0, e1)` of `d_b = e0 + e1 z_b / PRIOR_FORCE`, with the prior toward 0; `d_b` the
+    /// half-band at one angle, the apply and release means brought together along the curve.
+    fn fit_friction(&mut self, p: &AdaptiveParams, calibrated: &StiffnessParams, points: &[Point]) {
+        let c = calibrated.contact_angle + self.shift;
+        let mut a = Matrix2::identity() * p.adaptation_prior;
+        let mut g = Vector2::zeros();
+        for point in points {
+            let slope = self.scale * p.torque_curve(point.angle - c).1;
+            let d = point.half_band - slope * point.half_span;
+            let j = Vector2::new(1.0, point.force.max(0.0) / PRIOR_FORCE);
+            a += point.weight * j * j.transpose();
+            g += point.weight * d * j;
+        }
+        if let Some(e) = a.try_inverse().map(|inv| inv * g) {
+            if e[0].is_finite() && e[1].is_finite() {
+                let limit = |v: f64| v.clamp(-FRICTION_LIMIT, FRICTION_LIMIT);
+                self.friction = (limit(e[0]), limit(e[1]));
+            }
+        }
     }
 
     /// Whether this state could have come from [`Adaptation::observe`].
@@ -376,6 +467,14 @@ impl Adaptation {
         }
         if !(-SHIFT_LIMIT..=SHIFT_LIMIT).contains(&self.shift) {
             return bad("contact_shift", self.shift);
+        }
+        for (quantity, value) in [
+            ("friction_e0", self.friction.0),
+            ("friction_e1", self.friction.1),
+        ] {
+            if !(-FRICTION_LIMIT..=FRICTION_LIMIT).contains(&value) {
+                return bad(quantity, value);
+            }
         }
         Ok(())
     }
@@ -441,10 +540,39 @@ mod tests {
         cycles(&mut a, &p, 1.2, CURVE.contact_angle - 1.5, 300.0, 20.0);
         assert!((a.scale() - 1.2).abs() < 5e-3, "{}", a.scale());
         assert!((a.contact_angle(&CURVE) - (CURVE.contact_angle - 1.5)).abs() < 0.02);
+        // The friction error is the whole half-band here (the brake has no hysteresis of its own).
+        for force in [0.0, 5000.0, 10_000.0] {
+            assert!(
+                (a.half_band(force) - 300.0).abs() < 1.0,
+                "{}",
+                a.half_band(force)
+            );
+        }
         a.check().unwrap();
         // Clamped to the documented ranges.
         cycles(&mut a, &p, 3.0, CURVE.contact_angle + 1.0, 0.0, 20.0);
         assert_eq!(a.scale(), SCALE_RANGE.1);
+    }
+
+    #[test]
+    fn the_measurement_is_the_torque_model_at_the_encoder_less_the_half_band() {
+        let p = params();
+        let mut a = Adaptation::default();
+        cycles(&mut a, &p, 1.0, CURVE.contact_angle, 300.0, 20.0);
+        let (angle, torque) = (CURVE.contact_angle + 10.0, 4000.0);
+        let motion = |speed| Motion {
+            angle: angle - 0.1,
+            speed,
+            acceleration: 0.0,
+            current: 0.0,
+        };
+        let carried = torque + CURVE.input_force(angle) - CURVE.input_force(angle - 0.1);
+        let z = |speed| a.measurement(torque, &CURVE, angle, &motion(speed), 5.0);
+        // At rest the sign of the motion is undefined and no half-band is taken off (Eq. 10).
+        assert_eq!(z(0.0), carried);
+        assert!((z(10.0) - (carried - 300.0)).abs() < 1.0, "{}", z(10.0));
+        assert!((z(-10.0) - (carried + 300.0)).abs() < 1.0, "{}", z(-10.0));
+        assert!((z(2.5) - (carried - 150.0)).abs() < 1.0, "{}", z(2.5));
     }
 
     #[test]
@@ -463,9 +591,23 @@ mod tests {
             );
         }
         assert_eq!(
-            (a.scale(), a.contact_angle(&CURVE)),
-            (1.0, CURVE.contact_angle)
+            (a.scale(), a.contact_angle(&CURVE), a.half_band(5000.0)),
+            (1.0, CURVE.contact_angle, 0.0)
         );
+    }
+
+    #[test]
+    fn a_state_out_of_its_ranges_is_refused_by_name() {
+        let mut a = Adaptation::default();
+        a.check().unwrap();
+        for (friction, quantity) in [
+            ((0.0, 2.0 * FRICTION_LIMIT), "friction_e1"),
+            ((f64::NAN, 0.0), "friction_e0"),
+        ] {
+            a.friction = friction;
+            let error = a.check().unwrap_err();
+            assert_eq!(error.quantity, quantity, "{error}");
+        }
     }
 
     #[test]

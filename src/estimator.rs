@@ -454,7 +454,8 @@ pub struct Estimate {
     pub clamp_force: f64,
     /// Dynamic stiffness model alone, Eq. (14) run on its own output [N].
     pub stiffness: f64,
-    /// Torque balance model alone, Eq. (8) [N]; the measurement z(k) of Eq. (21).
+    /// Torque balance model alone, Eq. (8) [N]; the measurement z(k) of Eq. (21) (in the
+    /// adaptive mode through [`Adaptation::measurement`] first).
     pub torque: f64,
     /// K(k) of Eq. (17).
     pub gain: f64,
@@ -729,9 +730,16 @@ impl VirtualSensor {
             let curve = self.adaptation.curve(&d.stiffness);
             let (q, r) = adaptive_noise(p, d, motion.speed);
             let bu = curve.input_force(motor_angle);
+            let z = self.adaptation.measurement(
+                torque,
+                &curve,
+                motor_angle,
+                &motion,
+                p.torque_balance.standstill_speed,
+            );
             (
                 bu + curve.a0 * self.last.stiffness,
-                fuse_with(&mut self.filter, curve.a0, q, r, bu, torque),
+                fuse_with(&mut self.filter, curve.a0, q, r, bu, z),
             )
         } else {
             (

@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::recording::{Column, Recording};
 use crate::virtual_bench::record_with;
 use crate::{rmse, rmse_of_sse, CalibrationError, Reference};
-use emb_force::adaptive::{bounds, BINS};
+use emb_force::adaptive::{bounds, Point, BINS};
 use emb_force::estimator::{
     adaptive_noise, fuse_with, Estimate, EstimatorParams, SampleStatus, VirtualSensor,
 };
@@ -34,12 +34,13 @@ pub fn adaptive(params: &EstimatorParams) -> EstimatorParams {
     p
 }
 
-/// What the adaptive sensor's models give over a recording, per sample: the adapted `B*u`, `z`,
-/// the differentiator's speed, and whether the sensor uses the sample.
+/// What the adaptive sensor's models give over a recording, per sample: the adapted `B*u`, the
+/// filter's measurement `z` ([`emb_force::adaptive::Adaptation::measurement`]), the
+/// differentiator's speed, and whether the sensor uses the sample.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AdaptiveOutputs {
     input_force: Vec<f64>,
-    torque: Vec<f64>,
+    measurement: Vec<f64>,
     speed: Vec<f64>,
     used: Vec<bool>,
 }
@@ -53,7 +54,7 @@ impl AdaptiveOutputs {
         let n = rec.len();
         let mut out = AdaptiveOutputs {
             input_force: Vec::with_capacity(n),
-            torque: Vec::with_capacity(n),
+            measurement: Vec::with_capacity(n),
             speed: Vec::with_capacity(n),
             used: Vec::with_capacity(n),
         };
@@ -63,25 +64,31 @@ impl AdaptiveOutputs {
         for (&angle, &current) in rec.motor_angle().iter().zip(rec.motor_current_q()) {
             let e = *sensor.step(&p, &d, angle, current);
             let used = matches!(e.status, SampleStatus::Ok | SampleStatus::SingularUpdate);
-            let speed = if used {
-                differentiator
-                    .update(
+            let (speed, input_force, measurement) = if used {
+                let motion = differentiator.update(
+                    angle,
+                    current,
+                    p.differentiator_bandwidth,
+                    d.substeps,
+                    d.substep,
+                );
+                let curve = sensor.adapted_curve(&d);
+                (
+                    motion.speed,
+                    curve.input_force(angle),
+                    sensor.adaptation().measurement(
+                        e.torque,
+                        &curve,
                         angle,
-                        current,
-                        p.differentiator_bandwidth,
-                        d.substeps,
-                        d.substep,
-                    )
-                    .speed
+                        &motion,
+                        p.torque_balance.standstill_speed,
+                    ),
+                )
             } else {
-                0.0
+                (0.0, 0.0, 0.0)
             };
-            out.input_force.push(if used {
-                sensor.adapted_curve(&d).input_force(angle)
-            } else {
-                0.0
-            });
-            out.torque.push(e.torque);
+            out.input_force.push(input_force);
+            out.measurement.push(measurement);
             out.speed.push(speed);
             out.used.push(used);
         }
@@ -103,7 +110,7 @@ impl AdaptiveOutputs {
                     q,
                     r,
                     self.input_force[k],
-                    self.torque[k],
+                    self.measurement[k],
                 );
                 if !(filter.x[0].abs() <= p.force_limit && filter.p[0].is_finite()) {
                     return f64::NAN;
@@ -136,14 +143,14 @@ pub fn identify_torque_curve(
     for (&angle, &current) in rec.motor_angle().iter().zip(rec.motor_current_q()) {
         sensor.update(&q, angle, current);
     }
-    let mut points = [(0.0, 0.0, 0.0); BINS];
+    let mut points = [Point::default(); BINS];
     let n = sensor.adaptation().points(&mut points);
     let (mut a, mut b) = (Matrix4::zeros(), Vector4::zeros());
-    for &(angle, force, w) in &points[..n] {
-        let x = (angle - p.stiffness.contact_angle).max(0.0);
+    for point in &points[..n] {
+        let x = (point.angle - p.stiffness.contact_angle).max(0.0);
         let phi = Vector4::new(x * x * x, x * x, x, 1.0);
-        a += w * phi * phi.transpose();
-        b += w * force * phi;
+        a += point.weight * phi * phi.transpose();
+        b += point.weight * point.force * phi;
     }
     let fit = a
         .cholesky()

@@ -82,13 +82,13 @@ fn judged_on_plant_variants() {
     };
     for profile in PROFILES {
         let nominal = at("nominal", profile);
-        // The method's mode is better on the nominal stepwise (measured 348.7 N vs 369.8 N, the
-        // "within 2 %" target missed), the adaptive mode on the held-out random (432.6 N vs
+        // The method's mode is better on the nominal stepwise (measured 348.7 N vs 361.6 N, the
+        // "within 2 %" target missed), the adaptive mode on the held-out random (376.6 N vs
         // 508.4 N).
         let bound = if profile == Profile::Stepwise {
-            1.07
+            1.05
         } else {
-            0.9
+            0.8
         };
         assert!(
             nominal.adaptive <= bound * nominal.method,
@@ -102,13 +102,15 @@ fn judged_on_plant_variants() {
             let (c, s) = (f.contact_shift, f.stiffness_scale);
             assert!(c.abs() <= 3.0 && (0.5..=2.0).contains(&s), "{row:?}");
             if row.variant.starts_with("friction") {
-                // The stiffness model is untouched there; the adaptive mode stays within 1.35 x
-                // its nominal figure, above the stiffness model (the 0.75 x target missed).
-                assert!(f.adaptive <= 1.35 * nominal.adaptive, "{row:?}");
+                // The curve is untouched there and the half-band follows the friction: the
+                // adaptive mode stays within 1.1 x the method's mode (measured 1.04 x and 1.07 x
+                // on stepwise, 0.71 x and 0.92 x on random), above the stiffness model on
+                // stepwise (the 0.75 x target missed).
+                assert!(f.adaptive <= 1.1 * f.method, "{row:?}");
             } else {
                 // Curve variants: the adaptive mode beats the method's mode and the better
-                // single model on every one (measured at most 0.95 x).
-                assert!(f.adaptive <= 0.95 * f.better_model(), "{row:?}");
+                // single model on every one (measured at most 0.86 x).
+                assert!(f.adaptive <= 0.9 * f.better_model(), "{row:?}");
                 assert!(f.adaptive < f.method, "{row:?}");
             }
         }
@@ -178,9 +180,9 @@ fn the_adaptive_mode_serves_longer_communication_steps() {
             0.2 * every as f64
         );
         // The adaptation sees the same curve at any step (measured within 0.18 rad and 0.08 at
-        // the end); the fused estimate, which weights the torque model about twice as much as
-        // the method's, loses to the coarser torque model (measured 1.37 x at 1 ms, 1.17 x at
-        // 2 ms: the 1.1 x / 1.25 x targets of the method's step guidance missed at 1 ms) but
+        // the end); the fused estimate, which weights the torque model in motion 3.6 x as much
+        // as the method's, loses to the coarser torque model (measured 1.37 x at 1 ms, 1.26 x at
+        // 2 ms: the 1.1 x / 1.25 x targets of the method's step guidance missed) but
         // stays far below the method's mode on this drifted brake.
         assert!((coarse_curve.0 - curve.0).abs() < 0.25, "{coarse_curve:?}");
         assert!((coarse_curve.1 - curve.1).abs() < 0.1, "{coarse_curve:?}");

@@ -191,7 +191,7 @@ impl Model for EstimatorFmu {
         model_identifier: "EmbForceEstimator",
         description: "Virtual clamping-force sensor of an electro-mechanical brake: dynamic stiffness and torque balance models fused by a Kalman filter",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 4,
+        state_version: 5,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -455,7 +455,7 @@ impl Model for EstimatorFmu {
             variability: Fixed,
             min: adaptive_limits::MODE.0,
             max: adaptive_limits::MODE.1,
-            description: "0 = the method (Eq. 14 on the calibrated curve); 1 = adaptive: contact angle and stiffness scale tracked online from the torque model's apply/release average, torque model weighted less at standstill",
+            description: "0 = the method (Eq. 14 on the calibrated curve); 1 = adaptive: contact angle and stiffness scale tracked online from the torque model's apply/release average, its friction half-band and delay compensated, torque model weighted less at standstill",
             field: params.adaptive.estimator_mode,
         },
         fmi2::real_parameter! {
