@@ -12,10 +12,8 @@
 //! sign is undefined. The sign factor `s` is `clamp(w / standstill_speed, -1, 1)`: at standstill
 //! `s = 0` and the estimate is the middle of the apply/release band, which is Eq. (10) itself.
 //! How far the sign of the quantised encoder's speed is trusted is calibrated (the calibration
-//! crate's `calibrate`): on the virtual bench the fused estimate is best with the sign faded
-//! over the whole speed range (1500 rad/s), so the model stays close to the
-//! apply/release average and its remaining friction error, positive while applying and negative
-//! while releasing, is opposite to the stiffness model's hysteresis error.
+//! crate's `calibrate`, candidates 5-1500 rad/s); on the virtual bench the GA-tuned filter is
+//! best at 5 rad/s, by less than 1 % (docs/calibration.md).
 
 use serde::{Deserialize, Serialize};
 
