@@ -136,7 +136,7 @@ class Slave:
             modelIdentifier=self.model_description.coSimulation.modelIdentifier,
             instanceName=instance_name,
         )
-        self.fmu.instantiate(callbacks=None if logger is None else callbacks(logger))
+        self.fmu.instantiate(callbacks=callbacks(logger or stderr_logger))
         self.fmu.setupExperiment(startTime=0.0)
         self.fmu.enterInitializationMode()
         for name, value in (parameters or {}).items():
@@ -182,6 +182,17 @@ class Slave:
 
     def __exit__(self, *exc):
         self.close()
+
+
+STATUS_NAMES = ("OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING")
+"""fmi2Status by value, for the log lines."""
+
+
+def stderr_logger(status, category, message) -> None:
+    """A slave's logger unless told otherwise: the FMU's log lines go to stderr, so that what a
+    command prints on stdout (tables, CSV) stays clean."""
+    name = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else status
+    print(f"[{name}] {category}: {message}", file=sys.stderr)
 
 
 def callbacks(logger) -> fmi2CallbackFunctions:
