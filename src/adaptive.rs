@@ -56,7 +56,6 @@ use thiserror::Error;
 
 use crate::estimator::Num;
 use crate::stiffness::StiffnessParams;
-use crate::torque_balance::Motion;
 
 /// Number of angle bins.
 pub const BINS: usize = 32;
@@ -209,16 +208,12 @@ impl AdaptiveParams {
         }
     }
 
-    /// The measurement noise of a sample of speed `speed` over the model's `standstill_speed`,
-    /// for a step whose method R factor is `measurement_scale`.
+    /// The measurement noise of a sample whose torque model sign factor is `sign`
+    /// ([`sign`](crate::torque_balance::TorqueBalanceParams::sign)), for a step whose method R
+    /// factor is `measurement_scale`.
     #[inline]
-    pub fn measurement_noise(
-        &self,
-        speed: f64,
-        standstill_speed: f64,
-        measurement_scale: f64,
-    ) -> f64 {
-        let standstill = 1.0 - (speed / standstill_speed).clamp(-1.0, 1.0).abs();
+    pub fn measurement_noise(&self, sign: f64, measurement_scale: f64) -> f64 {
+        let standstill = 1.0 - sign.abs();
         self.adaptive_measurement_noise
             * (1.0 + (self.standstill_noise_ratio - 1.0) * standstill)
             * measurement_scale
@@ -301,23 +296,24 @@ impl Adaptation {
     }
 
     /// The adaptive filter's measurement z: the torque model `torque`, a force at the
-    /// differentiator's low-passed angle (delayed as that angle is), carried to the encoder's
-    /// `motor_angle` along `curve`, `z_c = torque + B u(th) - B u(th_f)`, less the friction
-    /// half-band with the torque model's sign of the motion, `z_c - sigma (e0 + e1 z_c /
-    /// PRIOR_FORCE)`, `sigma = clamp(w / standstill_speed, -1, 1)`. The delay, about `2/w_c`,
-    /// otherwise reads as an error of the sign of the force rate, as large as the friction error
-    /// in fast applies and releases; the stiffness model has no such delay.
+    /// differentiator's low-passed angle `filtered_angle` (delayed as that angle is), carried
+    /// to the encoder's `motor_angle` along `curve`, `z_c = torque + B u(th) - B u(th_f)`, less
+    /// the friction half-band with the torque model's sign factor `sign` of the motion
+    /// ([`sign`](crate::torque_balance::TorqueBalanceParams::sign)), `z_c - sign (e0 + e1 z_c /
+    /// PRIOR_FORCE)`. The delay, about `2/w_c`, otherwise reads as an error of the sign of the
+    /// force rate, as large as the friction error in fast applies and releases; the stiffness
+    /// model has no such delay.
     #[inline]
     pub fn measurement(
         &self,
         torque: f64,
         curve: &StiffnessParams,
         motor_angle: f64,
-        motion: &Motion,
-        standstill_speed: f64,
+        filtered_angle: f64,
+        sign: f64,
     ) -> f64 {
-        let z = torque + (curve.input_force(motor_angle) - curve.input_force(motion.angle));
-        z - (motion.speed / standstill_speed).clamp(-1.0, 1.0) * self.half_band(z)
+        let z = torque + (curve.input_force(motor_angle) - curve.input_force(filtered_angle));
+        z - sign * self.half_band(z)
     }
 
     /// Eq. (14) on the adapted curve: `calibrated` (for the step) scaled and shifted.
@@ -560,19 +556,13 @@ mod tests {
         let mut a = Adaptation::default();
         cycles(&mut a, &p, 1.0, CURVE.contact_angle, 300.0, 20.0);
         let (angle, torque) = (CURVE.contact_angle + 10.0, 4000.0);
-        let motion = |speed| Motion {
-            angle: angle - 0.1,
-            speed,
-            acceleration: 0.0,
-            current: 0.0,
-        };
         let carried = torque + CURVE.input_force(angle) - CURVE.input_force(angle - 0.1);
-        let z = |speed| a.measurement(torque, &CURVE, angle, &motion(speed), 5.0);
+        let z = |sign| a.measurement(torque, &CURVE, angle, angle - 0.1, sign);
         // At rest the sign of the motion is undefined and no half-band is taken off (Eq. 10).
         assert_eq!(z(0.0), carried);
-        assert!((z(10.0) - (carried - 300.0)).abs() < 1.0, "{}", z(10.0));
-        assert!((z(-10.0) - (carried + 300.0)).abs() < 1.0, "{}", z(-10.0));
-        assert!((z(2.5) - (carried - 150.0)).abs() < 1.0, "{}", z(2.5));
+        assert!((z(1.0) - (carried - 300.0)).abs() < 1.0, "{}", z(1.0));
+        assert!((z(-1.0) - (carried + 300.0)).abs() < 1.0, "{}", z(-1.0));
+        assert!((z(0.5) - (carried - 150.0)).abs() < 1.0, "{}", z(0.5));
     }
 
     #[test]

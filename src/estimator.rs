@@ -728,15 +728,12 @@ impl VirtualSensor {
                 );
             }
             let curve = self.adaptation.curve(&d.stiffness);
-            let (q, r) = adaptive_noise(p, d, motion.speed);
+            let sign = p.torque_balance.sign(motion.speed);
+            let (q, r) = adaptive_noise(p, d, sign);
             let bu = curve.input_force(motor_angle);
-            let z = self.adaptation.measurement(
-                torque,
-                &curve,
-                motor_angle,
-                &motion,
-                p.torque_balance.standstill_speed,
-            );
+            let z = self
+                .adaptation
+                .measurement(torque, &curve, motor_angle, motion.angle, sign);
             (
                 bu + curve.a0 * self.last.stiffness,
                 fuse_with(&mut self.filter, curve.a0, q, r, bu, z),
@@ -773,17 +770,14 @@ impl VirtualSensor {
     }
 }
 
-/// Q and R of the adaptive mode's filter for a sample of motor speed `speed` over the step of
-/// `d` (the GA's objective calls it too, for the same bits).
+/// Q and R of the adaptive mode's filter for a sample whose torque model sign factor is `sign`
+/// ([`TorqueBalanceParams::sign`](crate::torque_balance::TorqueBalanceParams::sign)) over the
+/// step of `d` (the GA's objective calls it too, for the same bits).
 #[inline]
-pub fn adaptive_noise(p: &EstimatorParams, d: &Discretisation, speed: f64) -> (f64, f64) {
+pub fn adaptive_noise(p: &EstimatorParams, d: &Discretisation, sign: f64) -> (f64, f64) {
     (
         p.adaptive.adaptive_process_noise * d.process_scale,
-        p.adaptive.measurement_noise(
-            speed,
-            p.torque_balance.standstill_speed,
-            d.measurement_scale,
-        ),
+        p.adaptive.measurement_noise(sign, d.measurement_scale),
     )
 }
 

@@ -35,11 +35,18 @@ pub struct TorqueBalanceParams {
 }
 
 impl TorqueBalanceParams {
+    /// The sign factor of Eq. (9)'s friction term at the motor speed `w`, `clamp(w /
+    /// standstill_speed, -1, 1)`: 0 at standstill, +-1 in motion.
+    #[inline]
+    pub fn sign(&self, w: f64) -> f64 {
+        (w / self.standstill_speed).clamp(-1.0, 1.0)
+    }
+
     /// Eq. (8) with the friction term of Eq. (9): the force that balances the motor torque,
     /// given the motor speed `w` and acceleration `w_dot` from the encoder.
     #[inline]
     pub fn force(&self, current_q: f64, w: f64, w_dot: f64) -> f64 {
-        let s = (w / self.standstill_speed).clamp(-1.0, 1.0);
+        let s = self.sign(w);
         let drive =
             self.torque_constant * current_q - self.inertia * w_dot - s * self.friction_torque;
         drive / (self.gear_gain + s * self.friction_load_coefficient)
@@ -48,7 +55,7 @@ impl TorqueBalanceParams {
     /// [`TorqueBalanceParams::force`] at rest (`w = w_dot = 0`, Eq. 10) with its terms that do
     /// not depend on the current evaluated once.
     pub fn at_rest(&self) -> AtRest {
-        let s = (0.0 / self.standstill_speed).clamp(-1.0, 1.0);
+        let s = self.sign(0.0);
         AtRest {
             torque_constant: self.torque_constant,
             inertia_torque: self.inertia * 0.0,

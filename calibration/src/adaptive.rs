@@ -6,7 +6,7 @@
 //! The adaptation (contact angle and stiffness scale) depends on the torque model and the
 //! encoder only, not on the filter's Q and R: the sensor is run once in the adaptive mode
 //! ([`AdaptiveOutputs`]), which gives per sample the adapted `B*u`, the measurement `z` and the
-//! speed that sets the standstill weight of R. Each evaluation then runs the filter alone
+//! torque model's sign factor that sets the standstill weight of R. Each evaluation then runs the filter alone
 //! through the sensor's own [`fuse_with`] and [`adaptive_noise`], so its estimate is the
 //! sensor's bit for bit.
 
@@ -35,13 +35,13 @@ pub fn adaptive(params: &EstimatorParams) -> EstimatorParams {
 }
 
 /// What the adaptive sensor's models give over a recording, per sample: the adapted `B*u`, the
-/// filter's measurement `z` ([`emb_force::adaptive::Adaptation::measurement`]), the
-/// differentiator's speed, and whether the sensor uses the sample.
+/// filter's measurement `z` ([`emb_force::adaptive::Adaptation::measurement`]), the torque
+/// model's sign factor of the differentiator's speed, and whether the sensor uses the sample.
 #[derive(Clone, Debug, PartialEq)]
 pub struct AdaptiveOutputs {
     input_force: Vec<f64>,
     measurement: Vec<f64>,
-    speed: Vec<f64>,
+    sign: Vec<f64>,
     used: Vec<bool>,
 }
 
@@ -55,16 +55,17 @@ impl AdaptiveOutputs {
         let mut out = AdaptiveOutputs {
             input_force: Vec::with_capacity(n),
             measurement: Vec::with_capacity(n),
-            speed: Vec::with_capacity(n),
+            sign: Vec::with_capacity(n),
             used: Vec::with_capacity(n),
         };
         let mut sensor = VirtualSensor::new(&p);
-        // The sensor's differentiator, fed the samples the sensor uses, gives its speed.
+        // The sensor's differentiator, fed the samples the sensor uses, gives its speed and
+        // filtered angle.
         let mut differentiator = Differentiator::default();
         for (&angle, &current) in rec.motor_angle().iter().zip(rec.motor_current_q()) {
             let e = *sensor.step(&p, &d, angle, current);
             let used = matches!(e.status, SampleStatus::Ok | SampleStatus::SingularUpdate);
-            let (speed, input_force, measurement) = if used {
+            let (sign, input_force, measurement) = if used {
                 let motion = differentiator.update(
                     angle,
                     current,
@@ -73,23 +74,20 @@ impl AdaptiveOutputs {
                     d.substep,
                 );
                 let curve = sensor.adapted_curve(&d);
+                let sign = p.torque_balance.sign(motion.speed);
                 (
-                    motion.speed,
+                    sign,
                     curve.input_force(angle),
-                    sensor.adaptation().measurement(
-                        e.torque,
-                        &curve,
-                        angle,
-                        &motion,
-                        p.torque_balance.standstill_speed,
-                    ),
+                    sensor
+                        .adaptation()
+                        .measurement(e.torque, &curve, angle, motion.angle, sign),
                 )
             } else {
                 (0.0, 0.0, 0.0)
             };
             out.input_force.push(input_force);
             out.measurement.push(measurement);
-            out.speed.push(speed);
+            out.sign.push(sign);
             out.used.push(used);
         }
         out
@@ -103,7 +101,7 @@ impl AdaptiveOutputs {
         let (mut sse, mut samples) = (0.0, 0);
         for (k, &f) in reference.iter().enumerate().take(self.used.len()) {
             if self.used[k] {
-                let (q, r) = adaptive_noise(p, &d, self.speed[k]);
+                let (q, r) = adaptive_noise(p, &d, self.sign[k]);
                 fuse_with(
                     &mut filter,
                     d.stiffness.a0,
