@@ -72,10 +72,14 @@ const MOTION_SPEED: f64 = 20.0;
 /// Free motion: this far below the contact angle at least [rad] (the encoder's zero error and
 /// the wear of a field brake move the true contact by a few rad).
 const FREE_MARGIN: f64 = 6.0;
-/// The free-motion fit runs at steps up to this [s]: at longer ones the current read once a step
-/// misses the current's steps and its response to the step's held inputs (measured: a healthy
-/// sensor's mean fit offset reaches 1.8 kN at 1 ms, 4.3 kN at 2 ms, 0.75 kN at 0.2 ms).
-const FIT_MAX_STEP: f64 = 2.5e-4;
+/// The free-motion fit judges offsets at steps up to this [s]: at longer ones the current read
+/// once a step misses the current's response to the step's held inputs (measured on the
+/// fault-free runs: a healthy sensor's mean fit offset reaches 0.75 kN at 0.2 ms, 0.68 kN at
+/// 0.5 ms, 2.0 kN at 1 ms, 4.4 kN at 2 ms).
+const OFFSET_MAX_STEP: f64 = 5e-4;
+/// ... and gain errors at steps up to this [s] (a healthy sensor's slope reaches 0.098 at
+/// 0.2 ms, 0.24 at 0.5 ms).
+const GAIN_MAX_STEP: f64 = 2.5e-4;
 /// A free-motion fit judges after this much motion [s].
 const FIT_TIME: f64 = 5e-3;
 /// ... and measures the gain only when `km i_f / gamma` spreads by this (standard deviation)
@@ -442,7 +446,7 @@ impl FaultDetector {
         }
         // The free-motion fit, on a current plausible for `recovery_time` and a moving,
         // healthy encoder.
-        let free = h <= FIT_MAX_STEP
+        let free = h <= OFFSET_MAX_STEP * (1.0 + 1e-9)
             && lasted(self.direct_quiet, fp.recovery_time)
             && self.still == 0.0
             && !self.encoder_fault.active
@@ -465,14 +469,15 @@ impl FaultDetector {
             [Some((a0, _)), Some((r0, _))] => (0.5 * (a0 + r0)).abs() > fp.residual_threshold,
             _ => false,
         };
-        let gain_evidence = match self.fitted {
-            [Some((_, a1)), Some((_, r1))] => match (a1, r1) {
-                (Some(a1), Some(r1)) => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
-                (Some(b1), None) | (None, Some(b1)) => b1.abs() > fp.gain_threshold,
-                (None, None) => false,
-            },
-            _ => false,
-        };
+        let gain_evidence = h <= GAIN_MAX_STEP * (1.0 + 1e-9)
+            && match self.fitted {
+                [Some((_, a1)), Some((_, r1))] => match (a1, r1) {
+                    (Some(a1), Some(r1)) => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
+                    (Some(b1), None) | (None, Some(b1)) => b1.abs() > fp.gain_threshold,
+                    (None, None) => false,
+                },
+                _ => false,
+            };
         let residual_evidence = offset_evidence || gain_evidence;
 
         self.current_fault

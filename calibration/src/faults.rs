@@ -298,7 +298,7 @@ pub const CASES: [Case; 17] = [
 ];
 
 /// The steps of the detection table [s].
-pub const DETECTION_STEPS: [f64; 3] = [2e-4, 1e-3, 2e-3];
+pub const DETECTION_STEPS: [f64; 4] = [2e-4, 5e-4, 1e-3, 2e-3];
 
 /// One measured cell of the detection table.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -614,8 +614,13 @@ pub fn false_alarms(runs: &[FaultFree]) -> impl Iterator<Item = &FaultFree> {
 /// The detection table of docs/faults.md: a delay per step, "missed", the other bit noted, a
 /// target missed in bold.
 pub fn detection_table(rows: &[DetectionRow]) -> String {
-    let mut md = String::from("| fault, onset | target | 0.2 ms | 1 ms | 2 ms |\n");
-    md.push_str("|---|---|---|---|---|\n");
+    let steps: String = DETECTION_STEPS
+        .iter()
+        .map(|h| format!(" {} ms |", h * 1e3))
+        .collect();
+    let mut md = format!("| fault, onset | target |{steps}\n|---|---|");
+    md.push_str(&"---|".repeat(DETECTION_STEPS.len()));
+    md.push('\n');
     for row in rows {
         let cells: Vec<String> = row
             .cells

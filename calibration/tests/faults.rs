@@ -29,16 +29,21 @@ fn no_false_alarm_on_any_fault_free_run() {
     assert_eq!(faults::false_alarms(&runs).count(), 0);
 }
 
-/// Detection delay of every case at 0.2, 1 and 2 ms (the table of docs/faults.md); the targets
-/// of the issue hold at 0.2 ms (a target known to be missed, or none, is printed, not
-/// asserted).
+/// Detection delay of every case at 0.2, 0.5, 1 and 2 ms (the table of docs/faults.md); the
+/// targets of the issue hold at 0.2 ms (a target known to be missed, or none, is printed, not
+/// asserted), and the current offsets' at 0.5 ms too (the gain test judges at steps up to
+/// 0.25 ms only).
 #[test]
 fn detection_times_meet_the_targets_at_0_2_ms() {
     let rows = faults::detection(&params());
     print!("{}", faults::detection_table(&rows));
+    assert_eq!(faults::DETECTION_STEPS[..2], [2e-4, 5e-4]);
     for row in &rows {
         if !row.known_miss {
             assert!(row.meets_target(0), "{}: {:?}", row.label, row.cells[0]);
+        }
+        if row.kind == format!("{:?}", FaultKind::CurrentOffset) {
+            assert!(row.meets_target(1), "{}: {:?}", row.label, row.cells[1]);
         }
     }
 }

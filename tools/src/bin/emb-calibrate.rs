@@ -183,7 +183,7 @@ enum Command {
         plant: PlantArgs,
     },
     /// Sensor fault detection on the virtual bench with a parameter file: the detection delay
-    /// of every fault case at 0.2, 1 and 2 ms, the fallback accuracy and the false alarms of
+    /// of every fault case at 0.2, 0.5, 1 and 2 ms, the fallback accuracy and the false alarms of
     /// the fault-free runs; writes faults.json and faults.md (the tables of docs/faults.md).
     Faults {
         /// Parameter file (params.json of `all`).
