@@ -77,15 +77,21 @@ const FREE_MARGIN: f64 = 6.0;
 /// fault-free runs: a healthy sensor's mean fit offset reaches 0.75 kN at 0.2 ms, 0.68 kN at
 /// 0.5 ms, 2.0 kN at 1 ms, 4.4 kN at 2 ms).
 const OFFSET_MAX_STEP: f64 = 5e-4;
-/// ... and gain errors at steps up to this [s] (a healthy sensor's slope reaches 0.098 at
-/// 0.2 ms, 0.24 at 0.5 ms).
+/// ... and gain errors at steps up to this [s] (a healthy sensor's slope on the random profile,
+/// 100 noise seeds, reaches -0.087 at 0.2 ms, -0.118 at 0.5 ms).
 const GAIN_MAX_STEP: f64 = 2.5e-4;
 /// A free-motion fit judges after this much motion [s].
 const FIT_TIME: f64 = 5e-3;
-/// ... and measures the gain only when `km i_f / gamma` spreads by this (standard deviation)
-/// [N]: a release's free motion is slow and even (measured: 0.6-0.8 kN on the stepwise
-/// profile), its slope says nothing of the gain.
-const FIT_SPREAD: f64 = 2000.0;
+/// ... and fits a slope only when `km i_f / gamma` spreads by this (standard deviation) [N]
+/// (else `b0` is the mean residual): a release's free motion spreads 0.6-0.8 kN, its slope says
+/// nothing.
+const SLOPE_SPREAD: f64 = 2000.0;
+/// ... and judges the gain by that slope only when it spreads by this [N]: the slope's error
+/// from the torque model's own falls with the spread. The stepwise profile's applies from rest
+/// spread about 10 kN, the random profile's 2.4-5.3 kN (measured at 0.2 ms over 100 noise seeds
+/// of `random`: at 2 kN healthy slopes reached -0.124 and 7 runs alarmed, at 6 kN -0.087 and
+/// none; gain x1.2 and x0.8 give 0.16 and -0.24 on stepwise at either).
+const GAIN_SPREAD: f64 = 6000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
 const MIN_REPEATS: u32 = 6;
@@ -226,16 +232,19 @@ impl Fit {
         self.xr += h * x * r;
     }
 
-    /// `(b0, b1)` after `FIT_TIME` of motion; `b1` `None` (and `b0` the mean residual) while
-    /// `x` spreads less than `FIT_SPREAD`.
+    /// `(b0, b1)` after `FIT_TIME` of motion: `b0` of the line while `x` spreads at least
+    /// `SLOPE_SPREAD`, else the mean residual; `b1` `None` while `x` spreads less than
+    /// `GAIN_SPREAD`.
     fn coefficients(&self) -> Option<(f64, Option<f64>)> {
         if self.time < FIT_TIME {
             return None;
         }
         let (mx, mr) = (self.x / self.time, self.r / self.time);
         let var = (self.xx / self.time - mx * mx).max(0.0);
-        let b1 = (var.sqrt() >= FIT_SPREAD).then(|| (self.xr / self.time - mx * mr) / var);
-        Some((mr - b1.unwrap_or(0.0) * mx, b1))
+        let spread = var.sqrt();
+        let b1 = (spread >= SLOPE_SPREAD).then(|| (self.xr / self.time - mx * mr) / var);
+        let b0 = mr - b1.unwrap_or(0.0) * mx;
+        Some((b0, b1.filter(|_| spread >= GAIN_SPREAD)))
     }
 }
 

@@ -498,7 +498,8 @@ const FAULT_FREE_LONG: [Profile; 2] = [Profile::City, Profile::Downhill];
 /// multi-stop ones on the default plant at 0.1-2 ms; the stepwise profile at 0.2 and 2 ms on
 /// the presets and variants; the panic profile at 0.2 ms on the plant of
 /// tests/test_plant_fmu.py (the stiffness model 2x off in the holds); the five bench profiles
-/// at 0.1-2 ms again with noise seeds 2-11 (a chance repeat or a noisy slope).
+/// at 0.1-2 ms again with noise seeds 2-11 (a chance repeat or a noisy slope), and the random
+/// profile at 0.2 and 0.5 ms with noise seeds 12-41 (the free-motion fit's worst profile).
 pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
     let mut cases = Vec::new();
     for profile in FAULT_FREE_PROFILES.into_iter().chain(FAULT_FREE_LONG) {
@@ -539,6 +540,17 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
                     h,
                 ));
             }
+        }
+    }
+    // The free-motion fit's worst profile at the steps it judges: more noise seeds.
+    for noise_seed in 12..=41 {
+        let plant = PlantParams {
+            noise_seed,
+            ..PlantParams::default()
+        };
+        for h in [2e-4, 5e-4] {
+            let name = format!("noise_seed={noise_seed}");
+            cases.push((name, Profile::Random, plant.clone(), h));
         }
     }
     cases
