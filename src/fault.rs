@@ -77,9 +77,9 @@ const FREE_MARGIN: f64 = 6.0;
 /// fault-free runs: a healthy sensor's mean fit offset reaches 0.75 kN at 0.2 ms, 0.68 kN at
 /// 0.5 ms, 2.0 kN at 1 ms, 4.4 kN at 2 ms).
 const OFFSET_MAX_STEP: f64 = 5e-4;
-/// ... and gain errors at steps up to this [s] (a healthy sensor's slope on the random profile,
-/// 100 noise seeds, reaches -0.087 at 0.2 ms, -0.118 at 0.5 ms).
-const GAIN_MAX_STEP: f64 = 2.5e-4;
+/// ... and gain errors at steps up to this [s] (at 2 ms a healthy stepwise apply's slope is
+/// 0.17).
+const GAIN_MAX_STEP: f64 = 1e-3;
 /// A free-motion fit judges after this much motion [s].
 const FIT_TIME: f64 = 5e-3;
 /// ... and fits a slope only when `km i_f / gamma` spreads by this (standard deviation) [N]
@@ -88,10 +88,11 @@ const FIT_TIME: f64 = 5e-3;
 const SLOPE_SPREAD: f64 = 2000.0;
 /// ... and judges the gain by that slope only when it spreads by this [N]: the slope's error
 /// from the torque model's own falls with the spread. The stepwise profile's applies from rest
-/// spread about 10 kN, the random profile's 2.4-5.3 kN (measured at 0.2 ms over 100 noise seeds
-/// of `random`: at 2 kN healthy slopes reached -0.124 and 7 runs alarmed, at 6 kN -0.087 and
-/// none; gain x1.2 and x0.8 give 0.16 and -0.24 on stepwise at either).
-const GAIN_SPREAD: f64 = 6000.0;
+/// spread about 10 kN, the random profile's 2.4-5.3 kN, whose healthy slopes reach -0.124 at
+/// 0.2 ms (100 noise seeds; 7 of them alarmed with this at 2 kN) and, from 6 kN, -0.087 at
+/// 0.2 ms and -0.118 at 0.5 ms. From 8 kN healthy slopes stay within 0.056 at 0.2-1 ms
+/// (stepwise, abs, panic, 20-40 noise seeds); gain x1.2 gives 0.16-0.18, x0.8 -0.24.
+const GAIN_SPREAD: f64 = 8000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
 const MIN_REPEATS: u32 = 6;
@@ -455,8 +456,7 @@ impl FaultDetector {
         }
         // The free-motion fit, on a current plausible for `recovery_time` and a moving,
         // healthy encoder.
-        let free = h <= OFFSET_MAX_STEP * (1.0 + 1e-9)
-            && lasted(self.direct_quiet, fp.recovery_time)
+        let free = lasted(self.direct_quiet, fp.recovery_time)
             && self.still == 0.0
             && !self.encoder_fault.active
             && speed.abs() > MOTION_SPEED
@@ -475,7 +475,10 @@ impl FaultDetector {
         // measured (the friction's error, constant within a stroke, is in `b0`); a release
         // alone measures none.
         let offset_evidence = match self.fitted {
-            [Some((a0, _)), Some((r0, _))] => (0.5 * (a0 + r0)).abs() > fp.residual_threshold,
+            [Some((a0, _)), Some((r0, _))] => {
+                h <= OFFSET_MAX_STEP * (1.0 + 1e-9)
+                    && (0.5 * (a0 + r0)).abs() > fp.residual_threshold
+            }
             _ => false,
         };
         let gain_evidence = h <= GAIN_MAX_STEP * (1.0 + 1e-9)
