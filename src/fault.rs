@@ -17,16 +17,17 @@
 //! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
 //!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
-//!   `stuck_time` and 5 times at samples where the angle moved, or 6 times and 5 ms (a noisy
-//!   sensor repeats a few times by chance, a still motor's current most often).
+//!   `stuck_time`, and 5 times over 3 ms or 8 times at samples where the angle moved, or 6
+//!   times and 5 ms (a noisy sensor repeats a few times by chance, a still motor's current most
+//!   often).
 //! - **Current offset or gain error**: in free motion (the motor moving below the contact
 //!   angle, where the stiffness model is 0 and the clamp force truly is), the torque model's
-//!   force is its own error alone: friction and inertia, no force-dependent term. It is fitted
-//!   per episode as `b0 + b1 * km i_f / gamma`: an offset shows in `b0` (km/gamma = 1.15 kN per
-//!   A), a gain error `g` in `b1 = (g - 1)/g`. `b0` is averaged over the last episode of each
-//!   direction, `b1` over those in which `km i_f / gamma` spreads (an apply's acceleration; a
+//!   force is its own error alone: friction and inertia, no force-dependent term. An offset
+//!   shows in `b0` of [`offset`]'s fit over the last episode of each direction (km/gamma =
+//!   1.15 kN per A), a gain error `g` in the slope `b1 = (g - 1)/g` on `km i_f / gamma`,
+//!   averaged over the episodes in which `km i_f / gamma` spreads (an apply's acceleration; a
 //!   release's even motion measures none). `|b0|` beyond `residual_threshold` or `|b1|` beyond
-//!   `gain_threshold` is a current fault, until an episode fits healthy again.
+//!   `gain_threshold` is a current fault, until the episodes fit healthy again.
 //!   (In contact a current offset cannot be told from a stiffness-model error of the same size
 //!   by the residual: both bias one model against the other in both directions.)
 //!
@@ -73,19 +74,22 @@ const MOTION_SPEED: f64 = 20.0;
 /// the wear of a field brake move the true contact by a few rad).
 const FREE_MARGIN: f64 = 6.0;
 /// The free-motion fit judges offsets at steps up to this [s]: at longer ones the current read
-/// once a step misses the current's response to the step's held inputs (measured on the
-/// fault-free runs: a healthy sensor's mean fit offset reaches 0.75 kN at 0.2 ms, 0.68 kN at
-/// 0.5 ms, 2.0 kN at 1 ms, 4.4 kN at 2 ms).
+/// once a step misses the current's response to the step's held inputs (a healthy sensor's
+/// offset on the presets and variants: 0.58 kN at 0.1-0.2 ms, 0.96 kN at 0.5 ms; with the
+/// former per-stroke fit 2.0 kN at 1 ms, 4.4 kN at 2 ms).
 const OFFSET_MAX_STEP: f64 = 5e-4;
 /// ... and gain errors at steps up to this [s] (at 2 ms a healthy stepwise apply's slope is
 /// 0.17).
 const GAIN_MAX_STEP: f64 = 1e-3;
-/// A free-motion fit judges after this much motion [s].
-const FIT_TIME: f64 = 5e-3;
-/// ... and fits a slope only when `km i_f / gamma` spreads by this (standard deviation) [N]
-/// (else `b0` is the mean residual): a release's free motion spreads 0.6-0.8 kN, its slope says
-/// nothing.
+/// A free-motion fit judges after this much motion [s]: the first milliseconds of an apply
+/// from rest are the torque model's acceleration transient (at 0.5 ms, a healthy 5 ms fit's
+/// offset reached 1.4 kN on the presets' random profile, a 10 ms one 0.96 kN at most).
+const FIT_TIME: f64 = 10e-3;
+/// The offset's fit takes a slope on `km i_f / gamma` only where it spreads by this (pooled
+/// standard deviation) [N]: a release's free motion spreads 0.6-0.8 kN.
 const SLOPE_SPREAD: f64 = 2000.0;
+/// ... and on the speed where it spreads by this [rad/s].
+const SPEED_SPREAD: f64 = 50.0;
 /// ... and judges the gain by that slope only when it spreads by this [N]: the slope's error
 /// from the torque model's own falls with the spread. The stepwise profile's applies from rest
 /// spread about 10 kN, the random profile's 2.4-5.3 kN, whose healthy slopes reach -0.124 at
@@ -96,9 +100,16 @@ const GAIN_SPREAD: f64 = 8000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
 const MIN_REPEATS: u32 = 6;
-/// ... or this many at samples where the angle moved (chance repeats in the fault-free runs
-/// at 0.5-2 ms: 3 in 5 of 48 runs, 4 in 2 of 150 with other noise seeds, 5 in none).
+/// ... or this many at samples where the angle moved, over `MOVING_STUCK_TIME`, or
+/// `MANY_MOVING_REPEATS` (chance repeats in the fault-free runs at 0.5-2 ms: 3 in 5 of 48 runs,
+/// 4 in 2 of 150 with other noise seeds, 5 (2.5 ms at 0.5 ms) in 1 of 621 with the presets and
+/// variants).
 const MIN_MOVING_REPEATS: u32 = 5;
+/// [s]
+const MOVING_STUCK_TIME: f64 = 3e-3;
+/// At 0.2 ms `stuck_time` is 8 samples: a zero current found after 3 ms in place of 1.6 ms
+/// costs the fallback 14 % of RMSE.
+const MANY_MOVING_REPEATS: u32 = 8;
 /// Short of those, a repeated current is stuck only after this long as well [s]: a still
 /// motor's current repeats by chance (6 times at 0.5 ms, once in 250 fault-free runs).
 const STILL_STUCK_TIME: f64 = 5e-3;
@@ -214,39 +225,100 @@ struct Encoder {
     moving_speed: f64,
 }
 
-/// The least-squares fit `r = b0 + b1 x` of one free-motion episode, time-weighted.
+/// The time-weighted sums of one free-motion episode: the residual `r` against
+/// `x = km i_f / gamma` and the speed `w`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 struct Fit {
     time: f64,
     x: f64,
-    xx: f64,
+    w: f64,
     r: f64,
+    xx: f64,
+    xw: f64,
+    ww: f64,
     xr: f64,
+    wr: f64,
+}
+
+/// The time-weighted covariances of a [`Fit`]'s `(x, w)` and of each with `r`.
+struct Spread {
+    xx: f64,
+    xw: f64,
+    ww: f64,
+    xr: f64,
+    wr: f64,
 }
 
 impl Fit {
-    fn add(&mut self, x: f64, r: f64, h: f64) {
+    fn add(&mut self, x: f64, w: f64, r: f64, h: f64) {
         self.time += h;
         self.x += h * x;
-        self.xx += h * x * x;
+        self.w += h * w;
         self.r += h * r;
+        self.xx += h * x * x;
+        self.xw += h * x * w;
+        self.ww += h * w * w;
         self.xr += h * x * r;
+        self.wr += h * w * r;
     }
 
-    /// `(b0, b1)` after `FIT_TIME` of motion: `b0` of the line while `x` spreads at least
-    /// `SLOPE_SPREAD`, else the mean residual; `b1` `None` while `x` spreads less than
-    /// `GAIN_SPREAD`.
-    fn coefficients(&self) -> Option<(f64, Option<f64>)> {
-        if self.time < FIT_TIME {
-            return None;
-        }
-        let (mx, mr) = (self.x / self.time, self.r / self.time);
-        let var = (self.xx / self.time - mx * mx).max(0.0);
-        let spread = var.sqrt();
-        let b1 = (spread >= SLOPE_SPREAD).then(|| (self.xr / self.time - mx * mr) / var);
-        let b0 = mr - b1.unwrap_or(0.0) * mx;
-        Some((b0, b1.filter(|_| spread >= GAIN_SPREAD)))
+    /// Whether it has lasted `FIT_TIME`.
+    fn judged(&self) -> bool {
+        self.time >= FIT_TIME
     }
+
+    /// The means of `x`, `w` and `r`.
+    fn means(&self) -> (f64, f64, f64) {
+        (self.x / self.time, self.w / self.time, self.r / self.time)
+    }
+
+    /// The sums of the products of the deviations from the means.
+    fn spread(&self) -> Spread {
+        let (mx, mw, mr) = self.means();
+        Spread {
+            xx: (self.xx - self.x * mx).max(0.0),
+            xw: self.xw - self.x * mw,
+            ww: (self.ww - self.w * mw).max(0.0),
+            xr: self.xr - self.x * mr,
+            wr: self.wr - self.w * mr,
+        }
+    }
+
+    /// The gain's slope of `r` on `x` alone, where `x` spreads by `GAIN_SPREAD` (standard
+    /// deviation).
+    fn gain_slope(&self) -> Option<f64> {
+        let s = self.spread();
+        (s.xx >= GAIN_SPREAD * GAIN_SPREAD * self.time).then(|| s.xr / s.xx)
+    }
+}
+
+/// The current offset of the last closing and opening episodes: `b0` of
+/// `r = b0 + c sign(w) + b1 x + b2 w`, least squares over both. The friction's error is odd in
+/// the speed, Coulomb (`c`) and viscous (`b2`, the same in both directions), and cancels
+/// whatever the two strokes' speeds; `b1` takes the inertia's and a gain's error. `b1` is fitted
+/// only where `x` spreads by `SLOPE_SPREAD`, `b2` where `w` spreads by `SPEED_SPREAD` (pooled
+/// standard deviations about each episode's means).
+fn offset(closing: &Fit, opening: &Fit) -> f64 {
+    let (c, o) = (closing.spread(), opening.spread());
+    let time = closing.time + opening.time;
+    let (xx, xw, ww) = (c.xx + o.xx, c.xw + o.xw, c.ww + o.ww);
+    let (xr, wr) = (c.xr + o.xr, c.wr + o.wr);
+    let use_x = xx >= SLOPE_SPREAD * SLOPE_SPREAD * time;
+    let use_w = ww >= SPEED_SPREAD * SPEED_SPREAD * time;
+    let (b1, b2) = match (use_x, use_w) {
+        (true, true) => {
+            let det = xx * ww - xw * xw;
+            ((ww * xr - xw * wr) / det, (xx * wr - xw * xr) / det)
+        }
+        (true, false) => (xr / xx, 0.0),
+        (false, true) => (0.0, wr / ww),
+        (false, false) => (0.0, 0.0),
+    };
+    let intercept = |f: &Fit| {
+        let (mx, mw, mr) = f.means();
+        mr - b1 * mx - b2 * mw
+    };
+    0.5 * (intercept(closing) + intercept(opening))
 }
 
 /// A fault flag with hysteresis: set by evidence, cleared `recovery_time` after the last.
@@ -289,10 +361,10 @@ pub struct FaultDetector {
     moving_repeats: u32,
     invalid: f64,
     invalids: u32,
-    /// The free-motion fit under way, and the last fit `(b0, b1)` of each direction (closing,
-    /// opening), `b1` `None` where `x` spread too little.
+    /// The free-motion fit under way, and the last of each direction (closing, opening)
+    /// that lasted `FIT_TIME`.
     fit: Fit,
-    fitted: [Option<(f64, Option<f64>)>; 2],
+    fitted: [Option<Fit>; 2],
     /// Seconds since the last invalid or stuck current (the fit waits `recovery_time`).
     direct_quiet: f64,
     current_fault: Flag,
@@ -331,7 +403,7 @@ impl FaultDetector {
         };
         within("fault detector output", self.output, p.force_limit)?;
         within("fault detector correction", self.correction, p.angle_limit)?;
-        let (fit, [closing, opening]) = (&self.fit, self.fitted);
+        let fits = [Some(self.fit), self.fitted[0], self.fitted[1]];
         let encoder = self.encoder.unwrap_or_default();
         let (rate, interval) = encoder.rate.unwrap_or_default();
         for (quantity, value) in [
@@ -341,11 +413,12 @@ impl FaultDetector {
             ("repeated", self.repeated),
             ("invalid", self.invalid),
             ("direct_quiet", self.direct_quiet),
-            ("fit", fit.time + fit.x + fit.xx + fit.r + fit.xr),
-            ("fitted", {
-                let ((a, b), (c, d)) = (closing.unwrap_or_default(), opening.unwrap_or_default());
-                a + b.unwrap_or_default() + c + d.unwrap_or_default()
-            }),
+            (
+                "fit",
+                fits.iter().flatten().fold(0.0, |sum, f| {
+                    sum + f.time + f.x + f.w + f.r + f.xx + f.xw + f.ww + f.xr + f.wr
+                }),
+            ),
             ("quiet", self.current_fault.quiet + self.encoder_fault.quiet),
             (
                 "encoder",
@@ -431,7 +504,9 @@ impl FaultDetector {
         };
         let stuck = valid
             && lasted(self.repeated, fp.stuck_time)
-            && (self.moving_repeats >= MIN_MOVING_REPEATS
+            && ((self.moving_repeats >= MIN_MOVING_REPEATS
+                && (lasted(self.repeated, MOVING_STUCK_TIME)
+                    || self.moving_repeats >= MANY_MOVING_REPEATS))
                 || (self.repeats >= MIN_REPEATS && lasted(self.repeated, STILL_STUCK_TIME)));
 
         let e = *sensor.step_inlined(p, d, angle, current);
@@ -463,33 +538,28 @@ impl FaultDetector {
             && angle < p.stiffness.contact_angle - FREE_MARGIN;
         if free {
             let x = p.torque_balance.torque_constant / p.torque_balance.gear_gain * filtered;
-            self.fit.add(x, e.torque - e.stiffness, h);
-            if let Some(b) = self.fit.coefficients() {
-                self.fitted[usize::from(speed < 0.0)] = Some(b);
+            self.fit.add(x, speed, e.torque - e.stiffness, h);
+            if self.fit.judged() {
+                self.fitted[usize::from(speed < 0.0)] = Some(self.fit);
             }
         } else {
             self.fit = Fit::default();
         }
-        // The offset: the mean of the two directions, the friction's error (of opposite signs)
-        // cancels. The gain, once both directions are fitted too: the mean of the slopes
-        // measured (the friction's error, constant within a stroke, is in `b0`); a release
-        // alone measures none.
-        let offset_evidence = match self.fitted {
-            [Some((a0, _)), Some((r0, _))] => {
+        // The offset, once both directions are fitted. The gain, then too: the mean of the
+        // slopes measured; a release alone measures none.
+        let (offset_evidence, gain_evidence) = match &self.fitted {
+            [Some(closing), Some(opening)] => (
                 h <= OFFSET_MAX_STEP * (1.0 + 1e-9)
-                    && (0.5 * (a0 + r0)).abs() > fp.residual_threshold
-            }
-            _ => false,
+                    && offset(closing, opening).abs() > fp.residual_threshold,
+                h <= GAIN_MAX_STEP * (1.0 + 1e-9)
+                    && match (closing.gain_slope(), opening.gain_slope()) {
+                        (Some(a1), Some(r1)) => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
+                        (Some(b1), None) | (None, Some(b1)) => b1.abs() > fp.gain_threshold,
+                        (None, None) => false,
+                    },
+            ),
+            _ => (false, false),
         };
-        let gain_evidence = h <= GAIN_MAX_STEP * (1.0 + 1e-9)
-            && match self.fitted {
-                [Some((_, a1)), Some((_, r1))] => match (a1, r1) {
-                    (Some(a1), Some(r1)) => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
-                    (Some(b1), None) | (None, Some(b1)) => b1.abs() > fp.gain_threshold,
-                    (None, None) => false,
-                },
-                _ => false,
-            };
         let residual_evidence = offset_evidence || gain_evidence;
 
         self.current_fault
@@ -640,6 +710,33 @@ mod tests {
             assert_eq!(sensor.update(&p, x.0, x.1), e);
         }
         assert!(status.iter().all(|&s| s == 0));
+    }
+
+    /// One synthetic free-motion episode of `n` samples at `h`: speed `w(k)`, `x(k)`, the
+    /// residual of an offset `o`, Coulomb `c`, viscous `b2` and inertia/gain `b1` errors.
+    fn episode(n: usize, w: impl Fn(f64) -> f64, x: impl Fn(f64) -> f64, o: f64) -> Fit {
+        let (c, b1, b2, h) = (300.0, -0.05, 2.5, 2e-4);
+        let mut fit = Fit::default();
+        for k in 0..n {
+            let (w, x) = (w(k as f64), x(k as f64));
+            fit.add(x, w, o + c * w.signum() + b1 * x + b2 * w, h);
+        }
+        fit
+    }
+
+    #[test]
+    fn the_offset_fit_cancels_coulomb_and_viscous_friction_at_unequal_speeds() {
+        for o in [0.0, 2300.0, -2300.0] {
+            // A fast apply accelerating from 200 to 600 rad/s on a falling current, a slow
+            // release at -100 to -160 rad/s on an even one.
+            let closing = episode(100, |k| 200.0 + 4.0 * k, |k| 20e3 - 150.0 * k, o);
+            let opening = episode(300, |k| -100.0 - 0.2 * k, |k| -400.0 + (k * 0.7).sin(), o);
+            assert!((offset(&closing, &opening) - o).abs() < 1e-6 * (1.0 + o.abs()));
+            // A line on `x` per stroke (the closing's slope takes its speed's rise), the two
+            // intercepts averaged, keeps the viscous part.
+            let line = |f: &Fit| f.means().2 - f.spread().xr / f.spread().xx * f.means().0;
+            assert!((0.5 * (line(&closing) + opening.means().2) - o).abs() > 700.0);
+        }
     }
 
     #[test]

@@ -495,7 +495,7 @@ const FAULT_FREE_STEPS: [f64; 5] = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3];
 const FAULT_FREE_LONG: [Profile; 2] = [Profile::City, Profile::Downhill];
 
 /// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles and the two
-/// multi-stop ones on the default plant at 0.1-2 ms; the stepwise profile at 0.2 and 2 ms on
+/// multi-stop ones on the default plant at 0.1-2 ms; the five bench profiles at 0.1-2 ms on
 /// the presets and variants; the panic profile at 0.2 ms on the plant of
 /// tests/test_plant_fmu.py (the stiffness model 2x off in the holds); the five bench profiles
 /// at 0.1-2 ms again with noise seeds 2-11 (a chance repeat or a noisy slope), and the random
@@ -522,8 +522,10 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
         2e-4,
     ));
     for (name, plant) in variants() {
-        for h in [2e-4, 2e-3] {
-            cases.push((name.clone(), Profile::Stepwise, plant.clone(), h));
+        for profile in FAULT_FREE_PROFILES {
+            for h in FAULT_FREE_STEPS {
+                cases.push((name.clone(), profile, plant.clone(), h));
+            }
         }
     }
     for noise_seed in 2..=11 {

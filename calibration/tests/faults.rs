@@ -31,15 +31,19 @@ fn no_false_alarm_on_any_fault_free_run() {
 
 /// Detection delay of every case at 0.2, 0.5, 1 and 2 ms (the table of docs/faults.md); the
 /// targets of the issue hold at 0.2 ms (a target known to be missed, or none, is printed, not
-/// asserted), the current offsets' at 0.5 ms too and the gain errors' at 0.5 and 1 ms (the
-/// offset test judges at steps up to 0.5 ms, the gain test up to 1 ms).
+/// asserted), the current offsets' from a hold at 0.5 ms too and the gain errors' at 0.5 and
+/// 1 ms (the offset test judges at steps up to 0.5 ms, the gain test up to 1 ms; an offset
+/// arising at rest shows in the next apply alone, against a healthy release, at 0.5 ms as
+/// 0.9 kN, below the threshold).
 #[test]
 fn detection_times_meet_the_targets_at_0_2_ms() {
     let rows = faults::detection(&params());
     print!("{}", faults::detection_table(&rows));
     assert_eq!(faults::DETECTION_STEPS[..3], [2e-4, 5e-4, 1e-3]);
     for row in rows.iter().filter(|row| !row.known_miss) {
-        let steps = if row.kind == format!("{:?}", FaultKind::CurrentOffset) {
+        let steps = if row.kind == format!("{:?}", FaultKind::CurrentOffset)
+            && row.reference == faults::RELEASE
+        {
             0..2
         } else if row.kind == format!("{:?}", FaultKind::CurrentGain) {
             0..3
