@@ -17,7 +17,7 @@
 //! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
 //!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
-//!   `stuck_time`, and 5 times over 3 ms or 8 times at samples where the angle moved, or 6
+//!   `stuck_time`, and 5 times over 3 ms or 8 times at samples where the angle moved, or 9
 //!   times and 5 ms (a noisy sensor repeats a few times by chance, a still motor's current most
 //!   often).
 //! - **Current offset or gain error**: in free motion (the motor moving below the contact
@@ -98,8 +98,10 @@ const SPEED_SPREAD: f64 = 50.0;
 /// (stepwise, abs, panic, 20-40 noise seeds); gain x1.2 gives 0.16-0.18, x0.8 -0.24.
 const GAIN_SPREAD: f64 = 8000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
-/// step, `stuck_time` is few samples, and a noisy reading repeats a few times by chance).
-const MIN_REPEATS: u32 = 6;
+/// step, `stuck_time` is few samples, and a noisy reading repeats by chance: a still motor's
+/// current, in the multi-stop profiles' stops at 0.5-2 ms, 90 runs, 4 times 1369 times, 5
+/// times 173, 6 times 17, each repeat a tenth as likely as one fewer).
+const MIN_REPEATS: u32 = 9;
 /// ... or this many at samples where the angle moved, over `MOVING_STUCK_TIME`, or
 /// `MANY_MOVING_REPEATS` (chance repeats in the fault-free runs at 0.5-2 ms: 3 in 5 of 48 runs,
 /// 4 in 2 of 150 with other noise seeds, 5 (2.5 ms at 0.5 ms) in 1 of 621 with the presets and
@@ -221,7 +223,8 @@ struct Encoder {
     angle: f64,
     /// Speed over the previous interval [rad/s] and that interval [s] (none after a restart).
     rate: Option<(f64, f64)>,
-    /// |speed| over the last interval in which the angle changed [rad/s].
+    /// The least |speed| at the end of the last interval in which the angle changed, from its
+    /// mean and `acceleration_limit` [rad/s].
     moving_speed: f64,
 }
 
@@ -654,11 +657,14 @@ impl FaultDetector {
             }
             rate = Some((v, h));
             // |a| / h is |a / h| bit for bit: no second division over a single interval.
-            moving_speed = if jumped || span != h {
+            let mean = if jumped || span != h {
                 (angle - prev.angle).abs() / span
             } else {
                 v.abs()
             };
+            // The motor may have braked at `acceleration_limit` through the interval (at 2 ms,
+            // by 200 rad/s: a stop at the end of the interval).
+            moving_speed = (mean - 0.5 * fp.acceleration_limit * span).max(0.0);
         }
         self.encoder = Some(Encoder {
             raw,

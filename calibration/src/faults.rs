@@ -490,13 +490,11 @@ const FAULT_FREE_PROFILES: [Profile; 5] = [
     Profile::Random,
 ];
 const FAULT_FREE_STEPS: [f64; 5] = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3];
-/// The multi-stop profiles that heat and wear the brake, on the default plant only (minutes
-/// each).
+/// The multi-stop profiles that heat and wear the brake (minutes each).
 const FAULT_FREE_LONG: [Profile; 2] = [Profile::City, Profile::Downhill];
 
 /// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles and the two
-/// multi-stop ones on the default plant at 0.1-2 ms; the five bench profiles at 0.1-2 ms on
-/// the presets and variants; the panic profile at 0.2 ms on the plant of
+/// multi-stop ones at 0.1-2 ms on the default plant, the presets and the variants; the panic profile at 0.2 ms on the plant of
 /// tests/test_plant_fmu.py (the stiffness model 2x off in the holds); the five bench profiles
 /// at 0.1-2 ms again with noise seeds 2-11 (a chance repeat or a noisy slope), and the random
 /// profile at 0.2 and 0.5 ms with noise seeds 12-41 (the free-motion fit's worst profile).
@@ -522,7 +520,7 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
         2e-4,
     ));
     for (name, plant) in variants() {
-        for profile in FAULT_FREE_PROFILES {
+        for profile in FAULT_FREE_PROFILES.into_iter().chain(FAULT_FREE_LONG) {
             for h in FAULT_FREE_STEPS {
                 cases.push((name.clone(), profile, plant.clone(), h));
             }
