@@ -75,8 +75,8 @@ const MOTION_SPEED: f64 = 20.0;
 const FREE_MARGIN: f64 = 6.0;
 /// The free-motion fit judges offsets at steps up to this [s]: at longer ones the current read
 /// once a step misses the current's response to the step's held inputs (a healthy sensor's
-/// offset on the presets and variants: 0.58 kN at 0.1-0.2 ms, 0.96 kN at 0.5 ms; with the
-/// former per-stroke fit 2.0 kN at 1 ms, 4.4 kN at 2 ms).
+/// offset on the presets and variants: 0.58 kN at 0.1-0.2 ms, 0.96 kN at 0.5 ms, 2.7 kN at
+/// 1 ms, 5.3 kN at 2 ms).
 const OFFSET_MAX_STEP: f64 = 5e-4;
 /// ... and gain errors at steps up to this [s] (at 2 ms a healthy stepwise apply's slope is
 /// 0.17).
