@@ -90,12 +90,13 @@ const FIT_TIME: f64 = 10e-3;
 const SLOPE_SPREAD: f64 = 2000.0;
 /// ... and on the speed where it spreads by this [rad/s].
 const SPEED_SPREAD: f64 = 50.0;
-/// ... and judges the gain by that slope only when it spreads by this [N]: the slope's error
-/// from the torque model's own falls with the spread. The stepwise profile's applies from rest
-/// spread about 10 kN, the random profile's 2.4-5.3 kN, whose healthy slopes reach -0.124 at
-/// 0.2 ms (100 noise seeds; 7 of them alarmed with this at 2 kN) and, from 6 kN, -0.087 at
-/// 0.2 ms and -0.118 at 0.5 ms. From 8 kN healthy slopes stay within 0.056 at 0.2-1 ms
-/// (stepwise, abs, panic, 20-40 noise seeds); gain x1.2 gives 0.16-0.18, x0.8 -0.24.
+/// The gain is judged by an episode's slope of `r` on `km i_f / gamma` alone only where that
+/// spreads by this [N]: the slope's error from the torque model's own falls with the spread.
+/// The stepwise profile's applies from rest spread about 10 kN, the random profile's
+/// 2.4-5.3 kN, whose healthy slopes reach -0.124 at 0.2 ms (100 noise seeds; 7 of them
+/// alarmed with this at 2 kN) and, from 6 kN, -0.087 at 0.2 ms and -0.118 at 0.5 ms. From
+/// 8 kN healthy slopes stay within 0.056 at 0.2-1 ms (stepwise, abs, panic, 20-40 noise
+/// seeds); gain x1.2 gives 0.16-0.18, x0.8 -0.24.
 const GAIN_SPREAD: f64 = 8000.0;
 /// An exactly repeated current is stuck only after this many repeats as well (at a long
 /// step, `stuck_time` is few samples, and a noisy reading repeats by chance: a still motor's
@@ -718,7 +719,7 @@ mod tests {
         assert!(status.iter().all(|&s| s == 0));
     }
 
-    /// One synthetic free-motion episode of `n` samples at `h`: speed `w(k)`, `x(k)`, the
+    /// One synthetic free-motion episode of `n` samples at 0.2 ms: speed `w(k)`, `x(k)`, the
     /// residual of an offset `o`, Coulomb `c`, viscous `b2` and inertia/gain `b1` errors.
     fn episode(n: usize, w: impl Fn(f64) -> f64, x: impl Fn(f64) -> f64, o: f64) -> Fit {
         let (c, b1, b2, h) = (300.0, -0.05, 2.5, 2e-4);

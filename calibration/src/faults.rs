@@ -494,10 +494,11 @@ const FAULT_FREE_STEPS: [f64; 5] = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3];
 const FAULT_FREE_LONG: [Profile; 2] = [Profile::City, Profile::Downhill];
 
 /// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles and the two
-/// multi-stop ones at 0.1-2 ms on the default plant, the presets and the variants; the panic profile at 0.2 ms on the plant of
-/// tests/test_plant_fmu.py (the stiffness model 2x off in the holds); the five bench profiles
-/// at 0.1-2 ms again with noise seeds 2-11 (a chance repeat or a noisy slope), and the random
-/// profile at 0.2 and 0.5 ms with noise seeds 12-41 (the free-motion fit's worst profile).
+/// multi-stop ones at 0.1-2 ms on the default plant, the presets and the variants; the panic
+/// profile at 0.2 ms on the plant of tests/test_plant_fmu.py (the stiffness model 2x off in
+/// the holds); the five bench profiles at 0.1-2 ms again with noise seeds 2-11 (a chance
+/// repeat or a noisy slope), and the random profile at 0.2 and 0.5 ms with noise seeds 12-41
+/// (the free-motion fit's worst profile).
 pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
     let mut cases = Vec::new();
     for profile in FAULT_FREE_PROFILES.into_iter().chain(FAULT_FREE_LONG) {

@@ -36,7 +36,7 @@ fn no_false_alarm_on_any_fault_free_run() {
 /// arising at rest shows in the next apply alone, against a healthy release, at 0.5 ms as
 /// 0.9 kN, below the threshold).
 #[test]
-fn detection_times_meet_the_targets_at_0_2_ms() {
+fn detection_times_meet_the_targets_at_the_steps_judged() {
     let rows = faults::detection(&params());
     print!("{}", faults::detection_table(&rows));
     assert_eq!(faults::DETECTION_STEPS[..3], [2e-4, 5e-4, 1e-3]);
