@@ -12,6 +12,7 @@ use emb_force::fault::{status, FaultDetector};
 use plant::{FaultKind, Inputs, Plant, PlantParams, Profile};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::hash::{DefaultHasher, Hash, Hasher};
 
 use crate::CalibrationError;
 
@@ -566,18 +567,34 @@ pub struct FaultFree {
     pub alarms: usize,
     /// The first of them [s].
     pub first: Option<f64>,
+    /// A hash of every sample's fused estimate (its bits) and `fault_status`: tells whether a
+    /// report comes from the code and calibration at hand.
+    pub digest: u64,
 }
 
 /// Every run of [`fault_free_cases`], whole profiles.
 pub fn fault_free(p: &EstimatorParams) -> Vec<FaultFree> {
-    fault_free_cases()
+    fault_free_of(p, fault_free_cases())
+}
+
+/// The runs `cases` (as [`fault_free_cases`] gives them), whole profiles.
+pub fn fault_free_of(
+    p: &EstimatorParams,
+    cases: Vec<(String, Profile, PlantParams, f64)>,
+) -> Vec<FaultFree> {
+    cases
         .into_par_iter()
         .map(|(name, profile, plant, h)| {
             let t = run(p, profile, plant, h, (0.0, profile.duration()));
+            let mut digest = DefaultHasher::new();
+            for (fused, status) in t.fused.iter().zip(&t.status) {
+                (fused.to_bits(), status).hash(&mut digest);
+            }
             FaultFree {
                 run: format!("{profile} {name} h={h}"),
                 alarms: t.status.iter().filter(|&&s| s != 0).count(),
                 first: t.status.iter().position(|&s| s != 0).map(|k| k as f64 * h),
+                digest: digest.finish(),
             }
         })
         .collect()

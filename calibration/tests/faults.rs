@@ -3,30 +3,58 @@
 //! `emb-calibrate faults` writes for the documentation's tables), with the shipped calibration
 //! (target/fmu/report/params.json, which `./build-fmu` writes): the detection time of every
 //! kind against the targets, the fused error during and after a current fault, and the
-//! false alarms of every fault-free run (profiles, presets, variants, steps 0.1-2 ms). The
-//! figures are printed (`cargo test --release -p calibration --test faults -- --nocapture`).
+//! false alarms of every fault-free run (profiles, presets, variants, steps 0.1-2 ms; taken
+//! from the report of `./build-fmu`, once checked to be this code's). The figures are printed
+//! (`cargo test --release -p calibration --test faults -- --nocapture`).
 
-use calibration::faults::{self, faulted, FALLBACK_AFTER};
+use calibration::faults::{self, faulted, FaultReport, FALLBACK_AFTER};
 use emb_force::estimator::EstimatorParams;
 use emb_force::estimator::VirtualSensor;
 use emb_force::fault::FaultDetector;
 use plant::{FaultKind, Inputs, Plant, Profile};
 
+/// A file of target/fmu/report/, which `./build-fmu` writes.
+fn report_file(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../target/fmu/report")
+        .join(name)
+}
+
 /// The shipped calibration of the default bench: the parameter file of `./build-fmu`.
 fn params() -> EstimatorParams {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../target/fmu/report/params.json"
-    );
-    estimator_fmu::parameters::read(std::path::Path::new(path))
+    estimator_fmu::parameters::read(&report_file("params.json"))
         .unwrap_or_else(|e| panic!("{e} (./build-fmu writes it)"))
 }
 
+/// The fault-free runs are 8.4 hours of simulated time (3 minutes of two cores), which
+/// `./build-fmu` has just run (`emb-calibrate faults`, faults.json): the test takes them from
+/// that report, once it has checked that the report is this code's and calibration's: it holds
+/// exactly the runs of `fault_free_cases`, and those on the default plant (every profile at
+/// every step), run again here, give the same fused estimate and `fault_status`, sample for
+/// sample (`digest`).
 #[test]
 fn no_false_alarm_on_any_fault_free_run() {
-    let runs = faults::fault_free(&params());
-    print!("{}", faults::fault_free_lines(&runs));
-    assert_eq!(faults::false_alarms(&runs).count(), 0);
+    let path = report_file("faults.json");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (./build-fmu writes it)", path.display()));
+    let report: FaultReport = serde_json::from_str(&text).expect("faults.json");
+    let stale = "faults.json is not from this code and calibration: run ./build-fmu";
+    let cases = faults::fault_free_cases();
+    let names: Vec<String> = cases
+        .iter()
+        .map(|(name, profile, _, h)| format!("{profile} {name} h={h}"))
+        .collect();
+    let reported: Vec<&str> = report.fault_free.iter().map(|r| r.run.as_str()).collect();
+    assert_eq!(reported, names, "{stale}");
+    let default: Vec<_> = cases.into_iter().filter(|c| c.0 == "default").collect();
+    assert_eq!(default.len(), 35);
+    for run in faults::fault_free_of(&params(), default) {
+        let reported = report.fault_free.iter().find(|r| r.run == run.run);
+        assert_eq!(reported, Some(&run), "{stale}");
+    }
+    print!("{}", faults::fault_free_lines(&report.fault_free));
+    let alarms = faults::false_alarms(&report.fault_free).count();
+    assert_eq!(alarms, 0, "runs with a false alarm (above)");
 }
 
 /// Detection delay of every case at 0.2, 0.5, 1 and 2 ms (the table of docs/faults.md); the
