@@ -35,6 +35,8 @@ seconds), judged by `fault_tracking`: the peak exact force over the largest dema
 import argparse
 import functools
 import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
 
 import numpy as np
 
@@ -175,12 +177,18 @@ def measure(profiles=PROFILES) -> dict:
     }
 
 
-JACOBI_PROCESS_NOISE = 2e-4
-"""A process_noise that weights the torque model about a fifth as much as the calibration's."""
+SYSTEM = Path(__file__).resolve().parent.parent / "tests" / "systems" / "EmbSensorless.ssd"
+"""The sensorless SSP system, for masters that step both FMUs together."""
+_SSP = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription", "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
+JACOBI_PROCESS_NOISE = float(
+    ET.parse(SYSTEM).find(".//ssd:Component[@name='estimator']//ssv:Parameter[@name='process_noise']/ssv:Real", _SSP).get("value")
+)
+"""The estimator's process_noise bound in SYSTEM: it weights the torque model about a fifth as
+much as the calibration's."""
 JACOBI_RUNS = {
     "estimate, fmpy order": (False, None),
     "estimate, one step more": (True, None),
-    f"estimate, one step more, process_noise {JACOBI_PROCESS_NOISE:g}": (True, {"process_noise": JACOBI_PROCESS_NOISE}),
+    f"estimate, one step more, process_noise {JACOBI_PROCESS_NOISE:g} (SSP system)": (True, {"process_noise": JACOBI_PROCESS_NOISE}),
 }
 """The loop on the estimate on stepwise with a Jacobi master's extra step of delay (docs/compatibility.md)."""
 

@@ -1,8 +1,9 @@
 """Sensorless operation: the plant's force loop closed on the estimator's fused clamp_force,
 judged on the exact force against the demand beside the loop closed on the force sensor
 (harness/closed_loop.py defines the metrics), under fmpy (harness order) and under libcosim
-loading the shipped SSP system tests/systems/EmbSensorless.ssd (its own feedback_source
-binding, one step more of loop delay: a Jacobi master).
+loading the shipped SSP system tests/systems/EmbSensorless.ssd (its own bindings of the
+plant's feedback_source and the estimator's process_noise, one step more of loop delay: a
+Jacobi master).
 
     python -m tests.test_closed_loop OUT.ssp   # packs the SSP archive (system + the built FMUs)
 """
@@ -17,7 +18,6 @@ import pytest
 from harness import closed_loop, cosim
 from tests.test_masters import H_NS, simulate_demand
 
-SYSTEM = Path(__file__).resolve().parent / "systems" / "EmbSensorless.ssd"
 RMSE_RATIO = 1.2
 """Sensorless tracking RMSE at most this times the sensor loop's."""
 PEAK_RATIO = 1.1
@@ -26,7 +26,7 @@ PEAK_RATIO = 1.1
 
 def pack_ssp(out: Path) -> Path:
     with zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as z:
-        z.write(SYSTEM, "SystemStructure.ssd")
+        z.write(closed_loop.SYSTEM, "SystemStructure.ssd")
         z.write(cosim.require(cosim.PLANT_FMU), "resources/EmbPlant.fmu")
         z.write(cosim.require(cosim.ESTIMATOR_FMU), "resources/EmbForceEstimator.fmu")
     return out
@@ -136,21 +136,21 @@ def test_libcosim_closes_the_loop_from_the_shipped_ssp(libcosim_run, loops, repo
 
 
 def test_the_delayed_fmpy_loop_is_the_libcosim_loop(libcosim_run):
-    """The fmpy loop with the estimate one step late (docs/compatibility.md) stands for a
-    Jacobi master: libcosim's run on the shipped SSP system gives its figures."""
+    """The fmpy loop with the estimate one step late and the system's process_noise
+    (docs/compatibility.md) stands for a Jacobi master: libcosim's run on the shipped SSP
+    system gives its figures."""
     ours = libcosim_run[0]
-    emulated = closed_loop.measure_jacobi()["stepwise", "estimate, one step more"]
+    emulated = closed_loop.measure_jacobi()["stepwise", list(closed_loop.JACOBI_RUNS)[2]]
     assert ours["rmse"] == pytest.approx(emulated["rmse"], rel=0.01)
     assert ours["hold_reversals"] == pytest.approx(emulated["hold_reversals"], rel=0.1)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="with the Jacobi master's extra step of loop delay the rotor hunts in the 500 N holds"
-    " (the counts: this run's report, the sensor loop's in the README; docs/compatibility.md)",
-)
 def test_libcosim_loop_on_the_estimate_adds_no_limit_cycle(libcosim_run, loops):
+    """With the system's process_noise binding; with the calibrated one the delayed loop hunts
+    in the 500 N holds (docs/compatibility.md)."""
     assert libcosim_run[0]["hold_reversals"] <= loops["stepwise", "force sensor"]["hold_reversals"]
+    hunting = closed_loop.measure_jacobi()["stepwise", "estimate, one step more"]
+    assert hunting["hold_reversals"] > loops["stepwise", "force sensor"]["hold_reversals"]
 
 
 def test_libcosim_carries_the_encoder_fault_to_the_plant(tmp_path, estimator_fmu, plant_fmu):
