@@ -153,6 +153,22 @@ def test_libcosim_loop_on_the_estimate_adds_no_limit_cycle(libcosim_run, loops):
     assert hunting["hold_reversals"] > loops["stepwise", "force sensor"]["hold_reversals"]
 
 
+def test_the_shipped_ssp_is_valid_and_binds_both_parameters(tmp_path, estimator_fmu, plant_fmu):
+    """fmpy reads the system against the SSP 1.0 schema; its bindings are the plant's
+    feedback_source and the estimator's process_noise of the Jacobi figures."""
+    from fmpy.ssp.ssd import read_ssd
+
+    ssd = read_ssd(str(pack_ssp(tmp_path / "EmbSensorless.ssp")))  # validates against the schema
+    bound = {
+        (c.name, p.name): float(p.value)
+        for c in ssd.system.elements
+        for b in c.parameterBindings
+        for s in b.parameterValues
+        for p in s.parameters
+    }
+    assert bound == {("plant", "feedback_source"): 1.0, ("estimator", "process_noise"): closed_loop.JACOBI_PROCESS_NOISE}
+
+
 def test_libcosim_carries_the_encoder_fault_to_the_plant(tmp_path, estimator_fmu, plant_fmu):
     """The frozen encoder of the closed-loop fault runs (docs/faults.md) on the shipped SSP
     system under libcosim: the system's fault_status connection reaches the plant, which stays
