@@ -31,9 +31,9 @@ builds:
   standstill-speed and bandwidth candidates (`<!-- identification candidates -->` ...) in
   docs/calibration.md;
 - the communication steps, from target/fmu/report/steps.md and steps.json (`emb-calibrate
-  steps`, run by `./build-fmu`; tests/test_comm_step.py checks them against fmpy): the table in
-  docs/estimator.md (`<!-- steps -->` ...), the README's figures (`<!-- step figures -->` ...,
-  inline).
+  steps`, run by `./build-fmu`; tests/test_comm_step.py checks them against fmpy): the tables in
+  docs/estimator.md (`<!-- steps -->` ..., `<!-- step blends -->` ...), the README's figures
+  (`<!-- step figures -->` ..., inline).
 
 A block is on lines of its own between its markers; an inline block (INLINE) is one line of
 text between its markers inside a paragraph.
@@ -97,8 +97,10 @@ fallback figures and false-alarm count."""
 FAULTS_MD = cosim.FMU_DIR / "report" / "faults.md"
 FAULTS_JSON = cosim.FMU_DIR / "report" / "faults.json"
 STEPS = "steps"
+STEP_BLENDS = "step blends"
 STEP_FIGURES = "step figures"
-"""Names of the communication-step blocks: docs/estimator.md's table, the README's figures."""
+"""Names of the communication-step blocks: docs/estimator.md's tables (the fused RMSE, the
+best fixed blends), the README's figures."""
 STEPS_MD = cosim.FMU_DIR / "report" / "steps.md"
 STEPS_JSON = cosim.FMU_DIR / "report" / "steps.json"
 JACOBI = "jacobi loop"
@@ -132,6 +134,7 @@ DOCS = {
     FAULT_LOOP: ROOT / "docs" / "faults.md",
     FAULT_FREE_LOOP: ROOT / "docs" / "faults.md",
     STEPS: ROOT / "docs" / "estimator.md",
+    STEP_BLENDS: ROOT / "docs" / "estimator.md",
     STEP_FIGURES: ROOT / "README.md",
     IDENTIFIED: ROOT / "docs" / "calibration.md",
     CANDIDATES: ROOT / "docs" / "calibration.md",
@@ -307,16 +310,16 @@ def adaptive_selection(lines: list[str]) -> str:
 # ------------------------------------------------------------------------ sensor faults
 
 
-def _table_lines(path: Path) -> list[str]:
-    """The Markdown table lines of a report file of ./build-fmu (its first table)."""
-    lines = cosim.require(path).read_text().splitlines()
-    first = next(i for i, line in enumerate(lines) if line.startswith("|"))
-    table = []
-    for line in lines[first:]:
-        if not line.startswith("|"):
-            break
-        table.append(line)
-    return table
+def _table_lines(path: Path, nth: int = 0) -> list[str]:
+    """The Markdown table lines of a report file of ./build-fmu (its `nth` table, from 0)."""
+    tables, table = [], []
+    for line in cosim.require(path).read_text().splitlines() + [""]:
+        if line.startswith("|"):
+            table.append(line)
+        elif table:
+            tables.append(table)
+            table = []
+    return tables[nth]
 
 
 def _ms(seconds: float) -> str:
@@ -439,6 +442,7 @@ NAMED = {
     FAULT_LOOP,
     FAULT_FREE_LOOP,
     STEPS,
+    STEP_BLENDS,
     STEP_FIGURES,
     IDENTIFIED,
     CANDIDATES,
@@ -477,6 +481,8 @@ def content(name: str) -> str:
         return false_alarms(faults_report())
     if name == STEPS:
         return "\n".join(_table_lines(STEPS_MD))
+    if name == STEP_BLENDS:
+        return "\n".join(_table_lines(STEPS_MD, 1))
     if name == STEP_FIGURES:
         return step_figures(steps_report())
     if name == JACOBI:

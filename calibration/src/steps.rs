@@ -6,8 +6,7 @@
 //! of every profile and step case as `steps.json` and its table as `steps.md`
 //! ([`StepReport`]): the step table of docs/estimator.md and the README's step figures.
 
-use emb_force::estimator::EstimatorParams;
-use emb_force::estimator::VirtualSensor;
+use emb_force::estimator::{Estimate, EstimatorParams, VirtualSensor};
 use emb_force::fault::FaultDetector;
 use plant::profiles::SAMPLE_INTERVAL;
 use plant::{Inputs, Plant, PlantParams, Profile};
@@ -56,6 +55,9 @@ pub const CASES: [StepCase; 6] = [
 /// [`CASES`] whose step and bound it shares, and how many 0.2 ms samples make its step.
 pub const ALONE: [(&str, usize); 2] = [("1 ms", 5), ("2 ms", 10)];
 
+/// The cases of [`CASES`] of the best-blend table ([`StepReport::blend_markdown`]).
+pub const BLENDS: [&str; 3] = ["0.2 ms", "1 ms", "2 ms"];
+
 /// The profiles of the step table.
 pub const PROFILES: [Profile; 5] = [
     Profile::Stepwise,
@@ -66,12 +68,56 @@ pub const PROFILES: [Profile; 5] = [
 ];
 
 /// The RMSE [N] over time (each step weighted by its length) against the exact force of the
-/// three estimates of one run.
+/// three estimates of one run, and of the best fixed blend of the two models.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct StepRmse {
     pub fused: f64,
     pub stiffness: f64,
     pub torque: f64,
+    /// The best of every `(1 - K) stiffness + K torque`, `0 <= K <= 1`, over the run: what the
+    /// method's filter gives with `a0 = 0` at its best constant gain, chosen knowing the exact
+    /// force.
+    pub best_blend: f64,
+    /// That gain `K`, by least squares.
+    pub blend_gain: f64,
+}
+
+/// The weighted sums of squared errors of a run, [`StepRmse`] when done.
+#[derive(Default)]
+struct Squares {
+    weight: f64,
+    fused: f64,
+    stiffness: f64,
+    torque: f64,
+    /// Of the stiffness model's error times the torque model's.
+    cross: f64,
+}
+
+impl Squares {
+    fn add(&mut self, weight: f64, e: &Estimate, exact: f64) {
+        let (s, z) = (e.stiffness - exact, e.torque - exact);
+        self.weight += weight;
+        self.fused += weight * (e.clamp_force - exact) * (e.clamp_force - exact);
+        self.stiffness += weight * s * s;
+        self.torque += weight * z * z;
+        self.cross += weight * s * z;
+    }
+
+    fn rmse(&self) -> StepRmse {
+        // The blend's error (1 - K) s + K z = s - K (s - z): least squares in K, a quadratic
+        // whose constrained minimum is its minimum clamped to the range.
+        let difference = self.stiffness - 2.0 * self.cross + self.torque;
+        let gain = ((self.stiffness - self.cross) / difference).clamp(0.0, 1.0);
+        let blend =
+            self.stiffness - gain * (2.0 * (self.stiffness - self.cross) - gain * difference);
+        StepRmse {
+            fused: (self.fused / self.weight).sqrt(),
+            stiffness: (self.stiffness / self.weight).sqrt(),
+            torque: (self.torque / self.weight).sqrt(),
+            best_blend: (blend.max(0.0) / self.weight).sqrt(),
+            blend_gain: gain,
+        }
+    }
 }
 
 /// Co-simulates `profile` on `plant` with the estimator `p` (its fault detector as
@@ -89,7 +135,7 @@ pub fn cosimulate(
     let mut detector = FaultDetector::default();
     let mut discretisation = None;
     let (mut previous, mut t, mut k) = (None, 0.0, 0);
-    let (mut weight, mut fused, mut stiffness, mut torque) = (0.0, 0.0, 0.0, 0.0);
+    let mut squares = Squares::default();
     while t < end - 1e-9 {
         let h = steps.at(k);
         let sample = ((t / SAMPLE_INTERVAL + 1e-6) as usize).min(samples - 1);
@@ -103,12 +149,8 @@ pub fn cosimulate(
             Some((given, d)) if given == interval => d,
             _ => discretisation.insert((interval, p.at_step(interval))).1,
         };
-        let e = *detector.step(&mut sensor, p, &d, out.motor_angle, out.motor_current_q);
-        let square = |x: f64| (x - out.clamp_force) * (x - out.clamp_force);
-        weight += h;
-        fused += h * square(e.clamp_force);
-        stiffness += h * square(e.stiffness);
-        torque += h * square(e.torque);
+        let e = detector.step(&mut sensor, p, &d, out.motor_angle, out.motor_current_q);
+        squares.add(h, e, out.clamp_force);
         rig.advance_by(h, &inputs);
         previous = Some(h);
         k += 1;
@@ -117,11 +159,7 @@ pub fn cosimulate(
             Steps::Alternating(..) => t + h,
         };
     }
-    StepRmse {
-        fused: (fused / weight).sqrt(),
-        stiffness: (stiffness / weight).sqrt(),
-        torque: (torque / weight).sqrt(),
-    }
+    squares.rmse()
 }
 
 /// The estimator alone, fed every `n`-th sample of the plant's 0.2 ms run of `profile` (the
@@ -152,20 +190,15 @@ pub fn alone(
             let d = p.at_step(n as f64 * SAMPLE_INTERVAL);
             let mut sensor = VirtualSensor::new(p);
             let mut detector = FaultDetector::default();
-            let (mut count, mut fused, mut stiffness, mut torque) = (0.0, 0.0, 0.0, 0.0);
+            let mut squares = Squares::default();
             for &(angle, current, exact) in run.iter().step_by(n) {
-                let e = *detector.step(&mut sensor, p, &d, angle, current);
-                let square = |x: f64| (x - exact) * (x - exact);
-                count += 1.0;
-                fused += square(e.clamp_force);
-                stiffness += square(e.stiffness);
-                torque += square(e.torque);
+                squares.add(
+                    1.0,
+                    detector.step(&mut sensor, p, &d, angle, current),
+                    exact,
+                );
             }
-            StepRmse {
-                fused: (fused / count).sqrt(),
-                stiffness: (stiffness / count).sqrt(),
-                torque: (torque / count).sqrt(),
-            }
+            squares.rmse()
         })
         .collect()
 }
@@ -190,6 +223,15 @@ impl StepRow {
     /// Whether the estimator alone at [`ALONE`]`[i]` meets the targets of its case.
     pub fn alone_meets(&self, i: usize) -> bool {
         self.within(self.alone[i], bound_of(ALONE[i].0))
+    }
+
+    /// Whether the best blend at the case `i` of [`CASES`] would meet its targets.
+    pub fn blend_meets(&self, i: usize) -> bool {
+        let blend = StepRmse {
+            fused: self.cells[i].best_blend,
+            ..self.cells[i]
+        };
+        self.within(blend, CASES[i].2)
     }
 
     fn within(&self, cell: StepRmse, bound: Option<f64>) -> bool {
@@ -280,5 +322,64 @@ impl StepReport {
             ));
         }
         md
+    }
+
+    /// The best fixed blend of the two models per profile at the cases [`BLENDS`]: its RMSE
+    /// [N] and gain, in bold where even it misses the case's targets.
+    pub fn blend_markdown(&self) -> String {
+        let mut md = format!(
+            "| profile | {} |\n|---|{}\n",
+            BLENDS.join(" | "),
+            "---|".repeat(BLENDS.len())
+        );
+        for row in &self.rows {
+            let cells: Vec<String> = BLENDS
+                .iter()
+                .map(|name| {
+                    let i = CASES.iter().position(|c| c.0 == *name).expect("a case");
+                    let c = &row.cells[i];
+                    let text = format!("{:.1} (K {:.3})", c.best_blend, c.blend_gain);
+                    if row.blend_meets(i) {
+                        text
+                    } else {
+                        format!("**{text}**")
+                    }
+                })
+                .collect();
+            md.push_str(&format!("| {} | {} |\n", row.profile, cells.join(" | ")));
+        }
+        md
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn squares(errors: &[(f64, f64)]) -> StepRmse {
+        let mut sums = Squares::default();
+        for &(stiffness, torque) in errors {
+            let e = Estimate {
+                clamp_force: 0.0,
+                stiffness,
+                torque,
+                ..Estimate::default()
+            };
+            sums.add(1.0, &e, 0.0);
+        }
+        sums.rmse()
+    }
+
+    /// Errors that cancel at K = 1/4 blend to 0; errors alike in sign and the torque model's
+    /// larger have the best K at 0 (the stiffness model) once K is kept in [0, 1].
+    #[test]
+    fn the_best_blend_is_the_least_squares_gain_within_0_and_1() {
+        let cancel = squares(&[(1.0, -3.0), (-2.0, 6.0)]);
+        assert_eq!(cancel.blend_gain, 0.25);
+        assert!(cancel.best_blend < 1e-12);
+        let alike = squares(&[(1.0, 3.0), (-1.0, -2.0)]);
+        assert_eq!(alike.blend_gain, 0.0);
+        assert_eq!(alike.best_blend, alike.stiffness);
+        assert!(alike.best_blend <= alike.torque);
     }
 }

@@ -516,7 +516,8 @@ fn run(command: Command) -> anyhow::Result<()> {
         Command::Steps { params, out_dir } => {
             let start = Instant::now();
             let steps = StepReport::measure(&parameters::read(&params)?);
-            write_report(&out_dir, "steps", start, &steps.markdown(), &steps)
+            let tables = format!("{}\n{}", steps.markdown(), steps.blend_markdown());
+            write_report(&out_dir, "steps", start, &tables, &steps)
         }
     }
 }
