@@ -13,7 +13,10 @@
 //! - **Encoder frozen**: the angle exactly repeated while the motor must be moving: after
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
-//!   `imbalance_force` plus that load (as force) for `frozen_time`.
+//!   `imbalance_force` plus that load (as force) for `frozen_time`. A freeze shorter than
+//!   that shows when the angle catches up: a step beyond the jump bound after a still that
+//!   began at a speed the motor cannot stop from at once, the way and no farther than that
+//!   speed goes. It is no jump (nothing is removed) but an encoder fault.
 //! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
 //!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
@@ -33,8 +36,9 @@
 //!
 //! Isolation: current faults touch the torque model only, encoder faults both. Fallback: on a
 //! current fault the fused output is the stiffness model; on a frozen encoder, the torque
-//! model at standstill (Eq. 10: its inertia term is the freeze's artefact); on both, the last
-//! estimate held. A fault clears `recovery_time` after its last evidence (hysteresis).
+//! model at standstill (Eq. 10: its inertia term is the freeze's artefact), at least 0; once
+//! the angle has caught up, the stiffness model (the torque model's differentiator still
+//! rings with the step); on both, the last estimate held. A fault clears `recovery_time` after its last evidence (hysteresis).
 
 use serde::{Deserialize, Serialize};
 
@@ -225,7 +229,7 @@ struct Encoder {
     /// Speed over the previous interval [rad/s] and that interval [s] (none after a restart).
     rate: Option<(f64, f64)>,
     /// The least |speed| at the end of the last interval in which the angle changed, from its
-    /// mean and `acceleration_limit` [rad/s].
+    /// mean and `acceleration_limit`, signed as that change [rad/s].
     moving_speed: f64,
 }
 
@@ -345,6 +349,19 @@ impl Flag {
     }
 }
 
+/// The kind of an encoder fault, which decides the output while it lasts.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+enum EncoderFault {
+    /// A jump, removed from the angle: the fused estimate on the corrected angle.
+    #[default]
+    Jump,
+    /// A still encoder: the torque model at standstill, at least 0.
+    Frozen,
+    /// The angle caught up after a freeze, its step still in the differentiator: the
+    /// stiffness model on the angle, right again.
+    CaughtUp,
+}
+
 /// The detector's state between samples.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FaultDetector {
@@ -354,8 +371,8 @@ pub struct FaultDetector {
     /// Seconds the angle has been exactly still, and of those against a torque imbalance.
     still: f64,
     imbalanced: f64,
-    /// Whether the encoder fault under way is a freeze (its end is no jump).
-    frozen: bool,
+    /// What the encoder fault under way is (a freeze's end is no jump).
+    encoder_kind: EncoderFault,
     /// The last plausible current [A], seconds it has been exactly repeated, and seconds of
     /// implausible (NaN, infinite, beyond `current_limit`) samples in a row.
     current: Option<f64>,
@@ -485,7 +502,7 @@ impl FaultDetector {
                 e.rate = None;
             }
         }
-        let (angle, jumped, overran) = self.encoder_check(fp, d, motor_angle, h);
+        let (angle, jumped, overran, caught_up) = self.encoder_check(fp, d, motor_angle, h);
         let previous = self.current;
         if valid {
             if previous.is_some_and(|c| c.to_bits() == current_q.to_bits()) {
@@ -569,18 +586,23 @@ impl FaultDetector {
         self.current_fault
             .update(!valid || stuck || residual_evidence, h, fp.recovery_time);
         self.encoder_fault
-            .update(jumped || frozen, h, fp.recovery_time);
+            .update(jumped || frozen || caught_up, h, fp.recovery_time);
         if frozen {
-            self.frozen = true;
-        }
-        if !self.encoder_fault.active {
-            self.frozen = false;
+            self.encoder_kind = EncoderFault::Frozen;
+        } else if caught_up {
+            self.encoder_kind = EncoderFault::CaughtUp;
+        } else if !self.encoder_fault.active {
+            self.encoder_kind = EncoderFault::Jump;
         }
         let output = match (self.current_fault.active, self.encoder_fault.active) {
             (false, false) => e.clamp_force,
             (true, false) => e.stiffness,
-            (false, true) if self.frozen => at_rest,
-            (false, true) => e.clamp_force,
+            (false, true) => match self.encoder_kind {
+                EncoderFault::Jump => e.clamp_force,
+                // A pad pulls no force: a current driving the motor back is no negative one.
+                EncoderFault::Frozen => at_rest.max(0.0),
+                EncoderFault::CaughtUp => e.stiffness,
+            },
             (true, true) => self.output,
         };
         // `clamp` without its check of the bounds' order (`force_limit > 0`).
@@ -606,8 +628,9 @@ impl FaultDetector {
     }
 
     /// The jump and freeze tests on a finite raw angle: the corrected angle, whether it jumped
-    /// (the jump is removed) and whether it has been still for longer than a motor moving at
-    /// the last speed can stop in.
+    /// (the jump is removed), whether it has been still for longer than a motor moving at the
+    /// last speed can stop in, and whether it caught up after a freeze (a step beyond the jump
+    /// bound, but no jump).
     #[inline]
     fn encoder_check(
         &mut self,
@@ -615,7 +638,7 @@ impl FaultDetector {
         d: &Discretisation,
         raw: f64,
         h: f64,
-    ) -> (f64, bool, bool) {
+    ) -> (f64, bool, bool, bool) {
         let Some(prev) = self.encoder else {
             self.encoder = Some(Encoder {
                 raw,
@@ -623,15 +646,15 @@ impl FaultDetector {
                 rate: None,
                 moving_speed: 0.0,
             });
-            return (raw + self.correction, false, false);
+            return (raw + self.correction, false, false, false);
         };
         let mut angle = raw + self.correction;
-        let (mut jumped, mut overran) = (false, false);
+        let (mut jumped, mut overran, mut caught_up) = (false, false, false);
         let (rate, moving_speed);
         if raw.to_bits() == prev.raw.to_bits() {
             self.still += h;
             // A last motion too fast to stop within the still time.
-            let v = prev.moving_speed;
+            let v = prev.moving_speed.abs();
             overran = v * v > 2.0 * fp.acceleration_limit * fp.angle_tolerance
                 && self.still > v / fp.acceleration_limit + fp.frozen_time;
             rate = Some((0.0, h));
@@ -640,23 +663,35 @@ impl FaultDetector {
             let span = self.still + h;
             self.still = 0.0;
             let mut v = (angle - prev.angle) / h;
-            // After a freeze the angle catches up, and a current fault may drive the motor
-            // beyond the acceleration a working current loop allows: no jump then.
-            if let (Some((v1, h1)), false) = (prev.rate, self.frozen || self.current_fault.active) {
+            // After a freeze the angle catches up with the motion it missed: after one found,
+            // or after a still that began at a speed the motor cannot stop from at once, by a
+            // move that way no longer than that speed allows.
+            let (moved, v0) = (angle - prev.angle, prev.moving_speed);
+            let catching_up = self.encoder_kind == EncoderFault::Frozen
+                || (span > h
+                    && moved * v0 > 0.0
+                    && moved.abs()
+                        <= (v0.abs() + fp.acceleration_limit * span) * span + fp.angle_tolerance);
+            // A current fault may drive the motor beyond the acceleration a working current
+            // loop allows: no jump then either.
+            if let (Some((v1, h1)), false) = (prev.rate, self.current_fault.active) {
                 let excess = angle - (prev.angle + v1 * h);
                 let bound = if h1 == h {
                     d.fault.jump_bound
                 } else {
                     jump_bound(fp, h, h1)
                 };
-                if excess.abs() > bound {
+                if excess.abs() > bound && catching_up {
+                    caught_up = true;
+                } else if excess.abs() > bound {
                     self.correction -= excess;
                     angle -= excess;
                     jumped = true;
                     v = v1;
                 }
             }
-            rate = Some((v, h));
+            // A catch-up's rate is no speed of the motor.
+            rate = (!caught_up).then_some((v, h));
             // |a| / h is |a / h| bit for bit: no second division over a single interval.
             let mean = if jumped || span != h {
                 (angle - prev.angle).abs() / span
@@ -665,7 +700,9 @@ impl FaultDetector {
             };
             // The motor may have braked at `acceleration_limit` through the interval (at 2 ms,
             // by 200 rad/s: a stop at the end of the interval).
-            moving_speed = (mean - 0.5 * fp.acceleration_limit * span).max(0.0);
+            moving_speed = (mean - 0.5 * fp.acceleration_limit * span)
+                .max(0.0)
+                .copysign(angle - prev.angle);
         }
         self.encoder = Some(Encoder {
             raw,
@@ -673,7 +710,7 @@ impl FaultDetector {
             rate,
             moving_speed,
         });
-        (angle, jumped, overran)
+        (angle, jumped, overran, caught_up)
     }
 }
 
@@ -760,6 +797,31 @@ mod tests {
         assert_eq!((status[440], status[460]), (status::ENCODER, 0));
         let k = 599;
         assert!((out[k].stiffness - clean[k].stiffness).abs() < 0.01 * clean[k].stiffness);
+    }
+
+    /// A freeze too short to be found frozen (3 ms at 40 rad/s) shows when the angle catches
+    /// up 0.12 rad, beyond the jump bound: an encoder fault, but no jump (judged one, the
+    /// catch-up was removed from the angle for good), and the stiffness model until it clears.
+    #[test]
+    fn a_short_freeze_is_no_jump_when_the_angle_catches_up() {
+        let p = EstimatorParams::DOCUMENTED;
+        let (clean, _, _) = run(&p, 600, |_, x| x);
+        let frozen = |k, x: (f64, f64)| {
+            if (200..215).contains(&k) {
+                (input(199).0, x.1)
+            } else {
+                x
+            }
+        };
+        let (out, status, detector) = run(&p, 600, frozen);
+        assert_eq!((status[214], status[215]), (0, status::ENCODER));
+        assert_eq!(detector.angle_correction(), 0.0);
+        assert!((215..465).all(|k| status[k] == status::ENCODER));
+        assert!((215..465).all(|k| out[k].clamp_force == out[k].stiffness));
+        // Cleared recovery_time (250 samples) after the catch-up.
+        assert_eq!(status[470], 0);
+        let k = 599;
+        assert!((out[k].stiffness - clean[k].stiffness).abs() < 1e-9 * clean[k].stiffness);
     }
 
     #[test]

@@ -159,7 +159,7 @@ const MS50: Option<f64> = Some(0.05);
 const MS100: Option<f64> = Some(0.1);
 
 /// The detection table's faults and the targets.
-pub const CASES: [Case; 17] = [
+pub const CASES: [Case; 18] = [
     case(
         CurrentStuck,
         1.0,
@@ -239,6 +239,14 @@ pub const CASES: [Case; 17] = [
         MS50,
         APPLY,
         "encoder frozen, apply",
+    ),
+    case(
+        EncoderStuck,
+        1.0,
+        (APPLY, 3e-3),
+        MS50,
+        APPLY,
+        "encoder frozen 3 ms, apply (found as it catches up)",
     ),
     case(
         EncoderStuck,
