@@ -662,6 +662,13 @@ impl VirtualSensor {
         self.differentiator.speed_and_current()
     }
 
+    /// Restarts the encoder differentiator: the next sample starts it at rest, as the first
+    /// sample does (after an encoder freeze, so that the angle's catch-up is no motion).
+    #[inline]
+    pub fn restart_motion(&mut self) {
+        self.differentiator = Differentiator::default();
+    }
+
     /// Replaces the fused estimate of the last sample, and the filter's state, by `force`, and
     /// its status by `status` (the fallback of [`crate::fault`] on a sensor fault).
     #[inline]

@@ -37,8 +37,8 @@
 //! Isolation: current faults touch the torque model only, encoder faults both. Fallback: on a
 //! current fault the fused output is the stiffness model; on a frozen encoder, the torque
 //! model at standstill (Eq. 10: its inertia term is the freeze's artefact), at least 0; once
-//! the angle has caught up, the stiffness model (the torque model's differentiator still
-//! rings with the step); on both, the last estimate held. A fault clears `recovery_time` after its last evidence (hysteresis).
+//! the angle has caught up, the stiffness model (the torque model's differentiator restarts
+//! at rest on the catch-up and settles); on both, the last estimate held. A fault clears `recovery_time` after its last evidence (hysteresis).
 
 use serde::{Deserialize, Serialize};
 
@@ -357,8 +357,9 @@ enum EncoderFault {
     Jump,
     /// A still encoder: the torque model at standstill, at least 0.
     Frozen,
-    /// The angle caught up after a freeze, its step still in the differentiator: the
-    /// stiffness model on the angle, right again.
+    /// The angle caught up after a freeze, the differentiator restarted at rest there: the
+    /// stiffness model on the angle, right again, while the torque model's speed and
+    /// acceleration settle.
     CaughtUp,
 }
 
@@ -530,6 +531,12 @@ impl FaultDetector {
                     || self.moving_repeats >= MANY_MOVING_REPEATS))
                 || (self.repeats >= MIN_REPEATS && lasted(self.repeated, STILL_STUCK_TIME)));
 
+        if caught_up {
+            // The catch-up is the motion missed, not an acceleration of the motor: the
+            // differentiator starts again at rest there (its step would ring in the torque
+            // model for milliseconds, tens of kN, and restart the filter as diverged).
+            sensor.restart_motion();
+        }
         let e = *sensor.step_inlined(p, d, angle, current);
         let (speed, filtered) = sensor.speed_and_current();
 
@@ -820,6 +827,14 @@ mod tests {
         assert!((215..465).all(|k| out[k].clamp_force == out[k].stiffness));
         // Cleared recovery_time (250 samples) after the catch-up.
         assert_eq!(status[470], 0);
+        // The differentiator restarted at rest on the catch-up: the torque model leaves the
+        // clean run's by 3.6 kN at most (30 kN with the catch-up's step in it), and the filter
+        // never restarts as diverged.
+        let worst = (215..600)
+            .map(|k| (out[k].torque - clean[k].torque).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 4e3, "{worst}");
+        assert!(out.iter().all(|e| e.status == SampleStatus::Ok));
         let k = 599;
         assert!((out[k].stiffness - clean[k].stiffness).abs() < 1e-9 * clean[k].stiffness);
     }
