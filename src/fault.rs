@@ -238,6 +238,10 @@ struct Encoder {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 struct Fit {
     time: f64,
+    /// The shortest and the longest step of its samples [s]: a fit is judged only at one
+    /// step, and only at the steps it holds at.
+    shortest: f64,
+    longest: f64,
     x: f64,
     w: f64,
     r: f64,
@@ -259,7 +263,13 @@ struct Spread {
 
 impl Fit {
     fn add(&mut self, x: f64, w: f64, r: f64, h: f64) {
+        self.shortest = if self.time == 0.0 {
+            h
+        } else {
+            self.shortest.min(h)
+        };
         self.time += h;
+        self.longest = self.longest.max(h);
         self.x += h * x;
         self.w += h * w;
         self.r += h * r;
@@ -273,6 +283,11 @@ impl Fit {
     /// Whether it has lasted `FIT_TIME`.
     fn judged(&self) -> bool {
         self.time >= FIT_TIME
+    }
+
+    /// Whether its samples all came after one step, at most `step`.
+    fn within(&self, step: f64) -> bool {
+        self.longest <= step * (1.0 + 1e-9) && self.longest <= self.shortest * (1.0 + 1e-6)
     }
 
     /// The means of `x`, `w` and `r`.
@@ -369,6 +384,9 @@ pub struct FaultDetector {
     encoder: Option<Encoder>,
     /// Correction added to the raw angle: minus the jumps found [rad].
     correction: f64,
+    /// Seconds of samples skipped since the last angle judged: their time is in the next
+    /// interval.
+    skipped: f64,
     /// Seconds the angle has been exactly still, and of those against a torque imbalance.
     still: f64,
     imbalanced: f64,
@@ -429,6 +447,7 @@ impl FaultDetector {
         let encoder = self.encoder.unwrap_or_default();
         let (rate, interval) = encoder.rate.unwrap_or_default();
         for (quantity, value) in [
+            ("skipped", self.skipped),
             ("still", self.still),
             ("imbalanced", self.imbalanced),
             ("current", self.current.unwrap_or_default()),
@@ -438,7 +457,17 @@ impl FaultDetector {
             (
                 "fit",
                 fits.iter().flatten().fold(0.0, |sum, f| {
-                    sum + f.time + f.x + f.w + f.r + f.xx + f.xw + f.ww + f.xr + f.wr
+                    sum + f.time
+                        + f.shortest
+                        + f.longest
+                        + f.x
+                        + f.w
+                        + f.r
+                        + f.xx
+                        + f.xw
+                        + f.ww
+                        + f.xr
+                        + f.wr
                 }),
             ),
             ("quiet", self.current_fault.quiet + self.encoder_fault.quiet),
@@ -477,10 +506,11 @@ impl FaultDetector {
         // A fault detected up to the last sample is not learned as drift.
         sensor.freeze_adaptation(self.fault_active());
         if !motor_angle.is_finite() || motor_angle.abs() > p.angle_limit {
-            // Skipped by the sensor; the next interval is unknown: no jump test on it.
+            // Skipped by the sensor; the next interval's speed is unknown: no jump test on it.
             if let Some(e) = self.encoder.as_mut() {
                 e.rate = None;
             }
+            self.skipped += d.step;
             return sensor.step(p, d, motor_angle, current_q);
         }
         let h = d.step;
@@ -494,6 +524,7 @@ impl FaultDetector {
             self.invalid += h;
             self.invalids = self.invalids.saturating_add(1);
             if !lasted(self.invalid, fp.stuck_time) || self.invalids < MIN_INVALID {
+                self.skipped += h;
                 return sensor.step(p, d, motor_angle, current_q);
             }
         }
@@ -576,16 +607,22 @@ impl FaultDetector {
         // The offset, once both directions are fitted. The gain, then too: the mean of the
         // slopes measured; a release alone measures none.
         let (offset_evidence, gain_evidence) = match &self.fitted {
-            [Some(closing), Some(opening)] => (
-                h <= OFFSET_MAX_STEP * (1.0 + 1e-9)
-                    && offset(closing, opening).abs() > fp.residual_threshold,
-                h <= GAIN_MAX_STEP * (1.0 + 1e-9)
-                    && match (closing.gain_slope(), opening.gain_slope()) {
+            [Some(closing), Some(opening)] => {
+                // Each judged only on fits made at one step where it holds. Under a master
+                // that varies its step a 2 ms step spoils an episode; at random steps of
+                // 0.05-0.5 ms a healthy offset reached the 1 kN threshold on city.
+                let slope = |f: &Fit| f.gain_slope().filter(|_| f.within(GAIN_MAX_STEP));
+                (
+                    closing.within(OFFSET_MAX_STEP)
+                        && opening.within(OFFSET_MAX_STEP)
+                        && offset(closing, opening).abs() > fp.residual_threshold,
+                    match (slope(closing), slope(opening)) {
                         (Some(a1), Some(r1)) => (0.5 * (a1 + r1)).abs() > fp.gain_threshold,
                         (Some(b1), None) | (None, Some(b1)) => b1.abs() > fp.gain_threshold,
                         (None, None) => false,
                     },
-            ),
+                )
+            }
             _ => (false, false),
         };
         let residual_evidence = offset_evidence || gain_evidence;
@@ -646,6 +683,9 @@ impl FaultDetector {
         raw: f64,
         h: f64,
     ) -> (f64, bool, bool, bool) {
+        // The time since the last angle judged, skipped samples included.
+        let interval = self.skipped + h;
+        self.skipped = 0.0;
         let Some(prev) = self.encoder else {
             self.encoder = Some(Encoder {
                 raw,
@@ -659,34 +699,34 @@ impl FaultDetector {
         let (mut jumped, mut overran, mut caught_up) = (false, false, false);
         let (rate, moving_speed);
         if raw.to_bits() == prev.raw.to_bits() {
-            self.still += h;
+            self.still += interval;
             // A last motion too fast to stop within the still time.
             let v = prev.moving_speed.abs();
             overran = v * v > 2.0 * fp.acceleration_limit * fp.angle_tolerance
                 && self.still > v / fp.acceleration_limit + fp.frozen_time;
-            rate = Some((0.0, h));
+            rate = Some((0.0, interval));
             moving_speed = v;
         } else {
-            let span = self.still + h;
+            let span = self.still + interval;
             self.still = 0.0;
-            let mut v = (angle - prev.angle) / h;
+            let mut v = (angle - prev.angle) / interval;
             // After a freeze the angle catches up with the motion it missed: after one found,
             // or after a still that began at a speed the motor cannot stop from at once, by a
             // move that way no longer than that speed allows.
             let (moved, v0) = (angle - prev.angle, prev.moving_speed);
             let catching_up = self.encoder_kind == EncoderFault::Frozen
-                || (span > h
+                || (span > interval
                     && moved * v0 > 0.0
                     && moved.abs()
                         <= (v0.abs() + fp.acceleration_limit * span) * span + fp.angle_tolerance);
             // A current fault may drive the motor beyond the acceleration a working current
             // loop allows: no jump then either.
             if let (Some((v1, h1)), false) = (prev.rate, self.current_fault.active) {
-                let excess = angle - (prev.angle + v1 * h);
-                let bound = if h1 == h {
+                let excess = angle - (prev.angle + v1 * interval);
+                let bound = if h1 == h && interval == h {
                     d.fault.jump_bound
                 } else {
-                    jump_bound(fp, h, h1)
+                    jump_bound(fp, interval, h1)
                 };
                 if excess.abs() > bound && catching_up {
                     caught_up = true;
@@ -698,18 +738,16 @@ impl FaultDetector {
                 }
             }
             // A catch-up's rate is no speed of the motor.
-            rate = (!caught_up).then_some((v, h));
-            // |a| / h is |a / h| bit for bit: no second division over a single interval.
-            let mean = if jumped || span != h {
-                (angle - prev.angle).abs() / span
-            } else {
-                v.abs()
-            };
-            // The motor may have braked at `acceleration_limit` through the interval (at 2 ms,
-            // by 200 rad/s: a stop at the end of the interval).
-            moving_speed = (mean - 0.5 * fp.acceleration_limit * span)
+            rate = (!caught_up).then_some((v, interval));
+            // The least mean speed the quantised angles allow (one count in 0.05 ms is no
+            // 126 rad/s: the motor may just have crossed it), and the motor may have braked at
+            // `acceleration_limit` through the interval (at 2 ms, by 200 rad/s: a stop at the
+            // end of the interval).
+            let change = angle - prev.angle;
+            let least = (change.abs() - fp.angle_tolerance).max(0.0) / span;
+            moving_speed = (least - 0.5 * fp.acceleration_limit * span)
                 .max(0.0)
-                .copysign(angle - prev.angle);
+                .copysign(change);
         }
         self.encoder = Some(Encoder {
             raw,
@@ -806,20 +844,16 @@ mod tests {
         assert!((out[k].stiffness - clean[k].stiffness).abs() < 0.01 * clean[k].stiffness);
     }
 
-    /// A freeze too short to be found frozen (3 ms at 40 rad/s) shows when the angle catches
-    /// up 0.12 rad, beyond the jump bound: an encoder fault, but no jump (judged one, the
+    /// A freeze too short to be found frozen (3 ms at 200 rad/s) shows when the angle catches
+    /// up 0.6 rad, beyond the jump bound: an encoder fault, but no jump (judged one, the
     /// catch-up was removed from the angle for good), and the stiffness model until it clears.
     #[test]
     fn a_short_freeze_is_no_jump_when_the_angle_catches_up() {
         let p = EstimatorParams::DOCUMENTED;
-        let (clean, _, _) = run(&p, 600, |_, x| x);
-        let frozen = |k, x: (f64, f64)| {
-            if (200..215).contains(&k) {
-                (input(199).0, x.1)
-            } else {
-                x
-            }
-        };
+        let fast = |k: usize| 16.0 + 200.0 * k as f64 * 2e-4;
+        let (clean, _, _) = run(&p, 600, |k, x| (fast(k), x.1));
+        let frozen =
+            |k: usize, x: (f64, f64)| (fast(if (200..215).contains(&k) { 199 } else { k }), x.1);
         let (out, status, detector) = run(&p, 600, frozen);
         assert_eq!((status[214], status[215]), (0, status::ENCODER));
         assert_eq!(detector.angle_correction(), 0.0);
@@ -828,15 +862,35 @@ mod tests {
         // Cleared recovery_time (250 samples) after the catch-up.
         assert_eq!(status[470], 0);
         // The differentiator restarted at rest on the catch-up: the torque model leaves the
-        // clean run's by 3.6 kN at most (30 kN with the catch-up's step in it), and the filter
-        // never restarts as diverged.
+        // clean run's by 18.5 kN at most as it takes up the motion again (148 kN with the
+        // catch-up's step in it), and the filter never restarts as diverged.
         let worst = (215..600)
             .map(|k| (out[k].torque - clean[k].torque).abs())
             .fold(0.0, f64::max);
-        assert!(worst < 4e3, "{worst}");
+        assert!(worst < 2e4, "{worst}");
         assert!(out.iter().all(|e| e.status == SampleStatus::Ok));
         let k = 599;
         assert!((out[k].stiffness - clean[k].stiffness).abs() < 1e-9 * clean[k].stiffness);
+    }
+
+    /// NaN angles for 5 ms while moving: the first speed after them spans the gap. (Taken over
+    /// one step, 0.2 rad in 0.2 ms, the next sample's excess over that speed was a jump, and
+    /// the next, without end: the correction grew by 0.2 rad a sample.)
+    #[test]
+    fn the_motion_over_skipped_angles_is_no_jump() {
+        let p = EstimatorParams::DOCUMENTED;
+        let (clean, _, _) = run(&p, 600, |_, x| x);
+        let gap = |k, x: (f64, f64)| {
+            if (200..225).contains(&k) {
+                (f64::NAN, x.1)
+            } else {
+                x
+            }
+        };
+        let (out, status, detector) = run(&p, 600, gap);
+        assert!(status.iter().all(|&s| s == 0));
+        assert_eq!(detector.angle_correction(), 0.0);
+        assert_eq!(out[599].stiffness, clean[599].stiffness);
     }
 
     #[test]

@@ -14,13 +14,16 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::hash::{DefaultHasher, Hash, Hasher};
 
+use crate::steps::Steps;
 use crate::CalibrationError;
 
-/// One run: per sample, the exact force, the fused estimate with detection, the stiffness
-/// model, the fused estimate of the estimator alone on the same inputs, and `fault_status`.
+/// One run: per sample, the time, the exact force, the fused estimate with detection, the
+/// stiffness model, the fused estimate of the estimator alone on the same inputs, and
+/// `fault_status`.
 pub struct Trace {
-    /// The communication step [s].
+    /// The communication step [s] (of a constant step, the runs of the tables).
     pub h: f64,
+    pub time: Vec<f64>,
     pub exact: Vec<f64>,
     pub fused: Vec<f64>,
     pub stiffness: Vec<f64>,
@@ -37,31 +40,56 @@ pub fn run(
     h: f64,
     span: (f64, f64),
 ) -> Trace {
-    let d = p.at_step(h);
+    run_steps(p, profile, plant, Steps::Constant(h), span)
+}
+
+/// [`run`] at the communication steps `steps`: the clock `t = k*h` at a constant step, else
+/// accumulated, each sample discretised for the step before it, as the estimator FMU's
+/// `fmi2DoStep` does.
+pub fn run_steps(
+    p: &EstimatorParams,
+    profile: Profile,
+    plant: PlantParams,
+    steps: Steps,
+    span: (f64, f64),
+) -> Trace {
+    let h0 = steps.at(0);
     let mut rig = Plant::new(plant);
     let (mut sensor, mut plain) = (VirtualSensor::new(p), VirtualSensor::new(p));
     let mut detector = FaultDetector::default();
-    let n = (span.1 / h).round() as usize;
-    let first = (span.0 / h).round() as usize;
+    let n = (span.1 / h0).round() as usize;
+    let first = (span.0 / h0).round() as usize;
     let mut trace = Trace {
-        h,
+        h: h0,
+        time: Vec::with_capacity(n),
         exact: Vec::with_capacity(n),
         fused: Vec::with_capacity(n),
         stiffness: Vec::with_capacity(n),
         plain: Vec::with_capacity(n),
         status: Vec::with_capacity(n),
     };
-    for k in 0..n {
-        let t = k as f64 * h;
+    let (mut t, mut k) = (0.0, 0);
+    let mut discretisation = (h0, p.at_step(h0));
+    loop {
+        let (done, keep) = match steps {
+            Steps::Constant(_) => (k >= n, k >= first),
+            _ => (t >= span.1 - 1e-9, t >= span.0),
+        };
+        if done {
+            break;
+        }
+        let h = steps.at(k);
         let inputs = Inputs {
             force_demand: profile.demand(t),
             vehicle_speed: profile.vehicle_speed(t),
             ..Inputs::default()
         };
+        let d = &discretisation.1;
         let out = rig.outputs();
-        let e = *detector.step(&mut sensor, p, &d, out.motor_angle, out.motor_current_q);
-        let alone = plain.step(p, &d, out.motor_angle, out.motor_current_q);
-        if k >= first {
+        let e = *detector.step(&mut sensor, p, d, out.motor_angle, out.motor_current_q);
+        let alone = plain.step(p, d, out.motor_angle, out.motor_current_q);
+        if keep {
+            trace.time.push(t);
             trace.exact.push(out.clamp_force);
             trace.fused.push(e.clamp_force);
             trace.stiffness.push(e.stiffness);
@@ -69,6 +97,14 @@ pub fn run(
             trace.status.push(detector.status());
         }
         rig.advance_by(h, &inputs);
+        if discretisation.0 != h {
+            discretisation = (h, p.at_step(h));
+        }
+        k += 1;
+        t = match steps {
+            Steps::Constant(h) => k as f64 * h,
+            _ => t + h,
+        };
     }
     trace
 }
@@ -499,19 +535,32 @@ const FAULT_FREE_PROFILES: [Profile; 5] = [
     Profile::Random,
 ];
 const FAULT_FREE_STEPS: [f64; 5] = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3];
+/// The default plant's further fault-free steps [s]: 0.05 ms, 0.2 and 1 ms alternating, and
+/// two cycles of uneven steps, within 0.05-0.5 ms and within 0.1-2 ms.
+const FAULT_FREE_DEFAULT_STEPS: [Steps; 4] = [
+    Steps::Constant(5e-5),
+    Steps::Alternating(2e-4, 1e-3),
+    Steps::Cycle(&[2e-4, 5e-5, 5e-4, 1.3e-4, 3.7e-4, 2.9e-4, 8e-5, 4.4e-4]),
+    Steps::Cycle(&[1e-4, 1.7e-3, 6e-4, 2e-3, 3.5e-4, 1.2e-3, 8e-4, 1.5e-4]),
+];
 /// The multi-stop profiles that heat and wear the brake (minutes each).
 const FAULT_FREE_LONG: [Profile; 2] = [Profile::City, Profile::Downhill];
 
-/// The fault-free runs: (name, profile, plant, step [s]): the five bench profiles and the two
-/// multi-stop ones at 0.1-2 ms on the default plant, the presets and the variants; the panic
+/// The fault-free runs: (name, profile, plant, steps): the five bench profiles and the two
+/// multi-stop ones at 0.1-2 ms on the default plant, the presets and the variants, and on the
+/// default plant at the steps of `FAULT_FREE_DEFAULT_STEPS` too; the panic
 /// profile at 0.2 ms on the plant of tests/test_plant_fmu.py (the stiffness model 2x off in
 /// the holds); the five bench profiles at 0.1-2 ms again with noise seeds 2-11 (a chance
 /// repeat or a noisy slope), and the random profile at 0.2 and 0.5 ms with noise seeds 12-41
 /// (the free-motion fit's worst profile).
-pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
+pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, Steps)> {
     let mut cases = Vec::new();
     for profile in FAULT_FREE_PROFILES.into_iter().chain(FAULT_FREE_LONG) {
-        for h in FAULT_FREE_STEPS {
+        for h in FAULT_FREE_STEPS
+            .map(Steps::Constant)
+            .into_iter()
+            .chain(FAULT_FREE_DEFAULT_STEPS)
+        {
             cases.push(("default".into(), profile, PlantParams::default(), h));
         }
     }
@@ -527,12 +576,12 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
             "current_offset=-0.05",
         ])
         .expect("the plant settings of tests/test_plant_fmu.py"),
-        2e-4,
+        Steps::Constant(2e-4),
     ));
     for (name, plant) in variants() {
         for profile in FAULT_FREE_PROFILES.into_iter().chain(FAULT_FREE_LONG) {
             for h in FAULT_FREE_STEPS {
-                cases.push((name.clone(), profile, plant.clone(), h));
+                cases.push((name.clone(), profile, plant.clone(), Steps::Constant(h)));
             }
         }
     }
@@ -547,7 +596,7 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
                     format!("noise_seed={noise_seed}"),
                     profile,
                     plant.clone(),
-                    h,
+                    Steps::Constant(h),
                 ));
             }
         }
@@ -560,7 +609,7 @@ pub fn fault_free_cases() -> Vec<(String, Profile, PlantParams, f64)> {
         };
         for h in [2e-4, 5e-4] {
             let name = format!("noise_seed={noise_seed}");
-            cases.push((name, Profile::Random, plant.clone(), h));
+            cases.push((name, Profile::Random, plant.clone(), Steps::Constant(h)));
         }
     }
     cases
@@ -588,12 +637,12 @@ pub fn fault_free(p: &EstimatorParams) -> Vec<FaultFree> {
 /// The runs `cases` (as [`fault_free_cases`] gives them), whole profiles.
 pub fn fault_free_of(
     p: &EstimatorParams,
-    cases: Vec<(String, Profile, PlantParams, f64)>,
+    cases: Vec<(String, Profile, PlantParams, Steps)>,
 ) -> Vec<FaultFree> {
     cases
         .into_par_iter()
         .map(|(name, profile, plant, h)| {
-            let t = run(p, profile, plant, h, (0.0, profile.duration()));
+            let t = run_steps(p, profile, plant, h, (0.0, profile.duration()));
             let mut digest = DefaultHasher::new();
             for (fused, status) in t.fused.iter().zip(&t.status) {
                 (fused.to_bits(), status).hash(&mut digest);
@@ -601,7 +650,7 @@ pub fn fault_free_of(
             FaultFree {
                 run: format!("{profile} {name} h={h}"),
                 alarms: t.status.iter().filter(|&&s| s != 0).count(),
-                first: t.status.iter().position(|&s| s != 0).map(|k| k as f64 * h),
+                first: t.status.iter().position(|&s| s != 0).map(|k| t.time[k]),
                 digest: digest.finish(),
             }
         })

@@ -12,6 +12,7 @@ use plant::profiles::SAMPLE_INTERVAL;
 use plant::{Inputs, Plant, PlantParams, Profile};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::fmt;
 
 /// The communication steps of a run.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -20,10 +21,13 @@ pub enum Steps {
     Constant(f64),
     /// The two steps [s] alternating, the first first, the clock accumulated (`t += h`).
     Alternating(f64, f64),
+    /// The steps [s] in turn, over and over, the clock accumulated.
+    Cycle(&'static [f64]),
 }
 
 impl Steps {
-    fn at(self, k: usize) -> f64 {
+    /// The step of the `k`-th communication point [s].
+    pub fn at(self, k: usize) -> f64 {
         match self {
             Steps::Constant(h) => h,
             Steps::Alternating(a, b) => {
@@ -32,6 +36,21 @@ impl Steps {
                 } else {
                     b
                 }
+            }
+            Steps::Cycle(steps) => steps[k % steps.len()],
+        }
+    }
+}
+
+impl fmt::Display for Steps {
+    /// A constant step as the number [s], others as their steps joined by `/`.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            Steps::Constant(h) => write!(f, "{h}"),
+            Steps::Alternating(a, b) => write!(f, "{a}/{b}"),
+            Steps::Cycle(steps) => {
+                let steps: Vec<String> = steps.iter().map(f64::to_string).collect();
+                write!(f, "{}", steps.join("/"))
             }
         }
     }
@@ -156,7 +175,7 @@ pub fn cosimulate(
         k += 1;
         t = match steps {
             Steps::Constant(h) => k as f64 * h,
-            Steps::Alternating(..) => t + h,
+            Steps::Alternating(..) | Steps::Cycle(_) => t + h,
         };
     }
     squares.rmse()

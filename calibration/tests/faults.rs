@@ -47,7 +47,7 @@ fn no_false_alarm_on_any_fault_free_run() {
     let reported: Vec<&str> = report.fault_free.iter().map(|r| r.run.as_str()).collect();
     assert_eq!(reported, names, "{stale}");
     let default: Vec<_> = cases.into_iter().filter(|c| c.0 == "default").collect();
-    assert_eq!(default.len(), 35);
+    assert_eq!(default.len(), 63);
     for run in faults::fault_free_of(&params(), default) {
         let reported = report.fault_free.iter().find(|r| r.run == run.run);
         assert_eq!(reported, Some(&run), "{stale}");
