@@ -229,7 +229,8 @@ struct Encoder {
     /// Speed over the previous interval [rad/s] and that interval [s] (none after a restart).
     rate: Option<(f64, f64)>,
     /// The least |speed| at the end of the last interval in which the angle changed, from its
-    /// mean and `acceleration_limit`, signed as that change [rad/s].
+    /// change less `angle_tolerance` and from `acceleration_limit`, signed as that change
+    /// [rad/s].
     moving_speed: f64,
 }
 
