@@ -14,9 +14,9 @@
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
 //!   `imbalance_force` plus that load (as force) for `frozen_time`. A freeze shorter than
-//!   that shows when the angle catches up: a step beyond the jump bound after a still that
-//!   began at a speed the motor cannot stop from at once, the way and no farther than that
-//!   speed goes. It is no jump (nothing is removed) but an encoder fault.
+//!   that shows when the angle catches up: a step beyond the jump bound after a still against
+//!   that imbalance, the way of the drive and no farther than the motor can go. It is no jump
+//!   (nothing is removed) but an encoder fault.
 //! - **Current invalid**: NaN, infinite or beyond `current_limit` for `stuck_time` and 3
 //!   samples (shorter, the samples are skipped as without the detector).
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
@@ -229,9 +229,10 @@ struct Encoder {
     /// Speed over the previous interval [rad/s] and that interval [s] (none after a restart).
     rate: Option<(f64, f64)>,
     /// The least |speed| at the end of the last interval in which the angle changed, from its
-    /// change less `angle_tolerance` and from `acceleration_limit`, signed as that change
-    /// [rad/s].
+    /// change less `angle_tolerance` and from `acceleration_limit` [rad/s].
     moving_speed: f64,
+    /// The mean |speed| over that interval [rad/s].
+    moving_mean: f64,
 }
 
 /// The time-weighted sums of one free-motion episode: the residual `r` against
@@ -388,9 +389,11 @@ pub struct FaultDetector {
     /// Seconds of samples skipped since the last angle judged: their time is in the next
     /// interval.
     skipped: f64,
-    /// Seconds the angle has been exactly still, and of those against a torque imbalance.
+    /// Seconds the angle has been exactly still, and of those against a torque imbalance, and
+    /// that imbalance's direction (1 closing, -1 opening).
     still: f64,
     imbalanced: f64,
+    drive: f64,
     /// What the encoder fault under way is (a freeze's end is no jump).
     encoder_kind: EncoderFault,
     /// The last plausible current [A], seconds it has been exactly repeated, and seconds of
@@ -451,6 +454,7 @@ impl FaultDetector {
             ("skipped", self.skipped),
             ("still", self.still),
             ("imbalanced", self.imbalanced),
+            ("drive", self.drive),
             ("current", self.current.unwrap_or_default()),
             ("repeated", self.repeated),
             ("invalid", self.invalid),
@@ -474,7 +478,7 @@ impl FaultDetector {
             ("quiet", self.current_fault.quiet + self.encoder_fault.quiet),
             (
                 "encoder",
-                encoder.raw + encoder.angle + encoder.moving_speed,
+                encoder.raw + encoder.angle + encoder.moving_speed + encoder.moving_mean,
             ),
             ("rate", rate + interval),
         ] {
@@ -577,6 +581,7 @@ impl FaultDetector {
         let imbalance = fp.imbalance_force + IMBALANCE_SHARE * e.stiffness.abs();
         if self.still > 0.0 && valid && (at_rest - e.stiffness).abs() > imbalance {
             self.imbalanced += h;
+            self.drive = (at_rest - e.stiffness).signum();
         } else {
             self.imbalanced = 0.0;
         }
@@ -693,33 +698,36 @@ impl FaultDetector {
                 angle: raw + self.correction,
                 rate: None,
                 moving_speed: 0.0,
+                moving_mean: 0.0,
             });
             return (raw + self.correction, false, false, false);
         };
         let mut angle = raw + self.correction;
         let (mut jumped, mut overran, mut caught_up) = (false, false, false);
-        let (rate, moving_speed);
+        let (rate, moving_speed, moving_mean);
         if raw.to_bits() == prev.raw.to_bits() {
             self.still += interval;
             // A last motion too fast to stop within the still time.
-            let v = prev.moving_speed.abs();
+            let v = prev.moving_speed;
             overran = v * v > 2.0 * fp.acceleration_limit * fp.angle_tolerance
                 && self.still > v / fp.acceleration_limit + fp.frozen_time;
             rate = Some((0.0, interval));
-            moving_speed = v;
+            (moving_speed, moving_mean) = (v, prev.moving_mean);
         } else {
             let span = self.still + interval;
             self.still = 0.0;
             let mut v = (angle - prev.angle) / interval;
             // After a freeze the angle catches up with the motion it missed: after one found,
-            // or after a still that began at a speed the motor cannot stop from at once, by a
-            // move that way no longer than that speed allows.
-            let (moved, v0) = (angle - prev.angle, prev.moving_speed);
+            // or after a still against a torque imbalance (the motor driven, its encoder
+            // still), by a move the way of the drive no longer than the motor could go from
+            // its mean speed before the still at `acceleration_limit`.
+            let moved = angle - prev.angle;
+            let reach = (prev.moving_mean + fp.acceleration_limit * span) * span;
             let catching_up = self.encoder_kind == EncoderFault::Frozen
                 || (span > interval
-                    && moved * v0 > 0.0
-                    && moved.abs()
-                        <= (v0.abs() + fp.acceleration_limit * span) * span + fp.angle_tolerance);
+                    && self.imbalanced > 0.0
+                    && moved * self.drive > 0.0
+                    && moved.abs() <= reach + fp.angle_tolerance);
             // A current fault may drive the motor beyond the acceleration a working current
             // loop allows: no jump then either.
             if let (Some((v1, h1)), false) = (prev.rate, self.current_fault.active) {
@@ -744,17 +752,17 @@ impl FaultDetector {
             // 126 rad/s: the motor may just have crossed it), and the motor may have braked at
             // `acceleration_limit` through the interval (at 2 ms, by 200 rad/s: a stop at the
             // end of the interval).
-            let change = angle - prev.angle;
-            let least = (change.abs() - fp.angle_tolerance).max(0.0) / span;
-            moving_speed = (least - 0.5 * fp.acceleration_limit * span)
-                .max(0.0)
-                .copysign(change);
+            let change = (angle - prev.angle).abs();
+            let least = (change - fp.angle_tolerance).max(0.0) / span;
+            moving_speed = (least - 0.5 * fp.acceleration_limit * span).max(0.0);
+            moving_mean = change / span;
         }
         self.encoder = Some(Encoder {
             raw,
             angle,
             rate,
             moving_speed,
+            moving_mean,
         });
         (angle, jumped, overran, caught_up)
     }
@@ -845,16 +853,19 @@ mod tests {
         assert!((out[k].stiffness - clean[k].stiffness).abs() < 0.01 * clean[k].stiffness);
     }
 
-    /// A freeze too short to be found frozen (3 ms at 200 rad/s) shows when the angle catches
-    /// up 0.6 rad, beyond the jump bound: an encoder fault, but no jump (judged one, the
-    /// catch-up was removed from the angle for good), and the stiffness model until it clears.
+    /// A freeze too short to be found frozen (3 ms at 200 rad/s, driven by 30 A, in the air
+    /// gap) shows when the angle catches up 0.6 rad, beyond the jump bound: an encoder fault,
+    /// but no jump (judged one, the catch-up was removed from the angle for good), and the
+    /// stiffness model until it clears.
     #[test]
     fn a_short_freeze_is_no_jump_when_the_angle_catches_up() {
         let p = EstimatorParams::DOCUMENTED;
-        let fast = |k: usize| 16.0 + 200.0 * k as f64 * 2e-4;
-        let (clean, _, _) = run(&p, 600, |k, x| (fast(k), x.1));
-        let frozen =
-            |k: usize, x: (f64, f64)| (fast(if (200..215).contains(&k) { 199 } else { k }), x.1);
+        let fast = |k: usize| 2.0 + 200.0 * k as f64 * 2e-4;
+        let (clean, _, _) = run(&p, 600, |k, _| (fast(k), 30.0 + (k % 7) as f64 * 0.05));
+        let frozen = |k: usize, _| {
+            let still = if (200..215).contains(&k) { 199 } else { k };
+            (fast(still), 30.0 + (k % 7) as f64 * 0.05)
+        };
         let (out, status, detector) = run(&p, 600, frozen);
         assert_eq!((status[214], status[215]), (0, status::ENCODER));
         assert_eq!(detector.angle_correction(), 0.0);
