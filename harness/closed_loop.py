@@ -185,10 +185,12 @@ JACOBI_PROCESS_NOISE = float(
 )
 """The estimator's process_noise bound in SYSTEM: it weights the torque model about a fifth as
 much as the calibration's."""
+JACOBI_SYSTEM_RUN = f"estimate, one step more, process_noise {JACOBI_PROCESS_NOISE:g} (SSP system)"
+"""The run of JACOBI_RUNS that SYSTEM's bindings make."""
 JACOBI_RUNS = {
     "estimate, fmpy order": (False, None),
     "estimate, one step more": (True, None),
-    f"estimate, one step more, process_noise {JACOBI_PROCESS_NOISE:g} (SSP system)": (True, {"process_noise": JACOBI_PROCESS_NOISE}),
+    JACOBI_SYSTEM_RUN: (True, {"process_noise": JACOBI_PROCESS_NOISE}),
 }
 """The loop on the estimate on stepwise with a Jacobi master's extra step of delay (docs/compatibility.md)."""
 

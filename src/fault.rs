@@ -38,7 +38,8 @@
 //! current fault the fused output is the stiffness model; on a frozen encoder, the torque
 //! model at standstill (Eq. 10: its inertia term is the freeze's artefact), at least 0; once
 //! the angle has caught up, the stiffness model (the torque model's differentiator restarts
-//! at rest on the catch-up and settles); on both, the last estimate held. A fault clears `recovery_time` after its last evidence (hysteresis).
+//! at rest on the catch-up and settles); on both, the last estimate held. A fault clears
+//! `recovery_time` after its last evidence (hysteresis).
 
 use serde::{Deserialize, Serialize};
 
@@ -716,12 +717,12 @@ impl FaultDetector {
         } else {
             let span = self.still + interval;
             self.still = 0.0;
-            let mut v = (angle - prev.angle) / interval;
             // After a freeze the angle catches up with the motion it missed: after one found,
             // or after a still against a torque imbalance (the motor driven, its encoder
             // still), by a move the way of the drive no longer than the motor could go from
             // its mean speed before the still at `acceleration_limit`.
             let moved = angle - prev.angle;
+            let mut v = moved / interval;
             let reach = (prev.moving_mean + fp.acceleration_limit * span) * span;
             let catching_up = self.encoder_kind == EncoderFault::Frozen
                 || (span > interval

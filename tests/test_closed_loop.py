@@ -140,7 +140,7 @@ def test_the_delayed_fmpy_loop_is_the_libcosim_loop(libcosim_run):
     (docs/compatibility.md) stands for a Jacobi master: libcosim's run on the shipped SSP
     system gives its figures."""
     ours = libcosim_run[0]
-    emulated = closed_loop.measure_jacobi()["stepwise", list(closed_loop.JACOBI_RUNS)[2]]
+    emulated = closed_loop.measure_jacobi()["stepwise", closed_loop.JACOBI_SYSTEM_RUN]
     assert ours["rmse"] == pytest.approx(emulated["rmse"], rel=0.01)
     assert ours["hold_reversals"] == pytest.approx(emulated["hold_reversals"], rel=0.1)
 

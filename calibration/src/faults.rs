@@ -101,10 +101,7 @@ pub fn run_steps(
             discretisation = (h, p.at_step(h));
         }
         k += 1;
-        t = match steps {
-            Steps::Constant(h) => k as f64 * h,
-            _ => t + h,
-        };
+        t = steps.time(k, t, h);
     }
     trace
 }
@@ -539,7 +536,7 @@ const FAULT_FREE_STEPS: [f64; 5] = [1e-4, 2e-4, 5e-4, 1e-3, 2e-3];
 /// two cycles of uneven steps, within 0.05-0.5 ms and within 0.1-2 ms.
 const FAULT_FREE_DEFAULT_STEPS: [Steps; 4] = [
     Steps::Constant(5e-5),
-    Steps::Alternating(2e-4, 1e-3),
+    Steps::Cycle(&[2e-4, 1e-3]),
     Steps::Cycle(&[2e-4, 5e-5, 5e-4, 1.3e-4, 3.7e-4, 2.9e-4, 8e-5, 4.4e-4]),
     Steps::Cycle(&[1e-4, 1.7e-3, 6e-4, 2e-3, 3.5e-4, 1.2e-3, 8e-4, 1.5e-4]),
 ];

@@ -19,9 +19,8 @@ use std::fmt;
 pub enum Steps {
     /// A constant step [s], the clock `t = k*h`.
     Constant(f64),
-    /// The two steps [s] alternating, the first first, the clock accumulated (`t += h`).
-    Alternating(f64, f64),
-    /// The steps [s] in turn, over and over, the clock accumulated.
+    /// The steps [s] in turn, the first first, over and over, the clock accumulated
+    /// (`t += h`).
     Cycle(&'static [f64]),
 }
 
@@ -30,29 +29,31 @@ impl Steps {
     pub fn at(self, k: usize) -> f64 {
         match self {
             Steps::Constant(h) => h,
-            Steps::Alternating(a, b) => {
-                if k % 2 == 0 {
-                    a
-                } else {
-                    b
-                }
-            }
             Steps::Cycle(steps) => steps[k % steps.len()],
+        }
+    }
+
+    /// The clock at communication point `k` [s], `t` and `h` those of point `k - 1`: `k*h`
+    /// for a constant step, `t + h` for a cycle (as a master accumulating time).
+    pub fn time(self, k: usize, t: f64, h: f64) -> f64 {
+        match self {
+            Steps::Constant(h) => k as f64 * h,
+            Steps::Cycle(_) => t + h,
         }
     }
 }
 
 impl fmt::Display for Steps {
-    /// A constant step as the number [s], others as their steps joined by `/`.
+    /// A constant step as the number [s], a cycle as its steps joined by `/`.
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match *self {
-            Steps::Constant(h) => write!(f, "{h}"),
-            Steps::Alternating(a, b) => write!(f, "{a}/{b}"),
-            Steps::Cycle(steps) => {
-                let steps: Vec<String> = steps.iter().map(f64::to_string).collect();
-                write!(f, "{}", steps.join("/"))
-            }
+        let steps = match self {
+            Steps::Constant(h) => std::slice::from_ref(h),
+            Steps::Cycle(steps) => steps,
+        };
+        for (i, h) in steps.iter().enumerate() {
+            write!(f, "{}{h}", if i == 0 { "" } else { "/" })?;
         }
+        Ok(())
     }
 }
 
@@ -66,7 +67,7 @@ pub const CASES: [StepCase; 6] = [
     ("0.5 ms", Steps::Constant(5e-4), Some(1.1)),
     ("1 ms", Steps::Constant(1e-3), Some(1.1)),
     ("2 ms", Steps::Constant(2e-3), Some(1.25)),
-    ("0.2/1 ms", Steps::Alternating(2e-4, 1e-3), Some(1.1)),
+    ("0.2/1 ms", Steps::Cycle(&[2e-4, 1e-3]), Some(1.1)),
     ("0.1 ms", Steps::Constant(1e-4), Some(1.1)),
 ];
 
@@ -173,10 +174,7 @@ pub fn cosimulate(
         rig.advance_by(h, &inputs);
         previous = Some(h);
         k += 1;
-        t = match steps {
-            Steps::Constant(h) => k as f64 * h,
-            Steps::Alternating(..) | Steps::Cycle(_) => t + h,
-        };
+        t = steps.time(k, t, h);
     }
     squares.rmse()
 }
