@@ -436,9 +436,10 @@ pub struct StateError {
 pub enum SampleStatus {
     #[default]
     Ok = 0,
-    /// An input was NaN or infinite: sample skipped, state untouched.
+    /// An input was NaN or infinite: sample skipped, state untouched but for the time the next
+    /// sample bridges.
     NonFinite = 1,
-    /// An input was beyond `angle_limit` / `current_limit`: sample skipped, state untouched.
+    /// An input was beyond `angle_limit` / `current_limit`: as `NonFinite`.
     OutOfRange = 2,
     /// `H P H^T + R` was singular: prediction kept, measurement update skipped.
     SingularUpdate = 3,
@@ -560,7 +561,17 @@ pub struct VirtualSensor {
     /// Set while a sensor fault is detected ([`crate::fault`]): the adaptive mode's curve holds,
     /// so that a fault is never learned as drift.
     adaptation_frozen: bool,
+    /// Seconds of rejected samples since the last one used: the next one is discretised for
+    /// the whole interval ([`MAX_BRIDGED_GAP`]).
+    skipped: f64,
 }
+
+/// A gap of rejected samples up to this long [s] is bridged: the next sample is discretised
+/// for the whole interval since the last one used, the differentiator's inputs interpolated
+/// over it (as over any long step). After a longer gap the motion over it is unknown: the
+/// differentiator restarts at rest on the next sample, which is discretised for its own step
+/// (and the step's work stays bounded: at most 10 ms of substeps).
+pub const MAX_BRIDGED_GAP: f64 = 10e-3;
 
 impl VirtualSensor {
     /// At rest: force 0, P = P0.
@@ -576,6 +587,7 @@ impl VirtualSensor {
             last,
             adaptation: Adaptation::default(),
             adaptation_frozen: false,
+            skipped: 0.0,
         }
     }
 
@@ -603,6 +615,12 @@ impl VirtualSensor {
             .find(|(_, v)| !v.is_finite());
         if let Some((quantity, value)) = bad {
             return Err(StateError { quantity, value });
+        }
+        if !(self.skipped >= 0.0 && self.skipped.is_finite()) {
+            return Err(StateError {
+                quantity: "skipped",
+                value: self.skipped,
+            });
         }
         for (quantity, value) in [("x", self.filter.x[0]), ("clamp_force", e.clamp_force)] {
             if value.abs() > p.force_limit {
@@ -656,6 +674,12 @@ impl VirtualSensor {
         }
     }
 
+    /// Seconds of rejected samples since the last one used.
+    #[inline]
+    pub fn skipped(&self) -> f64 {
+        self.skipped
+    }
+
     /// The encoder speed [rad/s] and the filtered current [A] of the last sample.
     #[inline]
     pub fn speed_and_current(&self) -> (f64, f64) {
@@ -685,7 +709,9 @@ impl VirtualSensor {
     }
 
     /// Processes one sample taken `d.step` seconds after the previous one, `d` being
-    /// [`p.at_step`](EstimatorParams::at_step) of that interval.
+    /// [`p.at_step`](EstimatorParams::at_step) of that interval. A rejected sample (NaN,
+    /// infinite or beyond its limit) leaves the state as it was but for its time, which the
+    /// next sample used bridges ([`MAX_BRIDGED_GAP`]).
     pub fn step(
         &mut self,
         p: &EstimatorParams,
@@ -707,12 +733,28 @@ impl VirtualSensor {
     ) -> &Estimate {
         if !motor_angle.is_finite() || !current_q.is_finite() {
             self.last.status = SampleStatus::NonFinite;
+            self.skipped += d.step;
             return &self.last;
         }
         if motor_angle.abs() > p.angle_limit || current_q.abs() > p.current_limit {
             self.last.status = SampleStatus::OutOfRange;
+            self.skipped += d.step;
             return &self.last;
         }
+        let bridged;
+        let d = if self.skipped == 0.0 {
+            d
+        } else {
+            let interval = self.skipped + d.step;
+            self.skipped = 0.0;
+            if interval <= MAX_BRIDGED_GAP * (1.0 + 1e-9) {
+                bridged = p.at_step(interval);
+                &bridged
+            } else {
+                self.differentiator = Differentiator::default();
+                d
+            }
+        };
         let motion = self.differentiator.update(
             motor_angle,
             current_q,
@@ -868,14 +910,20 @@ mod tests {
     }
 
     #[test]
-    fn bad_samples_leave_the_state_untouched_and_the_next_good_one_continues() {
-        let p = params();
-        let mut clean = VirtualSensor::new(&p);
-        let mut dirty = VirtualSensor::new(&p);
+    fn bad_samples_leave_the_state_untouched_and_the_next_good_one_bridges_their_time() {
+        // With a lag, so that Eq. (14) and Q are discretised for the gap too.
+        let mut p = params();
+        p.stiffness.a0 = 0.5;
+        let ts = p.sample_period;
+        let (mut clean, mut dirty) = (VirtualSensor::new(&p), VirtualSensor::new(&p));
+        let mut gap = 0.0;
         for k in 0..100 {
             let (a, i) = (16.0 + 0.1 * k as f64, 2.0 + 0.01 * k as f64);
-            clean.update(&p, a, i);
+            // The clean sensor takes the sample after a gap as one long step.
+            clean.step(&p, &p.at_step((gap + 1.0) * ts), a, i);
             dirty.update(&p, a, i);
+            assert_eq!(dirty.skipped(), 0.0);
+            gap = 0.0;
             if k % 10 == 3 {
                 for (bad_a, bad_i, why) in [
                     (f64::NAN, i, SampleStatus::NonFinite),
@@ -892,14 +940,42 @@ mod tests {
                         dirty.last.clamp_force.to_bits(),
                         before.last.clamp_force.to_bits()
                     );
+                    gap += 1.0;
                 }
             }
+            assert_eq!(clean.filter, dirty.filter);
+            assert_eq!(clean.differentiator, dirty.differentiator);
         }
-        assert_eq!(clean.filter, dirty.filter);
         assert_eq!(
             clean.estimate().clamp_force.to_bits(),
             dirty.estimate().clamp_force.to_bits()
         );
+    }
+
+    #[test]
+    fn after_a_gap_beyond_the_bridge_the_motion_restarts_at_rest() {
+        let p = params();
+        let ts = p.sample_period;
+        let mut s = VirtualSensor::new(&p);
+        for k in 0..50 {
+            s.update(&p, 16.0 + 0.02 * k as f64, 2.0);
+        }
+        assert!((s.speed_and_current().0 - 100.0).abs() < 1.0);
+        let gap = (MAX_BRIDGED_GAP / ts).round() as usize;
+        // A gap of MAX_BRIDGED_GAP with the sample after it is one step longer: restarted.
+        for bridged in [gap - 1, gap] {
+            let mut s = s.clone();
+            for _ in 0..bridged {
+                s.update(&p, f64::NAN, 2.0);
+            }
+            s.update(&p, 16.98 + 0.02 * (bridged + 1) as f64, 2.0);
+            let speed = s.speed_and_current().0;
+            if bridged < gap {
+                assert!((speed - 100.0).abs() < 1.0, "{speed}");
+            } else {
+                assert_eq!(speed, 0.0);
+            }
+        }
     }
 
     #[test]

@@ -387,9 +387,6 @@ pub struct FaultDetector {
     encoder: Option<Encoder>,
     /// Correction added to the raw angle: minus the jumps found [rad].
     correction: f64,
-    /// Seconds of samples skipped since the last angle judged: their time is in the next
-    /// interval.
-    skipped: f64,
     /// Seconds the angle has been exactly still, and of those against a torque imbalance, and
     /// that imbalance's direction (1 closing, -1 opening).
     still: f64,
@@ -452,7 +449,6 @@ impl FaultDetector {
         let encoder = self.encoder.unwrap_or_default();
         let (rate, interval) = encoder.rate.unwrap_or_default();
         for (quantity, value) in [
-            ("skipped", self.skipped),
             ("still", self.still),
             ("imbalanced", self.imbalanced),
             ("drive", self.drive),
@@ -516,12 +512,11 @@ impl FaultDetector {
             if let Some(e) = self.encoder.as_mut() {
                 e.rate = None;
             }
-            self.skipped += d.step;
             return sensor.step(p, d, motor_angle, current_q);
         }
         let h = d.step;
         let valid = current_q.is_finite() && current_q.abs() <= p.current_limit;
-        // A bad current is skipped (the sample as if it never was) until it has lasted
+        // A bad current is skipped (as without the detector) until it has lasted
         // `stuck_time`: then it is a dropout, and the angle goes on alone.
         if valid {
             self.invalid = 0.0;
@@ -530,7 +525,6 @@ impl FaultDetector {
             self.invalid += h;
             self.invalids = self.invalids.saturating_add(1);
             if !lasted(self.invalid, fp.stuck_time) || self.invalids < MIN_INVALID {
-                self.skipped += h;
                 return sensor.step(p, d, motor_angle, current_q);
             }
         }
@@ -540,7 +534,10 @@ impl FaultDetector {
                 e.rate = None;
             }
         }
-        let (angle, jumped, overran, caught_up) = self.encoder_check(fp, d, motor_angle, h);
+        // The time since the last angle judged: the sensor's skipped samples are in it.
+        let interval = sensor.skipped() + h;
+        let (angle, jumped, overran, caught_up) =
+            self.encoder_check(fp, d, motor_angle, h, interval);
         let previous = self.current;
         if valid {
             if previous.is_some_and(|c| c.to_bits() == current_q.to_bits()) {
@@ -689,10 +686,8 @@ impl FaultDetector {
         d: &Discretisation,
         raw: f64,
         h: f64,
+        interval: f64,
     ) -> (f64, bool, bool, bool) {
-        // The time since the last angle judged, skipped samples included.
-        let interval = self.skipped + h;
-        self.skipped = 0.0;
         let Some(prev) = self.encoder else {
             self.encoder = Some(Encoder {
                 raw,

@@ -59,17 +59,19 @@ def synthetic_input(n: int = 12_500, seed: int = 7, bad_samples: bool = True):
     return t, angle, current
 
 
-def run_estimator_fmu(fmu, angle, current, logger=None):
-    """One fmi2DoStep of h per sample on the estimator alone: (doStep statuses, Real outputs
-    [n x 6], estimator_status)."""
+def run_estimator_fmu(fmu, angle, current, logger=None, steps=None):
+    """One fmi2DoStep per sample on the estimator alone, of h or of `steps[k]`: (doStep
+    statuses, Real outputs [n x 6], estimator_status)."""
     n = len(angle)
+    times = np.arange(n) * H if steps is None else np.concatenate([[0.0], np.cumsum(steps[:-1])])
+    steps = np.full(n, H) if steps is None else steps
     with cosim.Slave(fmu, "estimator", logger=logger) as estimator:
         inputs = estimator.reals(["motor_angle", "motor_current_q"])
         outputs = estimator.reals(OUTPUT_NAMES)
         statuses, reals, codes = np.empty(n, int), np.empty((n, len(OUTPUT_NAMES))), np.empty(n, int)
         for k in range(n):
             inputs.set(angle[k], current[k])
-            statuses[k] = estimator.do_step(k * H, H)
+            statuses[k] = estimator.do_step(times[k], steps[k])
             reals[k] = outputs.get()
             codes[k] = estimator.get_integer("estimator_status")
     return statuses, reals, codes
@@ -118,14 +120,18 @@ def test_nan_input_warns_holds_the_estimate_and_good_samples_continue(estimator_
     statuses, reals, codes = run_estimator_fmu(
         estimator_fmu, dirty_angle, dirty_current, logger=lambda *entry: log.append(entry)
     )
-    _, clean, _ = run_estimator_fmu(estimator_fmu, angle, current)
+    # The run without it, its sample after the bad one's place one long step later.
+    steps = np.full(len(angle), H)
+    steps[k_bad - 1] = 2 * H
+    _, clean, _ = run_estimator_fmu(estimator_fmu, angle, current, steps=steps)
 
     assert statuses[k_bad] == 1  # fmi2Warning (fmpy raises on fmi2Error only)
     assert codes[k_bad] == 1  # estimator_status: NaN/Inf input, sample skipped
     assert np.array_equal(bits(reals[k_bad]), bits(reals[k_bad - 1]))  # outputs held
     warnings = [m for s, _, m in log if s == 1]
     assert len(warnings) == 1 and "estimator_status 1 (NonFinite)" in warnings[0] and "motor_angle = NaN" in warnings[0], log
-    # Before and after the bad sample: the run without it, bit for bit; statuses back to OK.
+    # Before and after the bad sample: the run without it, bit for bit (the sample after it
+    # discretised for the interval since the last good one); statuses back to OK.
     assert np.array_equal(bits(reals[:k_bad]), bits(clean[:k_bad]))
     assert np.array_equal(bits(reals[k_bad + 1 :]), bits(clean[k_bad:]))
     assert set(statuses[k_bad + 1 :]) == {0} and set(codes[k_bad + 1 :]) == {0}

@@ -40,7 +40,7 @@ are those of the reference period <code>Ts = sample_period</code>, the period th
   Q times and R divided by <code>s = (1 - a0(h)^2)/(1 - a0^2)</code> (1 without lag).</li>
 </ol>
 <p>A sample with a NaN/infinite input, or one beyond <code>angle_limit</code>/<code>current_limit</code>, is skipped:
-the state is untouched, the outputs hold, <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.
+the state is untouched, the outputs hold (the next sample used is discretised for the whole interval since the last one, up to 10 ms; after a longer gap the differentiator restarts at rest), <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.
 A fused estimate that is not finite or beyond <code>force_limit</code> restarts the filter from the stiffness model
 (<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps, not per step.</p>
 <p><code>estimator_mode = 1</code> (beyond the method): Eq. (14) runs on the curve <code>s*f(th - c)</code>, the stiffness scale
@@ -78,8 +78,8 @@ pub struct EstimatorFmu {
     /// The status of the episode of unusual steps under way, and the steps it has lasted.
     episode: Option<(SampleStatus, u64)>,
     /// The previous step [s]: the time between the previous sample and the next one, taken
-    /// from the step sizes alone, never from the clock. A skipped sample is as if it never
-    /// was (the state is untouched).
+    /// from the step sizes alone, never from the clock. The time of skipped samples is the
+    /// sensor's to bridge ([`VirtualSensor::skipped`]).
     elapsed: Option<f64>,
     /// The discretisation of the last interval (as given), reused while the master keeps it.
     #[serde(skip)]
@@ -191,7 +191,7 @@ impl Model for EstimatorFmu {
         model_identifier: "EmbForceEstimator",
         description: "Virtual clamping-force sensor of an electro-mechanical brake: dynamic stiffness and torque balance models fused by a Kalman filter",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 7,
+        state_version: 8,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
