@@ -22,7 +22,7 @@
 //! - **Current stuck** (a dropout to zero included): the reading exactly repeated for
 //!   `stuck_time`, and 5 times over 3 ms or 8 times at samples where the angle moved, or 9
 //!   times and 5 ms (a noisy sensor repeats a few times by chance, a still motor's current most
-//!   often).
+//!   often), but for an exact 0 at rest in free travel: a de-energised motor's.
 //! - **Current offset or gain error**: in free motion (the motor moving below the contact
 //!   angle, where the stiffness model is 0 and the clamp force truly is), the torque model's
 //!   force is its own error alone: friction and inertia, no force-dependent term. An offset
@@ -558,12 +558,17 @@ impl FaultDetector {
         } else {
             previous.unwrap_or(0.0)
         };
+        // A de-energised motor at rest in free travel reads exactly 0 (no force, no fault);
+        // stuck there, the reading shows as stuck at the next motion.
+        let idle = current_q == 0.0 && angle < sensor.curve_estimate(p).0 - FREE_MARGIN;
         let stuck = valid
             && lasted(self.repeated, fp.stuck_time)
             && ((self.moving_repeats >= MIN_MOVING_REPEATS
                 && (lasted(self.repeated, MOVING_STUCK_TIME)
                     || self.moving_repeats >= MANY_MOVING_REPEATS))
-                || (self.repeats >= MIN_REPEATS && lasted(self.repeated, STILL_STUCK_TIME)));
+                || (self.repeats >= MIN_REPEATS
+                    && lasted(self.repeated, STILL_STUCK_TIME)
+                    && !idle));
 
         if caught_up {
             // The catch-up is the motion missed, not an acceleration of the motor: the
@@ -921,5 +926,19 @@ mod tests {
         assert!(out[107..200].iter().all(|e| e.clamp_force == e.stiffness));
         assert_eq!(out[150].status, SampleStatus::NonFinite);
         assert_eq!((status[200 + 240], status[200 + 260]), (status::CURRENT, 0));
+    }
+
+    #[test]
+    fn an_exact_zero_at_rest_is_no_fault_until_the_motor_moves() {
+        let p = EstimatorParams::DOCUMENTED;
+        // A de-energised brake at rest, released: every input 0, one second.
+        let (_, status, _) = run(&p, 5000, |_, _| (0.0, 0.0));
+        assert!(status.iter().all(|&s| s == 0));
+        // Stuck there, it shows once the motor moves (5 repeats at moving samples, and 3 ms).
+        let moving = |k: usize| 0.02 * k.saturating_sub(2500) as f64;
+        let (_, status, _) = run(&p, 3000, |k, _| (moving(k), 0.0));
+        assert_eq!(status.iter().position(|&s| s != 0), Some(2505));
+        let (_, status, _) = run(&p, 5000, |k, _| (0.0, if k < 10 { 0.5 } else { 2.0 }));
+        assert_eq!(status[100], status::CURRENT, "stuck at 2 A at rest");
     }
 }
