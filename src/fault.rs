@@ -8,8 +8,10 @@
 //! - **Encoder jump**: the angle's second difference beyond what `acceleration_limit` allows
 //!   over the step (plus `angle_tolerance` for the quantisation). The jump, measured as that
 //!   excess, is removed from every later angle (a lost count does not come back), so both
-//!   models go on with the corrected angle. Not tested while a current fault is active (a
-//!   broken current loop drives the motor beyond the limit) nor after a skipped sample.
+//!   models go on with the corrected angle. Beyond the bound the same way at the next sample
+//!   too, the motion outran the prediction (a stop at a high force): no jump, the first is
+//!   given back. Not tested while a current fault is active (a broken current loop drives the
+//!   motor beyond the limit) nor after a skipped sample.
 //! - **Encoder frozen**: the angle exactly repeated while the motor must be moving: after
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
@@ -234,6 +236,8 @@ struct Encoder {
     moving_speed: f64,
     /// The mean |speed| over that interval [rad/s].
     moving_mean: f64,
+    /// The jump removed at this angle, 0 if none [rad].
+    jump: f64,
 }
 
 /// The time-weighted sums of one free-motion episode: the residual `r` against
@@ -475,7 +479,11 @@ impl FaultDetector {
             ("quiet", self.current_fault.quiet + self.encoder_fault.quiet),
             (
                 "encoder",
-                encoder.raw + encoder.angle + encoder.moving_speed + encoder.moving_mean,
+                encoder.raw
+                    + encoder.angle
+                    + encoder.moving_speed
+                    + encoder.moving_mean
+                    + encoder.jump,
             ),
             ("rate", rate + interval),
         ] {
@@ -700,12 +708,14 @@ impl FaultDetector {
                 rate: None,
                 moving_speed: 0.0,
                 moving_mean: 0.0,
+                jump: 0.0,
             });
             return (raw + self.correction, false, false, false);
         };
         let mut angle = raw + self.correction;
         let (mut jumped, mut overran, mut caught_up) = (false, false, false);
         let (rate, moving_speed, moving_mean);
+        let mut jump = 0.0;
         if raw.to_bits() == prev.raw.to_bits() {
             self.still += interval;
             // A last motion too fast to stop within the still time.
@@ -721,7 +731,8 @@ impl FaultDetector {
             // or after a still against a torque imbalance (the motor driven, its encoder
             // still), by a move the way of the drive no longer than the motor could go from
             // its mean speed before the still at `acceleration_limit`.
-            let moved = angle - prev.angle;
+            let mut from = prev.angle;
+            let moved = angle - from;
             let mut v = moved / interval;
             let reach = (prev.moving_mean + fp.acceleration_limit * span) * span;
             let catching_up = self.encoder_kind == EncoderFault::Frozen
@@ -740,10 +751,20 @@ impl FaultDetector {
                 };
                 if excess.abs() > bound && catching_up {
                     caught_up = true;
+                } else if excess.abs() > bound && excess * prev.jump > 0.0 {
+                    // Beyond the bound the same way twice in a row: the motion outran the
+                    // prediction (a rotor stopped short at a high force, after a wound-up
+                    // loop drove it there), no jump. The last one is given back, and the
+                    // speed is the motion seen.
+                    self.correction += prev.jump;
+                    angle += prev.jump;
+                    from += prev.jump;
+                    v = (angle - from) / interval;
                 } else if excess.abs() > bound {
                     self.correction -= excess;
                     angle -= excess;
                     jumped = true;
+                    jump = excess;
                     v = v1;
                 }
             }
@@ -753,7 +774,7 @@ impl FaultDetector {
             // 126 rad/s: the motor may just have crossed it), and the motor may have braked at
             // `acceleration_limit` through the interval (at 2 ms, by 200 rad/s: a stop at the
             // end of the interval).
-            let change = (angle - prev.angle).abs();
+            let change = (angle - from).abs();
             let least = (change - fp.angle_tolerance).max(0.0) / span;
             moving_speed = (least - 0.5 * fp.acceleration_limit * span).max(0.0);
             moving_mean = change / span;
@@ -764,6 +785,7 @@ impl FaultDetector {
             rate,
             moving_speed,
             moving_mean,
+            jump,
         });
         (angle, jumped, overran, caught_up)
     }
@@ -852,6 +874,40 @@ mod tests {
         assert_eq!((status[440], status[460]), (status::ENCODER, 0));
         let k = 599;
         assert!((out[k].stiffness - clean[k].stiffness).abs() < 0.01 * clean[k].stiffness);
+    }
+
+    /// A rotor at 400 rad/s stopped within one step (an impact beyond `acceleration_limit`):
+    /// the first step beyond the jump bound looks like a jump, the second, the same way,
+    /// shows the motion outran the prediction. The first is given back: no lasting
+    /// correction (kept, a wound-up loop's stop at 34 rad left the stiffness model 0.7 rad
+    /// off for good).
+    #[test]
+    fn a_stop_beyond_the_acceleration_limit_leaves_no_correction() {
+        let p = EstimatorParams::DOCUMENTED;
+        let angle = |k: usize| {
+            if k < 50 {
+                40.0 - 0.08 * k as f64
+            } else {
+                36.08 + 0.003 * (1 + k % 3) as f64
+            }
+        };
+        let mut corrections = Vec::new();
+        let (d, mut sensor, mut detector) = (
+            p.at_step(p.sample_period),
+            VirtualSensor::new(&p),
+            FaultDetector::default(),
+        );
+        for k in 0..100 {
+            detector.step(&mut sensor, &p, &d, angle(k), input(k).1);
+            corrections.push(detector.angle_correction());
+        }
+        // Stopped at sample 50: 0.089 rad short of the prediction (the bound 0.068 rad).
+        assert!(
+            (corrections[50] + 0.089).abs() < 1e-9,
+            "{}",
+            corrections[50]
+        );
+        assert!(corrections[51..].iter().all(|&c| c == 0.0));
     }
 
     /// A freeze too short to be found frozen (3 ms at 200 rad/s, driven by 30 A, in the air
