@@ -6,12 +6,12 @@
 //! newtons), so the detector means the same at any communication step.
 //!
 //! - **Encoder jump**: the angle's second difference beyond what `acceleration_limit` allows
-//!   over the step (plus `angle_tolerance` for the quantisation). The jump, measured as that
-//!   excess, is removed from every later angle (a lost count does not come back), so both
-//!   models go on with the corrected angle. Beyond the bound the same way at the next sample
-//!   too, the motion outran the prediction (a stop at a high force): no jump, the first is
-//!   given back. Not tested while a current fault is active (a broken current loop drives the
-//!   motor beyond the limit) nor after a skipped sample.
+//!   over the step (plus `angle_tolerance` for the quantisation). The jump, that excess less
+//!   what the last acceleration explains, is removed from every later angle (a lost count
+//!   does not come back), so both models go on with the corrected angle. Beyond the bound the
+//!   same way at the next sample too, the motion outran the prediction (a stop at a high
+//!   force): no jump, the first is given back. Not tested while a current fault is active (a
+//!   broken current loop drives the motor beyond the limit) nor after a skipped sample.
 //! - **Encoder frozen**: the angle exactly repeated while the motor must be moving: after
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
@@ -238,6 +238,8 @@ struct Encoder {
     moving_mean: f64,
     /// The jump removed at this angle, 0 if none [rad].
     jump: f64,
+    /// The acceleration from the last two speeds, 0 if unknown [rad/s^2].
+    acceleration: f64,
 }
 
 /// The time-weighted sums of one free-motion episode: the residual `r` against
@@ -483,7 +485,8 @@ impl FaultDetector {
                     + encoder.angle
                     + encoder.moving_speed
                     + encoder.moving_mean
-                    + encoder.jump,
+                    + encoder.jump
+                    + encoder.acceleration,
             ),
             ("rate", rate + interval),
         ] {
@@ -709,6 +712,7 @@ impl FaultDetector {
                 moving_speed: 0.0,
                 moving_mean: 0.0,
                 jump: 0.0,
+                acceleration: 0.0,
             });
             return (raw + self.correction, false, false, false);
         };
@@ -716,6 +720,7 @@ impl FaultDetector {
         let (mut jumped, mut overran, mut caught_up) = (false, false, false);
         let (rate, moving_speed, moving_mean);
         let mut jump = 0.0;
+        let mut acceleration = 0.0;
         if raw.to_bits() == prev.raw.to_bits() {
             self.still += interval;
             // A last motion too fast to stop within the still time.
@@ -761,11 +766,20 @@ impl FaultDetector {
                     from += prev.jump;
                     v = (angle - from) / interval;
                 } else if excess.abs() > bound {
-                    self.correction -= excess;
-                    angle -= excess;
+                    // The jump is what the last acceleration does not explain (the first
+                    // difference alone took an apply's a h (h + h1) / 2 for jump: 0.56 rad at
+                    // 2 ms).
+                    let gained = prev.acceleration * (interval + h1) / 2.0;
+                    let jump_size = excess - gained * interval;
+                    self.correction -= jump_size;
+                    angle -= jump_size;
                     jumped = true;
-                    jump = excess;
-                    v = v1;
+                    jump = jump_size;
+                    v = v1 + gained;
+                }
+                if !caught_up {
+                    let a = (v - v1) / ((interval + h1) / 2.0);
+                    acceleration = a.clamp(-fp.acceleration_limit, fp.acceleration_limit);
                 }
             }
             // A catch-up's rate is no speed of the motor.
@@ -786,6 +800,7 @@ impl FaultDetector {
             moving_speed,
             moving_mean,
             jump,
+            acceleration,
         });
         (angle, jumped, overran, caught_up)
     }

@@ -183,3 +183,38 @@ fn a_freeze_in_an_apply_leaves_the_angle_right() {
         }
     }
 }
+
+/// An encoder jump of +-1 rad in the stepwise apply (4.0925-4.11 s, the motor accelerating)
+/// is removed at its size: the stiffness model in the next hold (at 6 s) within 3 % of the
+/// fault-free run's at 0.1-1 ms. The first difference alone took the acceleration over the
+/// step, `a h (h + h1) / 2`, for jump as well: 585-590 N at 1 ms, down to 413.5 N at 2 ms.
+/// At 2 ms a -1 rad jump against the apply's motion is within the bound (0.86 rad: the
+/// acceleration the limit allows over two steps) and stays in the angle (178.3 N, printed).
+#[test]
+fn a_jump_in_an_apply_is_removed_at_its_size() {
+    let p = params();
+    let at_6_s = |h: f64, jump: Option<(f64, f64)>| {
+        let plant = match jump {
+            Some((onset, size)) => faulted(FaultKind::EncoderJump, onset, 0.0, size),
+            None => plant::PlantParams::default(),
+        };
+        faults::run(&p, Profile::Stepwise, plant, h, (6.0 - h, 6.0)).stiffness[0]
+    };
+    for h in [1e-4, 2e-4, 5e-4, 1e-3, 2e-3] {
+        let clean = at_6_s(h, None);
+        for onset in [4.0925, 4.094, 4.096, 4.1, 4.11] {
+            for size in [1.0, -1.0] {
+                let got = at_6_s(h, Some((onset, size)));
+                println!(
+                    "h {h}, jump {size} rad at {onset} s: {got:.1} N, fault-free {clean:.1} N"
+                );
+                if h < 2e-3 {
+                    assert!(
+                        (got - clean).abs() <= 0.03 * clean,
+                        "h {h}, {onset}, {size}: {got}"
+                    );
+                }
+            }
+        }
+    }
+}
