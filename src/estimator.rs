@@ -566,11 +566,11 @@ pub struct VirtualSensor {
     skipped: f64,
 }
 
-/// A gap of rejected samples up to this long [s] is bridged: the next sample is discretised
-/// for the whole interval since the last one used, the differentiator's inputs interpolated
-/// over it (as over any long step). After a longer gap the motion over it is unknown: the
-/// differentiator restarts at rest on the next sample, which is discretised for its own step
-/// (and the step's work stays bounded: at most 10 ms of substeps).
+/// Rejected samples are bridged while the interval since the last sample used is at most this
+/// long [s]: the next sample is discretised for the whole interval, the differentiator's inputs
+/// interpolated over it (as over any long step). After a longer gap the motion over it is
+/// unknown: the differentiator restarts at rest on the next sample, which is discretised for
+/// its own step (and the step's work stays bounded: at most 10 ms of substeps).
 pub const MAX_BRIDGED_GAP: f64 = 10e-3;
 
 impl VirtualSensor {

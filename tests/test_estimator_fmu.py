@@ -7,6 +7,7 @@ import subprocess
 import zipfile
 
 import numpy as np
+from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from harness import cosim
@@ -135,6 +136,25 @@ def test_nan_input_warns_holds_the_estimate_and_good_samples_continue(estimator_
     assert np.array_equal(bits(reals[:k_bad]), bits(clean[:k_bad]))
     assert np.array_equal(bits(reals[k_bad + 1 :]), bits(clean[k_bad:]))
     assert set(statuses[k_bad + 1 :]) == {0} and set(codes[k_bad + 1 :]) == {0}
+
+
+def test_simulate_fmu_with_the_inputs_unconnected_is_quiet(estimator_fmu):
+    """fmpy's simulate_fmu on the estimator alone, every input 0 (a de-energised, released
+    brake): no fault (the still-current rule once flagged the exact 0 after 16 ms), no
+    warning, no force."""
+    log = []
+    r = simulate_fmu(
+        str(estimator_fmu),
+        stop_time=1.0,
+        output=["fault_status", "estimator_status", "clamp_force"],
+        debug_logging=True,
+        logger=lambda *entry: log.append(entry),
+    )
+    assert len(r) > 500
+    assert set(r["fault_status"]) == {0} and set(r["estimator_status"]) == {0}
+    assert set(r["clamp_force"]) == {0.0}
+    # (environment, instance, status, category, message): every line fmi2OK.
+    assert log and all(entry[2] == 0 for entry in log), log
 
 
 def test_fmpy_validation_finds_no_problems(estimator_fmu, plant_fmu):

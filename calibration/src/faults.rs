@@ -21,7 +21,7 @@ use crate::CalibrationError;
 /// stiffness model, the fused estimate of the estimator alone on the same inputs, and
 /// `fault_status`.
 pub struct Trace {
-    /// The communication step [s] (of a constant step, the runs of the tables).
+    /// The first communication step [s]: the constant step of the tables' runs.
     pub h: f64,
     pub time: Vec<f64>,
     pub exact: Vec<f64>,
