@@ -151,6 +151,12 @@ fn a_detected_fault_freezes_the_adaptive_curve() {
     );
 }
 
+/// The stiffness model at 6 s of the stepwise profile (a 644 N hold, after the apply from
+/// 1.25 to 7 kN at 4.092 s) on `plant` at the step `h`: what an angle error leaves.
+fn hold_stiffness(p: &EstimatorParams, h: f64, plant: plant::PlantParams) -> f64 {
+    faults::run(p, Profile::Stepwise, plant, h, (6.0 - h, 6.0)).stiffness[0]
+}
+
 /// A freeze of the encoder in the stepwise apply (1-20 ms from 4.092 s, the plant not told)
 /// leaves the angle right: the stiffness model in the next hold (at 6 s) within 3 % of the
 /// fault-free run's at every step (two encoder counts; the plant's path differs after the
@@ -160,18 +166,11 @@ fn a_detected_fault_freezes_the_adaptive_curve() {
 #[test]
 fn a_freeze_in_an_apply_leaves_the_angle_right() {
     let p = params();
-    let at_6_s = |h: f64, freeze: Option<f64>| {
-        let plant = match freeze {
-            Some(duration) => faulted(FaultKind::EncoderStuck, faults::APPLY, duration, 1.0),
-            None => plant::PlantParams::default(),
-        };
-        let t = faults::run(&p, Profile::Stepwise, plant, h, (6.0 - h, 6.0));
-        t.stiffness[0]
-    };
     for h in [1e-4, 2e-4, 5e-4, 1e-3, 2e-3] {
-        let clean = at_6_s(h, None);
+        let clean = hold_stiffness(&p, h, plant::PlantParams::default());
         for freeze in [1e-3, 3e-3, 5e-3, 20e-3] {
-            let got = at_6_s(h, Some(freeze));
+            let plant = faulted(FaultKind::EncoderStuck, faults::APPLY, freeze, 1.0);
+            let got = hold_stiffness(&p, h, plant);
             println!("h {h}, freeze {freeze}: {got:.1} N, fault-free {clean:.1} N");
             // Known: at 1 ms the rotor reverses within a step after a 20 ms freeze, one jump.
             if (h, freeze) != (1e-3, 20e-3) {
@@ -193,18 +192,12 @@ fn a_freeze_in_an_apply_leaves_the_angle_right() {
 #[test]
 fn a_jump_in_an_apply_is_removed_at_its_size() {
     let p = params();
-    let at_6_s = |h: f64, jump: Option<(f64, f64)>| {
-        let plant = match jump {
-            Some((onset, size)) => faulted(FaultKind::EncoderJump, onset, 0.0, size),
-            None => plant::PlantParams::default(),
-        };
-        faults::run(&p, Profile::Stepwise, plant, h, (6.0 - h, 6.0)).stiffness[0]
-    };
     for h in [1e-4, 2e-4, 5e-4, 1e-3, 2e-3] {
-        let clean = at_6_s(h, None);
+        let clean = hold_stiffness(&p, h, plant::PlantParams::default());
         for onset in [4.0925, 4.094, 4.096, 4.1, 4.11] {
             for size in [1.0, -1.0] {
-                let got = at_6_s(h, Some((onset, size)));
+                let plant = faulted(FaultKind::EncoderJump, onset, 0.0, size);
+                let got = hold_stiffness(&p, h, plant);
                 println!(
                     "h {h}, jump {size} rad at {onset} s: {got:.1} N, fault-free {clean:.1} N"
                 );
