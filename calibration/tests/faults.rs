@@ -159,10 +159,10 @@ fn hold_stiffness(p: &EstimatorParams, h: f64, plant: plant::PlantParams) -> f64
 
 /// A freeze of the encoder in the stepwise apply (1-20 ms from 4.092 s, the plant not told)
 /// leaves the angle right: the stiffness model in the next hold (at 6 s) within 3 % of the
-/// fault-free run's at every step (two encoder counts; the plant's path differs after the
-/// freeze; a jump removed in error costs 15 %). A short freeze's catch-up is no jump; a stop of the rotor
-/// short of the prediction after the wound-up loop is none either (taken as four jumps, at
-/// 0.5 ms a 20 ms freeze left the stiffness model at 326.9 N against 651.4 N).
+/// fault-free run's at 0.1-2 ms (two encoder counts; the plant's path differs after the
+/// freeze; a jump removed in error costs 15 %). A short freeze's catch-up is no jump; a stop
+/// of the rotor short of the prediction after the wound-up loop is none either (taken as four
+/// jumps, at 0.5 ms a 20 ms freeze left the stiffness model at 326.9 N against 651.4 N).
 #[test]
 fn a_freeze_in_an_apply_leaves_the_angle_right() {
     let p = params();
