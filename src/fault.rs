@@ -571,7 +571,7 @@ impl FaultDetector {
         };
         // A de-energised motor at rest in free travel reads exactly 0 (no force, no fault);
         // stuck there, the reading shows as stuck at the next motion.
-        let idle = current_q == 0.0 && angle < sensor.curve_estimate(p).0 - FREE_MARGIN;
+        let idle = || current_q == 0.0 && angle < sensor.curve_estimate(p).0 - FREE_MARGIN;
         let stuck = valid
             && lasted(self.repeated, fp.stuck_time)
             && ((self.moving_repeats >= MIN_MOVING_REPEATS
@@ -579,7 +579,7 @@ impl FaultDetector {
                     || self.moving_repeats >= MANY_MOVING_REPEATS))
                 || (self.repeats >= MIN_REPEATS
                     && lasted(self.repeated, STILL_STUCK_TIME)
-                    && !idle));
+                    && !idle()));
 
         if caught_up {
             // The catch-up is the motion missed, not an acceleration of the motor: the

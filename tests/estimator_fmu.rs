@@ -212,26 +212,22 @@ fn bad_arguments_give_error_naming_the_call() {
 fn nan_and_inf_inputs_skip_the_sample_and_the_next_good_one_bridges_their_time() {
     let clean = Fmu::ready("clean");
     let dirty = Fmu::ready("dirty");
-    let bad_inputs = |x: (f64, f64)| {
-        [
-            (f64::NAN, x.1),
-            (x.0, f64::INFINITY),
-            (f64::NEG_INFINITY, f64::NAN),
-            (1e300, x.1),
-        ]
-    };
     let (mut t_clean, mut t_dirty) = (0.0, 0);
     for k in 0..2000 {
         let x = input(k);
-        let gap = k % 100 == 50;
         // The clean FMU takes the good sample after the dirty one's gap as one long step.
         let long = if (k + 1) % 100 == 50 { 5.0 * TS } else { TS };
         assert_eq!(clean.set_real(&[ANGLE, CURRENT], &[x.0, x.1]), OK);
         let s = clean.do_step(t_clean, long);
         t_clean += long;
         let a = (s, clean.get_real(&OUTPUTS).1);
-        if gap {
-            for bad in bad_inputs(x) {
+        if k % 100 == 50 {
+            for bad in [
+                (f64::NAN, x.1),
+                (x.0, f64::INFINITY),
+                (f64::NEG_INFINITY, f64::NAN),
+                (1e300, x.1),
+            ] {
                 let before = dirty.get_real(&OUTPUTS);
                 let (s, out) = step(&dirty, t_dirty, bad);
                 t_dirty += 1;
