@@ -27,6 +27,13 @@ fn inputs(k: u64) -> (f64, f64) {
     )
 }
 
+/// The same motion from free travel on (0 rad, 16.4 rad below the documented contact angle):
+/// the adaptive mode places each apply's contact.
+fn inputs_from_free_travel(k: u64) -> (f64, f64) {
+    let (angle, current) = inputs(k);
+    (2.6 * (angle - 16.0), current)
+}
+
 /// Median over 11 rounds of the time of one call of `f` [s], `calls` calls a round.
 fn median_per_call(calls: u64, mut f: impl FnMut(u64)) -> f64 {
     let mut rounds: Vec<f64> = (0..11)
@@ -75,22 +82,25 @@ fn update_adaptive(c: &mut Criterion) {
     let mut s = VirtualSensor::new(&p);
     let method = native_update();
     let adaptive = median_per_call(200_000, |k| {
-        let (a, i) = inputs(k);
+        let (a, i) = inputs_from_free_travel(k);
         black_box(s.update(&p, black_box(a), black_box(i)).clamp_force);
     });
     println!(
-        "estimator update, adaptive mode (one sample, a fit every 50): median {:.1} ns, {:.2} x the method's mode",
+        "estimator update, adaptive mode (one sample, a fit every 50, applies from free travel): median {:.1} ns, {:.2} x the method's mode",
         1e9 * adaptive,
         adaptive / method
     );
     let mut k = 0u64;
-    c.bench_function("estimator update, adaptive mode (one sample)", |b| {
-        b.iter(|| {
-            k += 1;
-            let (a, i) = inputs(k);
-            black_box(s.update(&p, black_box(a), black_box(i)).clamp_force)
-        })
-    });
+    c.bench_function(
+        "estimator update, adaptive mode from free travel (one sample)",
+        |b| {
+            b.iter(|| {
+                k += 1;
+                let (a, i) = inputs_from_free_travel(k);
+                black_box(s.update(&p, black_box(a), black_box(i)).clamp_force)
+            })
+        },
+    );
 }
 
 fn do_step(c: &mut Criterion) {

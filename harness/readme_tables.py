@@ -79,11 +79,11 @@ ADAPTIVE_MD = cosim.FMU_DIR / "report" / "adaptive.md"
 ADAPTIVE_ROWS = (
     ("nominal", "stepwise"),
     ("stiffness_scale 1.25", "stepwise"),
-    ("encoder_offset +2 rad", "stepwise"),
     ("encoder_offset -2 rad", "stepwise"),
     ("friction_scale 2", "stepwise"),
     ("hot preset", "stepwise"),
     ("nominal", "downhill"),
+    ("knock_back_probability 1", "city"),
 )
 """(plant, profile) of the README's rows."""
 ADAPTIVE_COLUMNS = 6

@@ -27,6 +27,13 @@
 //! [`SHIFT_LIMIT`]. Until the first fit (the first apply/release cycles), the calibrated curve
 //! (s = 1, c = contact_angle).
 //!
+//! # The apply's own contact
+//! A knock-back opens the gap for one apply, too short for the bins: each apply from free
+//! travel ([`FREE_TRAVEL`]) places its own contact from its applying samples until its first
+//! reversal ([`TOUCH_FORCE`], [`TOUCH_PRIOR`]); beyond [`TOUCH_THRESHOLD`] later than the
+//! adapted contact, Eq. (14) runs on it and the bins take the apply's samples relative to it,
+//! those before the placement moved to it.
+//!
 //! # Fusion
 //! The method's filter (Eq. 15-21) on the adapted curve, `B u = s (a3 x^3 + a2 x^2 + a1 x)`,
 //! `x = max(th - c, 0)`, measuring the torque model as Eq. (10) sees it online
@@ -47,8 +54,9 @@
 //! motion leaves the apply/release mean of Eq. (10), however the friction has drifted since the
 //! calibration.
 //!
-//! Per step: one bin update, and every [`PERIOD`] a decay of the bins and two fits of at most
-//! [`BINS`] points, fixed-size nalgebra only, no allocation.
+//! Per step: one bin update, on an apply's placing samples four Newton steps on the torque
+//! curve, once per apply a move of at most [`BINS`] sums, and every [`PERIOD`] a decay of the
+//! bins and two fits of at most [`BINS`] points, fixed-size nalgebra only, no allocation.
 
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
@@ -85,6 +93,28 @@ pub const PRIOR_SLOPE: f64 = 1000.0;
 pub const SCALE_RANGE: (f64, f64) = (0.5, 2.0);
 /// Largest |e0| and |e1| of the friction half-band [N].
 pub const FRICTION_LIMIT: f64 = PRIOR_FORCE;
+/// This far below the adapted contact angle, or half that angle if less, the pads are off the
+/// disc [rad]: the next apply places its own contact.
+pub const FREE_TRAVEL: f64 = 6.0;
+/// The range of `s g(x)`, the torque model less the half-band and `torque_curve_b0`, whose
+/// applying samples place the apply's contact [N].
+pub const TOUCH_FORCE: (f64, f64) = (1500.0, 6000.0);
+/// The weight of the adapted contact in deciding whether an apply has its own, in seconds of
+/// samples of [`PRIOR_SLOPE`] [s]: a few first samples decide nothing.
+pub const TOUCH_PRIOR: f64 = 0.003;
+/// An apply whose placed contact lies more than this beyond the adapted one runs on its own
+/// contact [rad]: beyond the pads' scatter from apply to apply (+-15 um, about +-0.8 rad). Only
+/// beyond: a contact earlier by as much is what the torque model's own errors read (friction
+/// above the calibrated; its bias in fast applies, per sample -1 to -4 rad at 150-450 rad/s;
+/// placed both ways, friction_scale 2 doubled the adaptive mode's RMSE on `stepwise`), and the
+/// drift that moves it earlier (heat) is slow, the bins' to follow.
+pub const TOUCH_THRESHOLD: f64 = 1.5;
+/// Largest shift of an apply's contact [rad] (a 0.3 mm knock-back is about 16 rad).
+pub const TOUCH_LIMIT: f64 = 30.0;
+/// Newton iterations of the torque curve's inverse, and the relative residual a sample's must
+/// be within to place.
+const INVERSE_ITERATIONS: usize = 4;
+const INVERSE_TOLERANCE: f64 = 0.01;
 
 /// The bounds `(min, max)` of the adaptive parameters (see [`crate::estimator::bounds`]).
 pub mod bounds {
@@ -229,6 +259,13 @@ impl Default for AdaptiveParams {
 /// One bin: per direction (apply, release) the sums of time, time x angle, time x force.
 type Bin = [f64; 6];
 
+/// The bin of the angle `angle` [rad], if any.
+fn bin_of(calibrated: &StiffnessParams, angle: f64) -> Option<usize> {
+    let first = calibrated.contact_angle - BINS_BELOW_CONTACT * BIN_WIDTH;
+    let b = ((angle - first) / BIN_WIDTH).floor();
+    (0.0..BINS as f64).contains(&b).then_some(b as usize)
+}
+
 /// A bin seen in both directions for [`MIN_DWELL`] each.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Point {
@@ -256,6 +293,25 @@ pub struct Adaptation {
     shift: f64,
     /// The friction half-band `(e0, e1)` [N].
     friction: (f64, f64),
+    /// The current apply's own contact.
+    touch: Touch,
+}
+
+/// The contact of the current apply (its touch point), placed by its applying samples from free
+/// travel to its first reversal: a knock-back opens the gap for one apply, too short for the
+/// bins.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+struct Touch {
+    /// Its shift from the adapted contact angle c: 0, or beyond [`TOUCH_THRESHOLD`] [rad].
+    shift: f64,
+    /// `sum h (s g')^2` [N^2 s/rad^2] and `sum h (s g')^2 d` [N^2 s/rad] of its samples.
+    weight: f64,
+    moment: f64,
+    /// Whether the apply is placing it (no reversal since free travel).
+    open: bool,
+    /// The apply sums (time, time x angle, time x force) its samples added to each bin while
+    /// it was not placed: moved to its shift once it is.
+    unplaced: [[f64; 3]; BINS],
 }
 
 impl Default for Adaptation {
@@ -266,6 +322,7 @@ impl Default for Adaptation {
             scale: 1.0,
             shift: 0.0,
             friction: (0.0, 0.0),
+            touch: Touch::default(),
         }
     }
 }
@@ -286,7 +343,7 @@ impl Adaptation {
 
     /// The contact angle c of the adapted curve [rad].
     pub fn contact_angle(&self, calibrated: &StiffnessParams) -> f64 {
-        calibrated.contact_angle + self.shift
+        calibrated.contact_angle + self.shift + self.touch.shift
     }
 
     /// The friction half-band at the force `force` [N].
@@ -324,12 +381,13 @@ impl Adaptation {
             a2: self.scale * calibrated.a2,
             a1: self.scale * calibrated.a1,
             a0: calibrated.a0,
-            contact_angle: calibrated.contact_angle + self.shift,
+            contact_angle: calibrated.contact_angle + self.shift + self.touch.shift,
         }
     }
 
     /// Adds one sample of `step` seconds: the differentiator's filtered angle and speed, and the
-    /// torque model's force; then fits if a [`PERIOD`] has passed.
+    /// torque model's force; places the apply's contact; bins the sample at the angle less the
+    /// apply's shift; then fits if a [`PERIOD`] has passed.
     pub fn observe(
         &mut self,
         p: &AdaptiveParams,
@@ -339,15 +397,25 @@ impl Adaptation {
         force: f64,
         step: f64,
     ) {
+        let unplaced = self.touch.shift == 0.0;
+        self.place_touch(p, calibrated, angle, speed, force, step);
+        if unplaced && self.touch.shift != 0.0 {
+            self.move_unplaced(calibrated);
+        }
+        let angle = angle - self.touch.shift;
         if speed.abs() >= MOTION_SPEED {
-            let first = calibrated.contact_angle - BINS_BELOW_CONTACT * BIN_WIDTH;
-            let b = ((angle - first) / BIN_WIDTH).floor();
-            if (0.0..BINS as f64).contains(&b) {
+            if let Some(b) = bin_of(calibrated, angle) {
+                let sums = [step, step * angle, step * force];
                 let d = if speed > 0.0 { 0 } else { 3 };
-                let bin = &mut self.bins[b as usize];
-                bin[d] += step;
-                bin[d + 1] += step * angle;
-                bin[d + 2] += step * force;
+                for (bin, v) in self.bins[b][d..d + 3].iter_mut().zip(sums) {
+                    *bin += v;
+                }
+                let t = &mut self.touch;
+                if t.open && t.shift == 0.0 && speed > 0.0 {
+                    for (u, v) in t.unplaced[b].iter_mut().zip(sums) {
+                        *u += v;
+                    }
+                }
             }
         }
         self.since_fit += step;
@@ -356,8 +424,111 @@ impl Adaptation {
             for v in self.bins.iter_mut().flatten() {
                 *v *= decay;
             }
+            for v in self.touch.unplaced.iter_mut().flatten() {
+                *v *= decay;
+            }
             self.since_fit = 0.0;
             self.fit(p, calibrated);
+        }
+    }
+
+    /// The current apply's contact: reset in free travel ([`FREE_TRAVEL`]); applying, until
+    /// the first reversal, each sample whose `s g(x)` is in [`TOUCH_FORCE`] (`x` from the
+    /// torque model less the half-band, `b0 + s g(x)`) gives `d = (th_f - c) - x`; their mean
+    /// weighted by `h (s g'(x))^2` is the apply's shift once that mean with [`TOUCH_PRIOR`]
+    /// toward 0 is beyond [`TOUCH_THRESHOLD`] (the gap opened).
+    fn place_touch(
+        &mut self,
+        p: &AdaptiveParams,
+        calibrated: &StiffnessParams,
+        angle: f64,
+        speed: f64,
+        force: f64,
+        step: f64,
+    ) {
+        if self.in_free_travel(calibrated, angle) {
+            return;
+        }
+        let x = angle - (calibrated.contact_angle + self.shift);
+        if speed <= -MOTION_SPEED {
+            self.touch.open = false;
+        }
+        let y = (force - self.half_band(force) - p.torque_curve_b0) / self.scale;
+        if !(self.touch.open
+            && speed >= MOTION_SPEED
+            && (TOUCH_FORCE.0..=TOUCH_FORCE.1).contains(&(self.scale * y)))
+        {
+            return;
+        }
+        // From above (on a convex curve, g(x) >= b1 x bounds x by y / b1), Newton converges
+        // without overshoot.
+        let guess = x - self.touch.shift;
+        let mut on_curve = if p.torque_curve_b1 > 0.0 {
+            guess.min(y / p.torque_curve_b1)
+        } else {
+            guess
+        }
+        .max(0.0);
+        for _ in 0..INVERSE_ITERATIONS {
+            let (g, slope) = p.torque_curve(on_curve);
+            if slope.is_nan() || slope <= 0.0 {
+                return;
+            }
+            on_curve = (on_curve - (g - y) / slope).max(0.0);
+        }
+        let (g, slope) = p.torque_curve(on_curve);
+        if g.is_nan() || (g - y).abs() > INVERSE_TOLERANCE * y {
+            return;
+        }
+        let slope = self.scale * slope;
+        let w = step * slope * slope;
+        if !(w.is_finite() && w > 0.0) {
+            return;
+        }
+        let t = &mut self.touch;
+        t.weight += w;
+        t.moment += w * (x - on_curve);
+        let shrunk = t.moment / (t.weight + TOUCH_PRIOR * PRIOR_SLOPE * PRIOR_SLOPE);
+        t.shift = if shrunk > TOUCH_THRESHOLD {
+            (t.moment / t.weight).min(TOUCH_LIMIT)
+        } else {
+            0.0
+        };
+    }
+
+    /// Whether the filtered angle `angle` is in free travel ([`FREE_TRAVEL`]); there the
+    /// current apply's contact is forgotten, the next apply places its own. Also while the
+    /// adaptation is frozen (a sensor fault), so that no placement outlives its apply.
+    pub fn in_free_travel(&mut self, calibrated: &StiffnessParams, angle: f64) -> bool {
+        let c = calibrated.contact_angle + self.shift;
+        let free = angle < c - FREE_TRAVEL.min(0.5 * c);
+        if free {
+            self.touch = Touch {
+                open: true,
+                ..Touch::default()
+            };
+        }
+        free
+    }
+
+    /// Moves the apply sums the current apply added while not placed to its shift.
+    fn move_unplaced(&mut self, calibrated: &StiffnessParams) {
+        let shift = self.touch.shift;
+        for (b, sums) in std::mem::take(&mut self.touch.unplaced)
+            .into_iter()
+            .enumerate()
+        {
+            if sums[0] > 0.0 {
+                for (bin, v) in self.bins[b][..3].iter_mut().zip(sums) {
+                    *bin -= v;
+                }
+                if let Some(to) = bin_of(calibrated, sums[1] / sums[0] - shift) {
+                    let moved = [sums[0], sums[1] - shift * sums[0], sums[2]];
+                    for (bin, v) in self.bins[to][..3].iter_mut().zip(moved) {
+                        *bin += v;
+                    }
+                }
+            }
         }
     }
 
@@ -463,6 +634,19 @@ impl Adaptation {
         }
         if !(-SHIFT_LIMIT..=SHIFT_LIMIT).contains(&self.shift) {
             return bad("contact_shift", self.shift);
+        }
+        let t = &self.touch;
+        if !(t.shift == 0.0 || (TOUCH_THRESHOLD..=TOUCH_LIMIT).contains(&t.shift)) {
+            return bad("apply_contact_shift", t.shift);
+        }
+        if !(t.weight >= 0.0 && t.weight.is_finite()) {
+            return bad("apply_contact_weight", t.weight);
+        }
+        if !t.moment.is_finite() {
+            return bad("apply_contact_moment", t.moment);
+        }
+        if let Some(&v) = t.unplaced.iter().flatten().find(|v| !v.is_finite()) {
+            return bad("apply_unplaced_sums", v);
         }
         for (quantity, value) in [
             ("friction_e0", self.friction.0),
@@ -586,6 +770,80 @@ mod tests {
         );
     }
 
+    /// One apply from free travel to `top` rad past the adapted contact and back at 50 rad/s on a
+    /// brake whose contact is `contact`, the torque model reading its force plus `e` applying;
+    /// the adapted contact angle, the brake's force and the apply's shift at every applying
+    /// sample.
+    fn stroke(
+        a: &mut Adaptation,
+        p: &AdaptiveParams,
+        contact: f64,
+        e: f64,
+    ) -> Vec<(f64, f64, f64)> {
+        let (h, speed) = (2e-4, 50.0);
+        let (lo, hi) = (CURVE.contact_angle - 8.0, CURVE.contact_angle + 22.0);
+        let n = ((hi - lo) / (speed * h)) as usize;
+        let force = |angle: f64| CURVE.input_force(angle - (contact - CURVE.contact_angle));
+        let mut placed = Vec::new();
+        for k in 0..n {
+            let angle = lo + speed * h * k as f64;
+            a.observe(p, &CURVE, angle, speed, force(angle) + e, h);
+            placed.push((a.contact_angle(&CURVE), force(angle), a.touch.shift));
+        }
+        for k in 0..n {
+            let angle = hi - speed * h * k as f64;
+            a.observe(p, &CURVE, angle, -speed, force(angle) - e, h);
+        }
+        placed
+    }
+
+    #[test]
+    fn a_knock_back_is_placed_within_its_apply_and_forgotten_in_free_travel() {
+        let p = params();
+        let mut a = Adaptation::default();
+        let c = CURVE.contact_angle;
+        let placed = stroke(&mut a, &p, c + 10.0, 0.0);
+        let (top, _, _) = *placed.last().unwrap();
+        assert!((top - (c + 10.0)).abs() < 0.5, "{top}");
+        // Placed before the force reaches 3 kN.
+        let at_3kn = placed.iter().find(|(_, f, _)| *f >= 3000.0).unwrap().0;
+        assert!(at_3kn > c + TOUCH_THRESHOLD, "{at_3kn}");
+        // Back in free travel the next apply starts from the adapted contact; the one apply did
+        // not move the adapted curve nor the half-band (its samples, those before the placement
+        // moved, were binned on its own contact; without the move: a scale of 0.67 and a
+        // half-band of -1.5 kN).
+        assert_eq!(a.touch.shift, 0.0);
+        assert!(a.shift.abs() < 0.02, "{}", a.shift);
+        assert!((a.scale() - 1.0).abs() < 0.01, "{}", a.scale());
+        assert!(a.half_band(5000.0).abs() < 20.0, "{}", a.half_band(5000.0));
+        let again = stroke(&mut a, &p, c, 0.0);
+        assert!(again.iter().all(|&(_, _, shift)| shift == 0.0));
+        // The next knock-back is placed again; free travel forgets it, also with the
+        // adaptation frozen (a sensor fault), which observes nothing else.
+        let (top, _, _) = *stroke(&mut a, &p, c + 6.0, 0.0).last().unwrap();
+        assert!((top - (c + a.shift + 6.0)).abs() < 0.5, "{top}");
+        stroke(&mut a, &p, c + 6.0, 0.0);
+        a.touch.shift = 6.0;
+        assert!(!a.in_free_travel(&CURVE, c - 5.0));
+        assert_eq!(a.touch.shift, 6.0);
+        assert!(a.in_free_travel(&CURVE, c + a.shift - 6.5));
+        assert_eq!(a.touch.shift, 0.0);
+    }
+
+    #[test]
+    fn a_small_or_earlier_contact_and_friction_are_left_to_the_bins() {
+        let p = params();
+        let c = CURVE.contact_angle;
+        for (contact, e) in [(c + 1.0, 0.0), (c - 3.0, 0.0), (c, 1500.0)] {
+            let mut a = Adaptation::default();
+            let placed = stroke(&mut a, &p, contact, e);
+            assert!(
+                placed.iter().all(|&(_, _, shift)| shift == 0.0),
+                "{contact} {e}"
+            );
+        }
+    }
+
     #[test]
     fn a_state_out_of_its_ranges_is_refused_by_name() {
         let mut a = Adaptation::default();
@@ -595,6 +853,27 @@ mod tests {
             ((f64::NAN, 0.0), "friction_e0"),
         ] {
             a.friction = friction;
+            let error = a.check().unwrap_err();
+            assert_eq!(error.quantity, quantity, "{error}");
+        }
+        a.friction = (0.0, 0.0);
+        // An apply's shift is 0 or beyond the threshold, never back from the adapted contact.
+        for (shift, weight, quantity) in [
+            (0.5 * TOUCH_THRESHOLD, 0.0, "apply_contact_shift"),
+            (-2.0, 0.0, "apply_contact_shift"),
+            (0.0, f64::NAN, "apply_contact_weight"),
+            (0.0, 0.0, "apply_contact_moment"),
+        ] {
+            a.touch = Touch {
+                shift,
+                weight,
+                moment: if quantity == "apply_contact_moment" {
+                    f64::INFINITY
+                } else {
+                    0.0
+                },
+                ..Touch::default()
+            };
             let error = a.check().unwrap_err();
             assert_eq!(error.quantity, quantity, "{error}");
         }

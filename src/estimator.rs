@@ -650,7 +650,8 @@ impl VirtualSensor {
         &self.adaptation
     }
 
-    /// Freezes (`true`) or releases the adaptive mode's curve: while frozen its estimates hold.
+    /// Freezes (`true`) or releases the adaptive mode's curve: while frozen its estimates hold
+    /// (an apply's own contact until free travel).
     #[inline]
     pub fn freeze_adaptation(&mut self, frozen: bool) {
         self.adaptation_frozen = frozen;
@@ -766,7 +767,9 @@ impl VirtualSensor {
             .torque_balance
             .force(motion.current, motion.speed, motion.acceleration);
         let (stiffness, (gain, innovation, mut status)) = if p.adaptive.adaptive() {
-            if !self.adaptation_frozen {
+            if self.adaptation_frozen {
+                self.adaptation.in_free_travel(&d.stiffness, motion.angle);
+            } else {
                 self.adaptation.observe(
                     &p.adaptive,
                     &d.stiffness,

@@ -272,11 +272,12 @@ fn the_adaptive_step_never_allocates() {
     let mut sensor = VirtualSensor::new(&p);
     let d = p.at_step(p.sample_period);
     let contact = p.stiffness.contact_angle;
-    // Triangles over the curve, 0.4 s each: the adaptation sees both directions and fits.
+    // Triangles over the curve from free travel on, 0.4 s each: each apply places its contact,
+    // the adaptation sees both directions and fits.
     let n = allocations_during(|| {
         for k in 0..20_000 {
             let phase = (k % 2_000) as f64 / 1_000.0;
-            let angle = contact - 3.0 + 15.0 * if phase < 1.0 { phase } else { 2.0 - phase };
+            let angle = contact - 8.0 + 20.0 * if phase < 1.0 { phase } else { 2.0 - phase };
             let current = 0.5 + 0.3 * (angle - contact).max(0.0);
             std::hint::black_box(sensor.step(&p, &d, angle, current));
         }

@@ -169,7 +169,7 @@ enum Command {
         /// Profiles to judge on, comma-separated (three apply/release cycles or more: not panic).
         #[arg(long, default_value = "stepwise,abs,random")]
         profiles: String,
-        /// Also the presets hot and worn on stepwise and the nominal city and downhill profiles
+        /// Also the presets hot and worn on stepwise, the nominal city and downhill profiles and city with a knock-back at every release
         /// (minutes of plant time).
         #[arg(long)]
         long: bool,
@@ -599,6 +599,14 @@ fn adaptive_command(
         rows.extend(judge(
             &[Variant::new("nominal", plant.clone())],
             &[Profile::City, Profile::Downhill],
+            &method,
+            &tuned.params,
+        ));
+        let mut knocking = plant.clone();
+        knocking.knock_back_probability = 1.0;
+        rows.extend(judge(
+            &[Variant::new("knock_back_probability 1", knocking)],
+            &[Profile::City],
             &method,
             &tuned.params,
         ));
