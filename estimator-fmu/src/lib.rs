@@ -262,7 +262,7 @@ impl Model for EstimatorFmu {
             vr: vr::CONTACT_ANGLE_ESTIMATE,
             name: "contact_angle_estimate",
             unit: "rad",
-            description: "Contact angle of the curve Eq. (14) runs on: tracked in the adaptive mode, contact_angle in the method's",
+            description: "Contact angle of the curve Eq. (14) runs on: tracked in the adaptive mode (after a knock-back, the apply's own until free travel), contact_angle in the method's",
             get: |m| m.sensor.curve_estimate(&m.params).0,
         },
         fmi2::real_output! {
