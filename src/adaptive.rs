@@ -97,8 +97,10 @@ pub const FRICTION_LIMIT: f64 = PRIOR_FORCE;
 /// disc [rad]: the next apply places its own contact.
 pub const FREE_TRAVEL: f64 = 6.0;
 /// The range of `s g(x)`, the torque model less the half-band and `torque_curve_b0`, whose
-/// applying samples place the apply's contact [N].
-pub const TOUCH_FORCE: (f64, f64) = (1500.0, 6000.0);
+/// applying samples place the apply's contact [N]: from where the pads bear (from 1.5 kN, a
+/// knock-back apply read the calibrated curve longer: 334.4 N against 180.3 N on `city` with a
+/// knock-back at every release).
+pub const TOUCH_FORCE: (f64, f64) = (500.0, 6000.0);
 /// The weight of the adapted contact in deciding whether an apply has its own, in seconds of
 /// samples of [`PRIOR_SLOPE`] [s]: a few first samples decide nothing.
 pub const TOUCH_PRIOR: f64 = 0.003;
@@ -805,9 +807,9 @@ mod tests {
         let placed = stroke(&mut a, &p, c + 10.0, 0.0);
         let (top, _, _) = *placed.last().unwrap();
         assert!((top - (c + 10.0)).abs() < 0.5, "{top}");
-        // Placed before the force reaches 3 kN.
-        let at_3kn = placed.iter().find(|(_, f, _)| *f >= 3000.0).unwrap().0;
-        assert!(at_3kn > c + TOUCH_THRESHOLD, "{at_3kn}");
+        // Placed before the force reaches 1 kN.
+        let at_1kn = placed.iter().find(|(_, f, _)| *f >= 1000.0).unwrap().0;
+        assert!(at_1kn > c + TOUCH_THRESHOLD, "{at_1kn}");
         // Back in free travel the next apply starts from the adapted contact; the one apply did
         // not move the adapted curve nor the half-band (its samples, those before the placement
         // moved, were binned on its own contact; without the move: a scale of 0.67 and a

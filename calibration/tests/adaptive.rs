@@ -143,11 +143,11 @@ fn a_knock_back_is_placed_within_its_apply() {
     let f = rows[0].figures;
     // Every release while the car moves opens the gap by 0.1-0.3 mm, 5-16 rad: the calibrated
     // curve reads kilonewtons too much (measured: the stiffness model 20.2 kN, the method's mode
-    // 16.7 kN RMSE); each apply places its own contact (334.4 N, 0.71 x the torque model;
+    // 16.7 kN RMSE); each apply places its own contact (180.3 N, 0.38 x the torque model;
     // 5290.9 N with the bins alone), and the adapted curve stays near the calibrated one
-    // (+0.32 rad, a scale of 0.93; with the placement shrunk toward 0, +0.95 rad and 0.70).
+    // (+0.35 rad, a scale of 0.925; with the placement shrunk toward 0, +0.95 rad and 0.70).
     assert!(f.method > 10_000.0, "{f:?}");
-    assert!(f.adaptive < 0.75 * f.torque_model, "{f:?}");
+    assert!(f.adaptive < 0.5 * f.torque_model, "{f:?}");
     assert!(
         f.contact_shift.abs() < 0.6 && f.stiffness_scale > 0.85,
         "{f:?}"
