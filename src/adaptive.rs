@@ -448,7 +448,7 @@ impl Adaptation {
         force: f64,
         step: f64,
     ) {
-        if self.in_free_travel(calibrated, angle) {
+        if self.forget_apply_in_free_travel(calibrated, angle) {
             return;
         }
         let x = angle - (calibrated.contact_angle + self.shift);
@@ -498,10 +498,14 @@ impl Adaptation {
         };
     }
 
-    /// Whether the filtered angle `angle` is in free travel ([`FREE_TRAVEL`]); there the
-    /// current apply's contact is forgotten, the next apply places its own. Also while the
-    /// adaptation is frozen (a sensor fault), so that no placement outlives its apply.
-    pub fn in_free_travel(&mut self, calibrated: &StiffnessParams, angle: f64) -> bool {
+    /// Forgets the current apply's contact if the filtered angle `angle` is in free travel
+    /// ([`FREE_TRAVEL`]), so that the next apply places its own; returns whether it is. Called
+    /// also while the adaptation is frozen (a sensor fault): no placement outlives its apply.
+    pub fn forget_apply_in_free_travel(
+        &mut self,
+        calibrated: &StiffnessParams,
+        angle: f64,
+    ) -> bool {
         let c = calibrated.contact_angle + self.shift;
         let free = angle < c - FREE_TRAVEL.min(0.5 * c);
         if free {
@@ -772,7 +776,7 @@ mod tests {
         );
     }
 
-    /// One apply from free travel to `top` rad past the adapted contact and back at 50 rad/s on a
+    /// One apply from free travel to 22 rad past the adapted contact and back at 50 rad/s on a
     /// brake whose contact is `contact`, the torque model reading its force plus `e` applying;
     /// the adapted contact angle, the brake's force and the apply's shift at every applying
     /// sample.
@@ -800,7 +804,7 @@ mod tests {
     }
 
     #[test]
-    fn a_knock_back_is_placed_within_its_apply_and_forgotten_in_free_travel() {
+    fn a_knock_back_is_placed_within_its_apply_and_forgotten_forget_apply_in_free_travel() {
         let p = params();
         let mut a = Adaptation::default();
         let c = CURVE.contact_angle;
@@ -826,9 +830,9 @@ mod tests {
         assert!((top - (c + a.shift + 6.0)).abs() < 0.5, "{top}");
         stroke(&mut a, &p, c + 6.0, 0.0);
         a.touch.shift = 6.0;
-        assert!(!a.in_free_travel(&CURVE, c - 5.0));
+        assert!(!a.forget_apply_in_free_travel(&CURVE, c - 5.0));
         assert_eq!(a.touch.shift, 6.0);
-        assert!(a.in_free_travel(&CURVE, c + a.shift - 6.5));
+        assert!(a.forget_apply_in_free_travel(&CURVE, c + a.shift - 6.5));
         assert_eq!(a.touch.shift, 0.0);
     }
 
@@ -860,20 +864,16 @@ mod tests {
         }
         a.friction = (0.0, 0.0);
         // An apply's shift is 0 or beyond the threshold, never back from the adapted contact.
-        for (shift, weight, quantity) in [
-            (0.5 * TOUCH_THRESHOLD, 0.0, "apply_contact_shift"),
-            (-2.0, 0.0, "apply_contact_shift"),
-            (0.0, f64::NAN, "apply_contact_weight"),
-            (0.0, 0.0, "apply_contact_moment"),
+        for (shift, weight, moment, quantity) in [
+            (0.5 * TOUCH_THRESHOLD, 0.0, 0.0, "apply_contact_shift"),
+            (-2.0, 0.0, 0.0, "apply_contact_shift"),
+            (0.0, f64::NAN, 0.0, "apply_contact_weight"),
+            (0.0, 0.0, f64::INFINITY, "apply_contact_moment"),
         ] {
             a.touch = Touch {
                 shift,
                 weight,
-                moment: if quantity == "apply_contact_moment" {
-                    f64::INFINITY
-                } else {
-                    0.0
-                },
+                moment,
                 ..Touch::default()
             };
             let error = a.check().unwrap_err();

@@ -768,7 +768,8 @@ impl VirtualSensor {
             .force(motion.current, motion.speed, motion.acceleration);
         let (stiffness, (gain, innovation, mut status)) = if p.adaptive.adaptive() {
             if self.adaptation_frozen {
-                self.adaptation.in_free_travel(&d.stiffness, motion.angle);
+                self.adaptation
+                    .forget_apply_in_free_travel(&d.stiffness, motion.angle);
             } else {
                 self.adaptation.observe(
                     &p.adaptive,
