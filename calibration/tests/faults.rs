@@ -26,7 +26,7 @@ fn params() -> EstimatorParams {
         .unwrap_or_else(|e| panic!("{e} (./build-fmu writes it)"))
 }
 
-/// The fault-free runs are 8.4 hours of simulated time (3 minutes of two cores), which
+/// The fault-free runs are 10.3 hours of simulated time (3 minutes of two cores), which
 /// `./build-fmu` has just run (`emb-calibrate faults`, faults.json): the test takes them from
 /// that report, once it has checked that the report is this code's and calibration's: it holds
 /// exactly the runs of `fault_free_cases`, and those on the default plant (every profile at

@@ -61,7 +61,7 @@ pub struct PlantParams {
     /// n_g), no efficiency in it: the losses are the load-dependent friction alone
     /// ([`PlantParams::load_friction`]). Source: published EMB models.
     pub gamma: f64,
-    /// Lead angle alpha of the ball screw \[rad\]. Chosen for this bench: 3.03 deg, a 2 mm lead
+    /// Lead angle alpha of the ball screw \[rad\]. Chosen for this bench: 3.04 deg, a 2 mm lead
     /// on a 12 mm screw (tan alpha = p_s / (pi d)).
     pub lead_angle: f64,
     /// Friction angle phi = atan(mu) of gear and screw, lumped on the screw \[rad\]. With
