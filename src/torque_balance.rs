@@ -104,6 +104,15 @@ impl LowPass {
         self.value
     }
 
+    /// At the steady state of following the ramp `u + slope t`: `y = u - 2 slope / w_c`,
+    /// `y' = slope`.
+    fn following(u: f64, slope: f64, bandwidth: f64) -> Self {
+        LowPass {
+            value: u - 2.0 * slope / bandwidth,
+            rate: slope,
+        }
+    }
+
     /// Integrates over `dt` towards `u`; returns `(y', y'')`.
     #[inline]
     pub fn update(&mut self, u: f64, bandwidth: f64, dt: f64) -> (f64, f64) {
@@ -150,6 +159,10 @@ impl Differentiator {
     /// Feeds one sample of angle [rad] and current [A] taken `n * dt` seconds after the previous
     /// one. The first sample sets both filters at rest on it, so that a non-zero initial angle
     /// or current causes no transient.
+    ///
+    /// An interval longer than twice [`Differentiator::MEMORY_BANDWIDTHS`]` / w_c` is integrated
+    /// over that last stretch only, from the filters' steady state on the interpolated inputs: what
+    /// came before it is forgotten to below 1e-15, and the work stays bounded at any step.
     #[inline]
     pub fn update(&mut self, angle: f64, current: f64, bandwidth: f64, n: u32, dt: f64) -> Motion {
         let (angle_0, current_0) = *self.previous.get_or_insert_with(|| {
@@ -157,8 +170,28 @@ impl Differentiator {
             self.current = LowPass::at(current);
             (angle, current)
         });
+        let (span, memory) = (f64::from(n) * dt, Self::MEMORY_BANDWIDTHS / bandwidth);
+        let (n, dt, from) = if span > 2.0 * memory {
+            let dt = dt.min(Self::MAX_BANDWIDTH_SAMPLES / bandwidth);
+            let n = (memory / dt).ceil();
+            let from = 1.0 - n * dt / span;
+            let slope = |x_0: f64, x: f64| (x - x_0) / span;
+            self.angle = LowPass::following(
+                angle_0 + from * (angle - angle_0),
+                slope(angle_0, angle),
+                bandwidth,
+            );
+            self.current = LowPass::following(
+                current_0 + from * (current - current_0),
+                slope(current_0, current),
+                bandwidth,
+            );
+            (n as u32, dt, from)
+        } else {
+            (n, dt, 0.0)
+        };
         for j in 1..n {
-            let f = f64::from(j) / f64::from(n);
+            let f = from + (1.0 - from) * (f64::from(j) / f64::from(n));
             self.angle
                 .update(angle_0 + f * (angle - angle_0), bandwidth, dt);
             self.current
@@ -204,6 +237,10 @@ impl Differentiator {
     /// Largest `bandwidth * substep` for which the discretisation is stable and not
     /// oscillatory (the semi-implicit Euler poles stay real and inside the unit circle).
     pub const MAX_BANDWIDTH_SAMPLES: f64 = 0.5;
+
+    /// The filters' memory in units of `1 / w_c`: a state is forgotten within it to
+    /// `(1 + x) exp(-x)` = 2e-16 of its size (critically damped).
+    pub const MEMORY_BANDWIDTHS: f64 = 40.0;
 }
 
 #[cfg(test)]
@@ -258,6 +295,34 @@ mod tests {
             (last.2 - (2.0 + t_end - (2.0 / wc - ts))).abs() < 1e-9,
             "{last:?}"
         );
+    }
+
+    #[test]
+    fn an_interval_beyond_the_filters_memory_integrates_its_end_only() {
+        // 0.5 s between two samples of a ramp at 600 rad/s (memory 67 ms): the last stretch
+        // from the steady state gives what 2500 substeps over the whole interval give.
+        let (wc, dt) = (600.0, 2e-4);
+        let (mut whole, mut tail) = (Differentiator::default(), Differentiator::default());
+        for d in [&mut whole, &mut tail] {
+            d.update(10.0, 1.0, wc, 1, dt);
+        }
+        let mut reference = whole;
+        for k in 1..=2500 {
+            let f = f64::from(k) / 2500.0;
+            reference.angle.update(10.0 + f * 40.0, wc, dt);
+            reference.current.update(1.0 + f * 2.0, wc, dt);
+        }
+        let m = tail.update(50.0, 3.0, wc, 2500, dt);
+        assert!(
+            (m.speed - reference.angle.rate).abs() < 1e-9 * 80.0,
+            "{m:?}"
+        );
+        assert!((m.angle - reference.angle.value).abs() < 1e-9, "{m:?}");
+        assert!((m.current - reference.current.value).abs() < 1e-9, "{m:?}");
+        // Any interval, however long, in bounded work: the ramp's speed, finite.
+        let m = whole.update(50.0, 3.0, wc, u32::MAX, 1e300 / f64::from(u32::MAX));
+        assert!(m.speed.is_finite() && m.acceleration.is_finite(), "{m:?}");
+        assert_eq!((m.angle, m.current), (50.0, 3.0));
     }
 
     #[test]

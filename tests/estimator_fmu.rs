@@ -619,6 +619,11 @@ fn a_crafted_state_blob_with_a_valid_checksum_cannot_install_unsafe_values() {
             -1e9,
             "estimator state fault detector correction = -1e9",
         ),
+        (
+            &["elapsed"][..],
+            -1.0,
+            "the previous step -1 s is not a finite positive time",
+        ),
     ] {
         let mut target = std::ptr::null_mut();
         assert_eq!(
@@ -634,6 +639,25 @@ fn a_crafted_state_blob_with_a_valid_checksum_cannot_install_unsafe_values() {
         );
         assert_eq!(f.set_state(saved), OK);
     }
+    // No instance can save the fatal state (only a caught panic enters it, no call leaves it).
+    let fatal = Core {
+        state: fmi2::State::Fatal,
+        ..fmi2::snapshot::deserialize(&blob, &guid, version).unwrap()
+    };
+    let mut target = std::ptr::null_mut();
+    assert_eq!(
+        f.deserialize(
+            &fmi2::snapshot::serialize(&fatal, &guid, version),
+            &mut target
+        ),
+        ERROR
+    );
+    assert!(
+        f.last_message().contains("fatal state"),
+        "{}",
+        f.last_message()
+    );
+    assert_eq!(f.set_state(saved), OK);
     // A crafted blob of safe values is a state like any other.
     let mut target = std::ptr::null_mut();
     let safe = crafted(&["params", "stiffness", "a0"], 0.5);

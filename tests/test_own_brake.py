@@ -43,6 +43,7 @@ HEADERS = {
     "clamp_force": "F_exact",
 }
 """Recording column -> log header."""
+MAY_BE_NAN = ("motor_angle", "motor_current_q", "clamp_force_sensor", "clamp_force")
 SCALES = {"motor_angle": 1e-3}  # ENC_POS in mrad
 FILE_ORDER = ("t_ms", "F_dem", "ENC_POS", "Iq_A", "T_case", "F_load", "F_exact")
 """The log's columns in file order; T_case is not used."""
@@ -142,9 +143,9 @@ def write_log_parquet(log: dict, path: Path) -> None:
 def on_grid(log: dict) -> dict:
     """The log on the uniform grid t0 + k*Ts as the tool documents it (calibration::recording):
     Ts the least-squares slope of time over slot rounded to 6 significant digits, each row at
-    its slot, a dropped row's slot linearly interpolated between its neighbours; values in SI
-    units. {recording column: array}, and "_jitter": the largest deviation from the fitted
-    line [s]."""
+    its slot, a dropped row's slot NaN in the columns that may be NaN (the estimator's inputs,
+    the references) and linearly interpolated in the others; values in SI units. {recording
+    column: array}, and "_jitter": the largest deviation from the fitted line [s]."""
     t = log["t_ms"] / 1000.0
     d = np.diff(t)
     slots = np.concatenate(([0], np.cumsum(np.rint(d / np.median(d)).astype(int))))
@@ -155,7 +156,10 @@ def on_grid(log: dict) -> dict:
     for name, header in HEADERS.items():
         if name != "time":
             values = log[header] * SCALES[name] if name in SCALES else log[header]
-            out[name] = np.interp(np.arange(n), slots, values)
+            if name in MAY_BE_NAN:
+                out[name] = np.full(n, np.nan)
+            else:
+                out[name] = np.interp(np.arange(n), slots, values)
             out[name][slots] = values  # NaN kept where the log had NaN
     return out
 
@@ -274,7 +278,8 @@ def rmse(estimate, reference) -> float:
 @pytest.mark.parametrize("fmt", ["csv", "mf4", "parquet"])
 def test_the_log_report_gives_period_jitter_gap_and_bad_fields(fmt, calibrated, log, report):
     """The period and start from the jittered ms timestamps, the jitter (about 3 %), the dropped
-    row filled, the NaN/empty fields counted per column; in report.json and on stdout."""
+    row a NaN sample, the NaN/empty fields (the dropped row's included) counted per column; in
+    report.json and on stdout."""
     out, rep, stdout, name = calibrated(fmt)
     r = log_report(rep, name)
     grid = on_grid(log)
@@ -286,17 +291,17 @@ def test_the_log_report_gives_period_jitter_gap_and_bad_fields(fmt, calibrated, 
     assert 0.028 < r["jitter"] / r["sample_period"] < 0.031  # +-3 % uniform on 32,000 stamps
     assert r["gaps"] == [{"row": DROPPED, "time": pytest.approx(0.3 + DROPPED * 1e-3, abs=1e-12), "filled": 1}]
     bad = {b["column"]: b["count"] for b in r["bad_fields"]}
-    assert bad == {"motor_angle": 2, "motor_current_q": 4, "clamp_force_sensor": 1}
+    assert bad == {"motor_angle": 3, "motor_current_q": 5, "clamp_force_sensor": 2, "clamp_force": 1}
     columns = {c["column"]: (c["header"], c["scale"]) for c in r["columns"]}
     assert columns["motor_angle"] == ("ENC_POS", 0.001) and columns["motor_current_q"] == ("Iq_A", None)
     assert "T_case" not in [c["header"] for c in r["columns"]]
     # The terminal says the same.
     assert f"jitter {100 * r['jitter'] / r['sample_period']:.2f} % of the period" in stdout
-    assert f"1 dropped rows filled by linear interpolation in 1 gaps: 1 after data row {DROPPED}" in stdout
-    assert "motor_current_q: 4 NaN or empty samples" in stdout and "motor_angle: 2 NaN or empty samples" in stdout
-    assert "clamp_force_sensor: 1 NaN or empty samples" in stdout
+    assert f"1 dropped rows filled with NaN in 1 gaps (the estimator bridges them, the reference leaves them out): 1 after data row {DROPPED}" in stdout
+    assert "motor_current_q: 5 NaN or empty samples" in stdout and "motor_angle: 3 NaN or empty samples" in stdout
+    assert "clamp_force_sensor: 2 NaN or empty samples" in stdout
     if fmt == "csv":
-        report("own brake: log report (CSV)", stdout[: stdout.find("\n", stdout.find("clamp_force_sensor: 1")) + 1].strip())
+        report("own brake: log report (CSV)", stdout[: stdout.find("\n", stdout.find("clamp_force_sensor: 2")) + 1].strip())
 
 
 @pytest.mark.parametrize("fmt", ["mf4", "parquet"])
@@ -350,7 +355,7 @@ def test_tuned_fmu_reproduces_the_report_and_beats_the_shipped_fmu(calibrated, l
     shipped = cosim.run_estimator(estimator_fmu, grid["motor_angle"], grid["motor_current_q"], period)
     default = rmse(shipped["clamp_force"], reference)
     ratio = default / measured["tuned"]
-    # Measured: shipped 1768.08 N, tuned 379.30 N (4.7 x).
+    # Measured: shipped 1768.03 N, tuned 379.29 N (4.7 x).
     assert ratio > 4.0, (default, measured["tuned"])
     report(
         "own brake: fused RMSE against the force sensor through fmpy at 1 kHz [N]",

@@ -16,6 +16,7 @@ import struct
 import subprocess
 import sys
 import threading
+import time
 import zlib
 from pathlib import Path
 
@@ -588,6 +589,7 @@ def test_instantiate_accepts_every_form_of_resource_location(lib, tmp_path):
         assert i.log[0][2] == "fmi2Instantiate: no resource location, so the documented default parameters", i.log
         defaults = re.search(r"does not match this binary's (\{[0-9a-f-]+\})", message)
         assert defaults and defaults.group(1).encode() != lib.guid, message
+        assert "pass the FMU's resources folder as fmuResourceLocation" in message, message
         i = lib.instantiate(guid=defaults.group(1).encode(), resources=None)
         assert i, i.log
         assert i.init() == OK and i.step() == OK
@@ -977,6 +979,49 @@ def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_pr
     print(f"plant, memories off: recovery [samples] by (input columns, value): {measured}")
     print(f"plant, memories off: clamp_force within {RECOVERY_TOLERANCE[lib.name]} N of the clean run {worst} samples after a huge demand")
     print(f"plant, defaults: |clamp_force - clean| [N] over the last 0.4 s after a huge demand: {lasting}")
+
+
+def test_any_step_size_is_bounded_work_or_refused(libraries):
+    """A communication step of 1e300 s: the estimator takes it (the differentiator integrates
+    the end of a long interval only, from its steady state), the next step's outputs finite, in
+    well under a second; the plant, which integrates a step in internal steps of 10 us, refuses
+    one above an hour with fmi2Error and a line naming the limit."""
+    lib = libraries["estimator"]
+    i = lib.ready()
+    assert i.set_real([lib.vr("motor_angle"), lib.vr("motor_current_q")], [25.0, 3.0]) == OK
+    assert i.step() == OK and i.step(1e300) == OK
+    assert i.set_real([lib.vr("motor_angle")], [26.0]) == OK
+    start = time.perf_counter()
+    assert i.step() == OK
+    assert time.perf_counter() - start < 0.5
+    status, y = i.get_real(lib.outputs)
+    assert status == OK and np.isfinite(y).all(), y
+    i.free()
+    lib = libraries["plant"]
+    i = lib.ready()
+    assert i.step(3601.0) == ERROR
+    assert i.last()[2] == "fmi2DoStep: communicationStepSize = 3601.0 s refused: at most 3600.0 s (the plant integrates it in internal steps of 1e-5 s)", i.last()
+    i.free()
+
+
+def test_plant_parameters_it_cannot_integrate_give_an_error_not_nan(libraries):
+    """A heat capacity of 1 J/K is within its bound (> 0) but heats the brake past what the
+    integration holds within 0.1 s of braking at 30 m/s: fmi2Error with a line saying so, never
+    NaN outputs with fmi2OK; an Integer input below its min is refused when set."""
+    lib = libraries["plant"]
+    i = lib.ready(parameters=[("brake_heat_capacity", 1.0)])
+    assert i.set_real([lib.vr("force_demand"), lib.vr("vehicle_speed")], [5000.0, 30.0]) == OK
+    statuses = []
+    while len(statuses) < 1000 and ERROR not in statuses:
+        statuses.append(i.step())
+    assert statuses[-1] == ERROR and set(statuses[:-1]) == {OK}, statuses
+    assert "the plant's state is no longer finite" in i.last()[2], i.last()
+    i.free()
+    i = lib.ready()
+    value = (C.c_int * 1)(-1)
+    assert lib.fmi2SetInteger(i.c, vrs(lib.vr("sensor_fault_status")), 1, value) == ERROR
+    assert i.last()[2] == "fmi2SetInteger: sensor_fault_status = -1 refused: must be in [0, 2147483647] (value reference 3)", i.last()
+    i.free()
 
 
 def test_huge_positive_vehicle_speed_keeps_the_plant_finite(libraries):

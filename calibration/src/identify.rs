@@ -54,6 +54,8 @@ use emb_force::estimator::EstimatorParams;
 use emb_force::stiffness::StiffnessParams;
 use emb_force::torque_balance::{Differentiator, LowPass, TorqueBalanceParams};
 
+/// Fewest samples in contact Eq. (14) is fitted on.
+pub const MIN_CONTACT_SAMPLES: usize = 100;
 /// Contact threshold in standard deviations of the force at rest.
 const CONTACT_SIGMAS: f64 = 6.0;
 /// Contact threshold as a fraction of the peak force (the floor for a noise-free reference).
@@ -93,7 +95,8 @@ pub struct StiffnessFit {
     /// RMSE of Eq. (14) run on its own output against the reference, over those samples [N].
     pub rmse: f64,
     /// The one-step (equation-error) regression of `F(k)` on `th^3, th^2, th, F(k-1)` at the
-    /// identified contact angle: `[a3, a2, a1, a0]`, for comparison.
+    /// identified contact angle: `[a3, a2, a1, a0]`, for comparison; NaN where too few samples
+    /// in contact follow a finite reference (a reference logged at half the rate).
     pub equation_error: [f64; 4],
 }
 
@@ -257,10 +260,20 @@ pub fn identify_stiffness(
     origin: &str,
 ) -> Result<StiffnessFit, CalibrationError> {
     let threshold = contact_threshold(angle, force);
-    let threshold_angle = (1..force.len().min(angle.len()))
-        .filter(|&k| force[k - 1] <= threshold && force[k] > threshold && angle[k] >= angle[k - 1])
-        .map(|k| angle[k])
-        .fold(f64::INFINITY, f64::min);
+    // Crossings between consecutive samples with a finite angle and force (a reference logged
+    // at half the rate, NaN in between, still crosses).
+    let mut threshold_angle = f64::INFINITY;
+    let mut previous: Option<(f64, f64)> = None;
+    for (&a, &f) in angle.iter().zip(force) {
+        if a.is_finite() && f.is_finite() {
+            if let Some((pa, pf)) = previous {
+                if pf <= threshold && f > threshold && a >= pa {
+                    threshold_angle = threshold_angle.min(a);
+                }
+            }
+            previous = Some((a, f));
+        }
+    }
     if !threshold_angle.is_finite() {
         return Err(CalibrationError::data(
             origin,
@@ -268,6 +281,17 @@ pub fn identify_stiffness(
         ));
     }
     let fit = OutputErrorFit::new(angle, force, threshold, threshold_angle);
+    if fit.samples < MIN_CONTACT_SAMPLES {
+        return Err(CalibrationError::data(
+            origin,
+            format!(
+                "only {} samples in contact (reference force above the contact threshold {threshold:.1} N); \
+                 Eq. (14) is fitted on at least {MIN_CONTACT_SAMPLES}",
+                fit.samples
+            ),
+        ));
+    }
+    let widest = fit.widest_angle();
     let singular = || {
         CalibrationError::data(
             origin,
@@ -280,6 +304,16 @@ pub fn identify_stiffness(
     let mut contact = threshold_angle;
     let mut best: Option<(f64, f64, Vector4<f64>, f64)> = None;
     for _ in 0..CONTACT_ITERATIONS {
+        if contact >= widest {
+            return Err(CalibrationError::data(
+                origin,
+                format!(
+                    "the root of the fitted cubic (the contact angle) moved to {contact:.2} rad, past every \
+                     angle in contact (at most {widest:.2} rad): the log's forces span too little of the \
+                     curve for Eq. (14) (log applies from rest to high force)"
+                ),
+            ));
+        }
         let (a0, c, sse) = fit.best_a0(contact).ok_or_else(singular)?;
         let root = fit.root(&c, contact).ok_or_else(singular)?;
         if best.as_ref().is_none_or(|b| sse < b.3) {
@@ -301,7 +335,7 @@ pub fn identify_stiffness(
         contact_angle: contact,
     };
     let equation_error =
-        equation_error_fit(angle, force, &fit.in_contact, contact).ok_or_else(singular)?;
+        equation_error_fit(angle, force, &fit.in_contact, contact).unwrap_or([f64::NAN; 4]);
     Ok(StiffnessFit {
         params,
         contact_threshold: threshold,
@@ -343,6 +377,15 @@ impl<'a> OutputErrorFit<'a> {
             origin,
             scale,
         }
+    }
+
+    /// The largest finite angle of a sample in contact [rad].
+    fn widest_angle(&self) -> f64 {
+        self.angle
+            .iter()
+            .zip(&self.in_contact)
+            .filter(|(a, &c)| c && a.is_finite())
+            .fold(f64::NEG_INFINITY, |m, (&a, _)| m.max(a))
     }
 
     /// Runs the filtered regressors `phi(k) = a0 phi(k-1) + [1, v, v^2, v^3]` (0 inside the air
@@ -477,6 +520,9 @@ fn equation_error_fit(
     let rows: Vec<usize> = (1..in_contact.len())
         .filter(|&k| in_contact[k] && angle[k].is_finite() && force[k - 1].is_finite())
         .collect();
+    if rows.len() < 4 {
+        return None;
+    }
     let x = DMatrix::from_fn(rows.len(), 4, |i, j| {
         let k = rows[i];
         let th = (angle[k] - contact).max(0.0);
@@ -606,6 +652,23 @@ pub fn identify_friction(
         .sum();
     let slope = sxy / sxx;
     let intercept = mean_h - slope * mean_f;
+    let within = |x: f64, (lo, hi): emb_force::estimator::bounds::Bounds| {
+        x.is_finite() && lo.is_none_or(|lo| x >= lo) && hi.is_none_or(|hi| x <= hi)
+    };
+    let bounds = emb_force::estimator::bounds::FRICTION_TORQUE;
+    let load_bounds = emb_force::estimator::bounds::FRICTION_LOAD_COEFFICIENT;
+    if !(within(intercept, bounds) && within(slope, load_bounds)) {
+        return Err(CalibrationError::data(
+            origin,
+            format!(
+                "the friction half-band fitted over {} force bins, friction_torque = {intercept:.3e} N m and \
+                 friction_load_coefficient = {slope:.3e} N m/N, is not a friction (friction_torque >= 0, friction_load_coefficient in [0, 1]): \
+                 apply and release torques do not separate as Eq. (9) expects; record a slow \
+                 apply/release ramp and pass it with --ramp",
+                bins.len()
+            ),
+        ));
+    }
     let rmse = rmse_of_sse(
         bins.iter()
             .map(|b| (b.half_band - intercept - slope * b.force).powi(2))
@@ -759,6 +822,53 @@ mod tests {
         );
     }
 
+    #[test]
+    fn a_reference_at_half_the_rate_crosses_and_a_few_samples_in_contact_are_refused() {
+        let truth = StiffnessParams {
+            a3: 1.1,
+            a2: 0.0,
+            a1: 130.0,
+            a0: 0.0,
+            contact_angle: 12.5,
+        };
+        let angle = trajectory(40_000);
+        let exact: Vec<f64> = angle.iter().map(|&a| truth.input_force(a)).collect();
+        // Every other sample NaN: no two neighbours to compare, the crossing still found.
+        let half: Vec<f64> = exact
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| if k % 2 == 1 { f64::NAN } else { f })
+            .collect();
+        let fit = identify_stiffness(&angle, &half, "half.csv").unwrap();
+        assert!((fit.params.a1 - 130.0).abs() < 1e-6, "{fit:?}");
+        // A reference lost a few samples past the first contact: refused, not fitted on a
+        // handful.
+        let threshold = contact_threshold(&angle, &exact);
+        let first = (1..exact.len())
+            .find(|&k| exact[k - 1] <= threshold && exact[k] > threshold)
+            .unwrap();
+        let few: Vec<f64> = exact
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| {
+                if (first - 50..first + 8).contains(&k) {
+                    f
+                } else {
+                    f64::NAN
+                }
+            })
+            .collect();
+        let err = identify_stiffness(&angle, &few, "few.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("few.csv: only ")
+                && err.contains("samples in contact")
+                && err.contains("at least 100"),
+            "{err}"
+        );
+    }
+
     /// A synthetic ramp of triangles: torque = gamma F +- (t0 + t1 F) with the sign of the
     /// motion (the angle's acceleration is zero between the corners).
     fn synthetic_ramp(release: bool) -> (Vec<f64>, Vec<f64>, Vec<f64>, EstimatorParams) {
@@ -784,6 +894,25 @@ mod tests {
             force.push(f);
         }
         (angle, current, force, p)
+    }
+
+    #[test]
+    fn a_band_that_is_not_a_friction_is_refused_with_a_hint() {
+        // Current that needs less torque applying than releasing: a negative half-band.
+        let (angle, mut current, force, p) = synthetic_ramp(true);
+        let gamma = p.torque_balance.gear_gain;
+        for (i, f) in current.iter_mut().zip(&force) {
+            *i = (2.0 * gamma * f / p.torque_balance.torque_constant) - *i;
+        }
+        let err = identify_friction(&angle, &current, &force, &p, "steps.csv")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.starts_with("steps.csv: the friction half-band fitted over")
+                && err.contains("is not a friction")
+                && err.contains("pass it with --ramp"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -660,6 +660,9 @@ impl Model for EstimatorFmu {
     /// and fault detector states are finite and within `force_limit` ([`FaultDetector::check`]).
     fn check_state(&self) -> Result<(), InitError> {
         self.params.validate()?;
+        if let Some(step) = self.elapsed.filter(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(format!("the previous step {step} s is not a finite positive time").into());
+        }
         self.sensor.check(&self.params)?;
         Ok(self.detector.check(&self.params)?)
     }

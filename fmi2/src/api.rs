@@ -167,8 +167,16 @@ pub unsafe fn instantiate<M: Model>(
         let given = (!guid.is_null()).then(|| unsafe { CStr::from_ptr(guid) }.to_string_lossy());
         if given.as_deref() != Some(expected.as_str()) {
             let given = given.map_or_else(|| "NULL".to_owned(), |g| format!("{g:?}"));
+            // Without its resources a model that reads them starts from its defaults, whose
+            // GUID is not that of an FMU packed with other start values.
+            let hint = if resources.is_none() && M::READS_RESOURCES {
+                "; with no resource location it starts from its documented defaults: pass the \
+                 FMU's resources folder as fmuResourceLocation"
+            } else {
+                ""
+            };
             return refuse(format_args!(
-                "fmuGUID {given} does not match this binary's {expected} (of its variable table and start values)"
+                "fmuGUID {given} does not match this binary's {expected} (of its variable table and start values){hint}"
             ));
         }
         Box::into_raw(Box::new(Instance::<M>::new(logger, expected, start))).cast()

@@ -53,6 +53,10 @@ pub(crate) trait ScalarType: Copy + fmt::Debug {
     fn from_c(c: Self::C) -> Self;
     fn to_c(self) -> Self::C;
     fn get<M>(kind: &Kind<M>, model: &M) -> Option<Self>;
+    /// Whether an input's value is checked against its bounds when set, as a parameter's is.
+    /// Not a Real: a Real input is a sample the model judges per step (NaN and implausible
+    /// values skipped and reported there).
+    const CHECKED_INPUT: bool;
     /// The setter after a range check, `Err` naming the problem.
     fn setter<M>(
         kind: &Kind<M>,
@@ -63,6 +67,7 @@ pub(crate) trait ScalarType: Copy + fmt::Debug {
 
 impl ScalarType for f64 {
     const NAME: &'static str = "Real";
+    const CHECKED_INPUT: bool = false;
     type C = Real;
     fn from_c(c: Real) -> f64 {
         c
@@ -106,6 +111,7 @@ impl ScalarType for f64 {
 
 impl ScalarType for i32 {
     const NAME: &'static str = "Integer";
+    const CHECKED_INPUT: bool = true;
     type C = Integer;
     fn from_c(c: Integer) -> i32 {
         c
@@ -145,6 +151,7 @@ impl ScalarType for i32 {
 
 impl ScalarType for bool {
     const NAME: &'static str = "Boolean";
+    const CHECKED_INPUT: bool = true;
     type C = Boolean;
     /// Any value other than fmi2False is true, as in C.
     fn from_c(c: Boolean) -> bool {
@@ -290,7 +297,8 @@ impl<M: Model> Instance<M> {
                     var.name
                 ));
             }
-            let checked = var.causality == Causality::Parameter;
+            let checked = var.causality == Causality::Parameter
+                || (var.causality == Causality::Input && T::CHECKED_INPUT);
             if let Err(why) = T::setter(&var.kind, value, checked) {
                 let bounds = table::Bounds(&var.kind);
                 let bounds = if why == OUT_OF_BOUNDS {
@@ -367,11 +375,17 @@ impl<M: Model> Instance<M> {
         snapshot::serialize(core, &self.guid, M::INFO.state_version)
     }
 
-    /// The state of a blob, refused unless its time is finite and the model accepts it
-    /// ([`Model::check_state`]).
+    /// The state of a blob, refused unless its time is finite, its state one a live instance
+    /// can save (not [`State::Fatal`], which only a caught panic enters and no call leaves) and
+    /// the model accepts it ([`Model::check_state`]).
     pub(crate) fn deserialize(&mut self, blob: &[u8]) -> Result<Core<M>, Status> {
         let core: Core<M> = snapshot::deserialize(blob, &self.guid, M::INFO.state_version)
             .map_err(|e| self.fail(format_args!("fmi2DeSerializeFMUstate: {e}")))?;
+        if core.state == State::Fatal {
+            return Err(self.fail(format_args!(
+                "fmi2DeSerializeFMUstate: the state is in the fatal state, which no instance can save; state refused"
+            )));
+        }
         if !core.time.is_finite() || core.stop_time.is_some_and(|s| s.is_nan()) {
             let (time, stop) = (core.time, core.stop_time);
             return Err(self.fail(format_args!(

@@ -120,12 +120,19 @@ pub fn describe_for<M: Model>(start: &M) -> Result<FmiModelDescription, Error> {
         .iter()
         .map(|u| units::unit(u))
         .collect::<Result<Vec<_>, _>>()?;
-    let outputs: Vec<schema::Unknown> = vars
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.causality == Causality::Output)
-        .map(|(i, _)| schema::Unknown { index: i + 1 })
-        .collect();
+    // An output changes in fmi2DoStep only, never with an input set for the same time: it
+    // depends on none of the inputs (no direct feedthrough, so no algebraic loop in a master's
+    // graph). Its initial value depends on the parameters, so it keeps every known.
+    let outputs = |dependencies: Option<&str>| -> Vec<schema::Unknown> {
+        vars.iter()
+            .enumerate()
+            .filter(|(_, v)| v.causality == Causality::Output)
+            .map(|(i, _)| schema::Unknown {
+                index: i + 1,
+                dependencies: dependencies.map(str::to_owned),
+            })
+            .collect()
+    };
     Ok(FmiModelDescription {
         fmi_version: "2.0".into(),
         model_name: info.model_name.into(),
@@ -168,9 +175,11 @@ pub fn describe_for<M: Model>(start: &M) -> Result<FmiModelDescription, Error> {
         },
         model_structure: schema::ModelStructure {
             outputs: Some(schema::Unknowns {
-                unknowns: outputs.clone(),
+                unknowns: outputs(Some("")),
             }),
-            initial_unknowns: Some(schema::Unknowns { unknowns: outputs }),
+            initial_unknowns: Some(schema::Unknowns {
+                unknowns: outputs(None),
+            }),
         },
     })
 }

@@ -197,4 +197,11 @@ pub struct Unknowns {
 pub struct Unknown {
     #[serde(rename = "@index")]
     pub index: usize,
+    /// The knowns it depends on; `Some("")` none (no direct feedthrough), `None` all.
+    #[serde(
+        rename = "@dependencies",
+        skip_serializing_if = "Option::is_none",
+        default
+    )]
+    pub dependencies: Option<String>,
 }

@@ -173,6 +173,11 @@ pub mod vr {
 /// The outputs in table order.
 pub const OUTPUTS: [(&str, u32); 10] = fmi2::table::outputs::<PlantFmu, 10>();
 
+/// Longest communication step [s]: the plant integrates a step in internal steps of `dt` (an
+/// hour at the default 10 us is 3.6e8 of them, about half a minute), so a longer one is refused
+/// rather than left to run for ever.
+pub const MAX_STEP: f64 = 3600.0;
+
 impl Model for PlantFmu {
     const INFO: ModelInfo = ModelInfo {
         model_name: "EmbPlant",
@@ -1087,6 +1092,16 @@ impl Model for PlantFmu {
     /// episode logs one warning, the first finite value after it one line saying how long it
     /// lasted.
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
+        if step > MAX_STEP {
+            log.log(
+                Status::Error,
+                format_args!(
+                    "fmi2DoStep: communicationStepSize = {step:?} s refused: at most {MAX_STEP:?} s (the plant integrates it in internal steps of {:?} s)",
+                    self.plant.dt()
+                ),
+            );
+            return Status::Error;
+        }
         let mut status = Status::Ok;
         for ((name, value, held), refusing) in [
             (
@@ -1136,6 +1151,25 @@ impl Model for PlantFmu {
         self.held.encoder_fault = self.sensor_fault_status & 2 != 0;
         self.plant.set_tunables(Tunables::of(&self.params));
         self.plant.advance_by(step, &self.held);
+        // Parameters within their bounds may still be beyond what the integration holds (a
+        // heat capacity of 1 J/K, say): a clear error, not NaN outputs with fmi2OK.
+        let i = self.plant.internals();
+        let state = [
+            i.motor_angle,
+            i.motor_speed,
+            i.current_q,
+            self.plant.outputs().clamp_force,
+        ];
+        if !state.iter().all(|x| x.is_finite()) {
+            log.log(
+                Status::Error,
+                format_args!(
+                    "fmi2DoStep: at t = {} s the plant's state is no longer finite (angle {:e} rad, speed {:e} rad/s, current {:e} A, clamp force {:e} N): its parameters are beyond what it integrates",
+                    time + step, state[0], state[1], state[2], state[3]
+                ),
+            );
+            return Status::Error;
+        }
         status
     }
 }

@@ -320,6 +320,11 @@ impl Plant {
         self.drifts.state(&self.params)
     }
 
+    /// The effective internal step [s] (`params.dt` clamped into its range).
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
     /// Sensor readings and exact force at the current grid point.
     pub fn outputs(&self) -> Outputs {
         Outputs {

@@ -9,8 +9,10 @@
 //! its jitter, and the period: its slope, as the decimal number of fewest significant digits
 //! within three standard errors of the slope (a logger's nominal rate: 0.001 s, not
 //! 0.000999998 s, from a jittery log). The recording's time is then
-//! `t0 + k*Ts` with `t0` the first row's time; a skipped slot is filled by linear
-//! interpolation between its neighbours.
+//! `t0 + k*Ts` with `t0` the first row's time. A skipped slot (a dropped row) is NaN in the
+//! columns that may be NaN (the estimator's inputs skip it and the next sample bridges its time,
+//! as the FMU does; the reference leaves it out), interpolated linearly in the others; a gap
+//! longer than [`LogReport::MAX_GAP`] is an error, not filled.
 
 use std::fmt;
 use std::fs::File;
@@ -221,8 +223,8 @@ pub struct LogColumn {
     pub scale: Option<f64>,
 }
 
-/// Rows missing from a log (an interval of more than 1.5 periods), filled by linear
-/// interpolation.
+/// Rows missing from a log (an interval of more than 1.5 periods), filled with NaN (module
+/// docs).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Gap {
     /// The data row after which rows are missing.
@@ -273,6 +275,8 @@ pub struct LogReport {
 impl LogReport {
     /// Largest jitter accepted, as a fraction of the sample period.
     pub const MAX_JITTER: f64 = 0.05;
+    /// Longest interval between two rows that is filled as dropped rows [s].
+    pub const MAX_GAP: f64 = 60.0;
 
     /// [`LogReport::jitter`] as a fraction of the sample period.
     pub fn jitter_fraction(&self) -> f64 {
@@ -332,7 +336,7 @@ impl fmt::Display for LogReport {
             let more = if self.gaps.len() > 5 { ", ..." } else { "" };
             writeln!(
                 f,
-                "  {} dropped rows filled by linear interpolation in {} gaps: {}{more}",
+                "  {} dropped rows filled with NaN in {} gaps (the estimator bridges them, the reference leaves them out): {}{more}",
                 self.filled(),
                 self.gaps.len(),
                 shown.join(", ")
@@ -507,7 +511,7 @@ fn place(origin: String, table: Table, options: &LogOptions) -> Result<Recording
         out[column as usize] = Some(if column == Column::Time {
             (0..samples).map(|k| t0 + k as f64 * grid.period).collect()
         } else {
-            grid.resample(values)
+            grid.resample(values, column.may_be_nan())
         });
     }
     let at = |k: usize| t0 + k as f64 * grid.period;
@@ -580,6 +584,7 @@ struct Grid {
 enum GridError {
     NotIncreasing(usize),
     Interval(usize, f64),
+    Gap(usize),
     Jitter(usize, f64, f64),
 }
 
@@ -604,6 +609,14 @@ impl GridError {
                 line: line(i + 1),
                 interval: time[i] - time[i - 1],
                 period,
+            },
+            GridError::Gap(i) => RecordingError::Gap {
+                origin,
+                row: i + 1,
+                line: line(i + 1),
+                previous: time[i - 1],
+                value: time[i],
+                max: LogReport::MAX_GAP,
             },
             GridError::Jitter(i, deviation, period) => RecordingError::Jitter {
                 origin,
@@ -630,11 +643,22 @@ impl Grid {
         if let Some(k) = intervals.iter().position(|&d| d < 0.5 * median) {
             return Err(GridError::Interval(k + 1, nominal_period(median, 0.0)));
         }
+        if let Some(k) = intervals.iter().position(|&d| d > LogReport::MAX_GAP) {
+            return Err(GridError::Gap(k + 1));
+        }
         let mut slots = Vec::with_capacity(time.len());
         slots.push(0);
-        for &d in &intervals {
+        for (k, &d) in intervals.iter().enumerate() {
+            // Two timestamps within the jitter of their slots are whole periods apart to within
+            // twice it; a quarter period off is this row resuming the log at another phase,
+            // which the fit over all rows would blame on its ends.
+            let periods = (d / median).round();
+            let off = d - periods * median;
+            if off.abs() > 0.25 * median {
+                return Err(GridError::Jitter(k + 1, off, nominal_period(median, 0.0)));
+            }
             let last = slots[slots.len() - 1];
-            slots.push(last + (d / median).round() as usize);
+            slots.push(last + periods as usize);
         }
         // Least squares of t - t0 = a + P k.
         let n = time.len() as f64;
@@ -657,11 +681,15 @@ impl Grid {
         let sse: f64 = deviations.iter().map(|e| e * e).sum();
         let standard_error = (sse / (n - 2.0).max(1.0) / skk).sqrt();
         let period = nominal_period(slope, 3.0 * standard_error);
-        if let Some(i) = deviations
+        let (worst, deviation) = deviations
             .iter()
-            .position(|e| e.abs() > LogReport::MAX_JITTER * slope)
-        {
-            return Err(GridError::Jitter(i, deviations[i], period));
+            .enumerate()
+            .fold(
+                (0, 0.0_f64),
+                |w, (i, &e)| if e.abs() > w.1.abs() { (i, e) } else { w },
+            );
+        if deviation.abs() > LogReport::MAX_JITTER * slope {
+            return Err(GridError::Jitter(worst, deviation, period));
         }
         Ok(Grid {
             slots,
@@ -670,8 +698,8 @@ impl Grid {
         })
     }
 
-    /// The row values on the grid: skipped slots interpolated linearly.
-    fn resample(&self, values: Vec<f64>) -> Vec<f64> {
+    /// The row values on the grid: skipped slots NaN if `nan`, else interpolated linearly.
+    fn resample(&self, values: Vec<f64>, nan: bool) -> Vec<f64> {
         let samples = self.slots[self.slots.len() - 1] + 1;
         if samples == values.len() {
             return values;
@@ -681,7 +709,11 @@ impl Grid {
             let span = w[1] - w[0];
             let (a, b) = (values[i], values[i + 1]);
             out.push(a);
-            out.extend((1..span).map(|j| a + (b - a) * (j as f64 / span as f64)));
+            if nan {
+                out.extend((1..span).map(|_| f64::NAN));
+            } else {
+                out.extend((1..span).map(|j| a + (b - a) * (j as f64 / span as f64)));
+            }
         }
         out.push(values[values.len() - 1]);
         out
@@ -787,7 +819,7 @@ mod tests {
     }
 
     #[test]
-    fn a_dropped_row_is_filled_by_interpolation_and_reported() {
+    fn a_dropped_row_is_a_nan_sample_and_reported() {
         let text = csv(|k| (k != 50).then_some(k as f64 * 2e-4), 200);
         let rec = read(&text, &LogOptions::default()).unwrap();
         let log = rec.log_report().unwrap();
@@ -800,10 +832,57 @@ mod tests {
                 filled: 1
             }]
         );
-        assert_eq!(rec.motor_angle()[50], 25.0);
-        assert!((rec.motor_current_q()[50] - 0.3).abs() < 1e-15);
+        // Nothing made up: the estimator skips the slot and bridges its time.
+        assert!(rec.motor_angle()[50].is_nan() && rec.motor_current_q()[50].is_nan());
         assert_eq!(rec.motor_angle()[51], 25.5);
-        assert!(log.to_string().contains("1 dropped rows filled"), "{log}");
+        assert_eq!(rec.time()[50], 50.0 * 2e-4);
+        assert!(
+            log.to_string().contains("1 dropped rows filled with NaN"),
+            "{log}"
+        );
+    }
+
+    #[test]
+    fn a_gap_beyond_the_limit_is_refused_naming_its_row() {
+        // A logger restarted with epoch time: a jump of 1e6 s, not millions of dropped rows.
+        let text = csv(
+            |k| Some(k as f64 * 2e-4 + if k >= 150 { 1e6 } else { 0.0 }),
+            200,
+        );
+        let err = read(&text, &LogOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                RecordingError::Gap {
+                    row: 151,
+                    line: Some(152),
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.to_string().contains("split the log there"), "{err}");
+    }
+
+    #[test]
+    fn a_log_resumed_off_its_grid_is_refused_at_the_row_that_resumes() {
+        // 10.5 periods between rows 99 and 100 (0-based): that row is off, not the first.
+        let text = csv(
+            |k| Some(k as f64 * 1e-3 + if k >= 100 { 9.5e-3 } else { 0.0 }),
+            300,
+        );
+        let err = read(&text, &LogOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                RecordingError::Jitter {
+                    row: 101,
+                    line: Some(102),
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 
     #[test]

@@ -317,6 +317,20 @@ pub enum RecordingError {
         interval: f64,
         period: f64,
     },
+    /// Two rows more than [`LogReport::MAX_GAP`] apart.
+    #[error(
+        "{origin}: {}, column 'time': the log jumps from {previous:?} s to {value:?} s; a gap of \
+         more than {max:?} s is not filled with dropped rows: split the log there",
+        at(*row, *line)
+    )]
+    Gap {
+        origin: String,
+        row: usize,
+        line: Option<usize>,
+        previous: f64,
+        value: f64,
+        max: f64,
+    },
     /// A timestamp deviates from its slot of the uniform grid by more than
     /// [`LogReport::MAX_JITTER`] of the sample period.
     #[error(
