@@ -22,14 +22,14 @@ use crate::EstimatorFmu;
 #[derive(Debug, thiserror::Error)]
 pub enum ParametersError {
     /// The file could not be read or written.
-    #[error("{}: {source}", path.display())]
+    #[error("{}", path.display())]
     Io {
         path: PathBuf,
         #[source]
         source: io::Error,
     },
     /// The text is not a JSON object.
-    #[error("{origin}: {source}")]
+    #[error("{origin}")]
     Json {
         origin: String,
         #[source]
@@ -77,7 +77,7 @@ pub enum ParametersError {
         max: Option<f64>,
     },
     /// The parameters together fail [`EstimatorParams::validate`].
-    #[error("{origin}: {source}")]
+    #[error("{origin}")]
     Invalid {
         origin: String,
         #[source]
@@ -316,8 +316,13 @@ mod tests {
 
     const ORIGIN: &str = "p.json";
 
+    /// The error and its causes, as the binaries and the FMU's log print them.
+    fn chain(e: &ParametersError) -> String {
+        fmi2::Chain(e).to_string()
+    }
+
     fn refused(text: &str) -> String {
-        from_json(text, ORIGIN).unwrap_err().to_string()
+        chain(&from_json(text, ORIGIN).unwrap_err())
     }
 
     #[test]
@@ -440,10 +445,9 @@ mod tests {
         assert_eq!(read(&path).unwrap(), p);
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
         let missing = dir.path().join("missing.json");
-        assert!(read(&missing)
-            .unwrap_err()
-            .to_string()
-            .starts_with(&format!("{}: ", missing.display())));
+        let err = read(&missing).unwrap_err();
+        assert_eq!(err.to_string(), missing.display().to_string());
+        assert!(chain(&err).starts_with(&format!("{}: ", missing.display())));
         let err = write(&dir.path().join("no/such/dir.json"), &p).unwrap_err();
         assert!(matches!(err, ParametersError::Io { .. }), "{err}");
     }

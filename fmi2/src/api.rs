@@ -16,6 +16,7 @@ use std::slice;
 use crate::ffi::*;
 use crate::instance::{Core, Instance, ScalarType};
 use crate::machine::{Function, State};
+use crate::Chain;
 use crate::{table, uri, Logger, Model, Status};
 
 /// Runs `body` on the instance behind `c` if `f` is legal in its state.
@@ -160,7 +161,7 @@ pub unsafe fn instantiate<M: Model>(
         };
         let start = match M::instantiate(resources.as_deref(), &logger) {
             Ok(start) => start,
-            Err(e) => return refuse(format_args!("{e}")),
+            Err(e) => return refuse(format_args!("{}", Chain(&*e))),
         };
         let expected = table::guid_of(&start);
         // SAFETY: as for the instance name: non-NULL, NUL-terminated, only read during the call.

@@ -7,6 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::ffi::{Boolean, Integer, Real, FMI2_FALSE, FMI2_TRUE};
 use crate::machine::{Function, State};
+use crate::Chain;
 use crate::{snapshot, table, Causality, Kind, Logger, Model, Status, Variability, Variable};
 
 /// Everything a simulation needs to continue: this is the FMU state of `fmi2GetFMUstate`.
@@ -251,7 +252,7 @@ impl<M: Model> Instance<M> {
                 self.core.state = State::StepComplete;
                 Status::Ok
             }
-            Err(e) => self.fail(format_args!("fmi2ExitInitializationMode: {e}")),
+            Err(e) => self.fail(format_args!("fmi2ExitInitializationMode: {}", Chain(&*e))),
         }
     }
 
@@ -394,7 +395,10 @@ impl<M: Model> Instance<M> {
         }
         match core.model.check_state() {
             Ok(()) => Ok(core),
-            Err(e) => Err(self.fail(format_args!("fmi2DeSerializeFMUstate: {e}; state refused"))),
+            Err(e) => Err(self.fail(format_args!(
+                "fmi2DeSerializeFMUstate: {}; state refused",
+                Chain(&*e)
+            ))),
         }
     }
 }

@@ -22,7 +22,7 @@ pub use declare::bounds;
 pub use logger::{Category, Logger, UnknownCategory};
 pub use machine::State;
 pub use model::{
-    Causality, DefaultExperiment, InitError, Kind, Model, ModelInfo, Variability, Variable,
+    Causality, Chain, DefaultExperiment, InitError, Kind, Model, ModelInfo, Variability, Variable,
 };
 pub use status::Status;
 

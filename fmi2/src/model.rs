@@ -11,6 +11,21 @@ use crate::{Logger, Status};
 /// its parameter check's.
 pub type InitError = Box<dyn std::error::Error + Send + Sync>;
 
+/// An error and its causes, `error: cause: cause's cause`: the one line the log gets.
+pub struct Chain<'a>(pub &'a (dyn std::error::Error + 'static));
+
+impl std::fmt::Display for Chain<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", self.0)?;
+        let mut cause = self.0.source();
+        while let Some(e) = cause {
+            write!(f, ": {e}")?;
+            cause = e.source();
+        }
+        Ok(())
+    }
+}
+
 /// `causality` of a variable.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Causality {

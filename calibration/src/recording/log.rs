@@ -462,7 +462,23 @@ pub(super) fn read(
     } else {
         super::text::read(path, &origin, options, required)?
     };
-    place(origin, table, options)
+    let recording = place(origin, table, options)?;
+    // A column every row of which is NaN or empty gives nothing to run on or to score against.
+    for &column in [Column::MotorAngle, Column::MotorCurrentQ]
+        .iter()
+        .chain(required)
+    {
+        if recording
+            .column(column)
+            .is_some_and(|v| v.iter().all(|x| x.is_nan()))
+        {
+            return Err(RecordingError::NoNumber {
+                origin: recording.origin,
+                column: column.name(),
+            });
+        }
+    }
+    Ok(recording)
 }
 
 /// Scales the table's columns, places them on the uniform grid and writes the report.
@@ -839,6 +855,24 @@ mod tests {
         assert!(
             log.to_string().contains("1 dropped rows filled with NaN"),
             "{log}"
+        );
+    }
+
+    #[test]
+    fn a_column_without_a_number_is_refused() {
+        let text: String = std::iter::once("time,motor_angle,motor_current_q\n".to_owned())
+            .chain((0..200).map(|k| format!("{:?},{:?},\n", k as f64 * 2e-4, 0.5 * k as f64)))
+            .collect();
+        let err = read(&text, &LogOptions::default()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                RecordingError::NoNumber {
+                    column: "motor_current_q",
+                    ..
+                }
+            ),
+            "{err}"
         );
     }
 

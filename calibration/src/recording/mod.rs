@@ -317,6 +317,12 @@ pub enum RecordingError {
         interval: f64,
         period: f64,
     },
+    /// A column the command needs holds no number in any row.
+    #[error("{origin}: column '{column}' holds no number (every field NaN or empty)")]
+    NoNumber {
+        origin: String,
+        column: &'static str,
+    },
     /// Two rows more than [`LogReport::MAX_GAP`] apart.
     #[error(
         "{origin}: {}, column 'time': the log jumps from {previous:?} s to {value:?} s; a gap of \
