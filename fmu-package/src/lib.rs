@@ -622,7 +622,7 @@ mod tests {
         tamper(&fmu, &bad, name, None);
         let err = check_fmu::<EstimatorFmu>(&bad).unwrap_err();
         assert!(matches!(err, PackageError::Start { .. }), "{err}");
-        let source = std::error::Error::source(&err).unwrap().to_string();
+        let source = fmi2::Chain(std::error::Error::source(&err).unwrap()).to_string();
         assert!(
             source.contains("resources/parameters.json: No such file"),
             "{source}"

@@ -386,7 +386,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             let base = base_for_log(base.as_deref(), &dynamic)?;
             let id = identify(&dynamic, &ramp, &base, r)?;
             print_identification(&id);
-            Ok(parameters::write(&out, &id.params)?)
+            write_params(&out, &id.params)
         }
         Command::Tune {
             recording,
@@ -403,7 +403,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             let base = at_period(parameters::read(&params)?, &params, &rec)?;
             let (tuning, wall) = run_ga(&rec, &base, r, &ga.options(genes))?;
             print_tuning(&tuning, wall);
-            Ok(parameters::write(&out, &tuning.params)?)
+            write_params(&out, &tuning.params)
         }
         Command::Evaluate {
             params,
@@ -656,14 +656,7 @@ fn logs(recs: &[Recording]) -> Vec<Log> {
 /// `p` (from the parameter file `file`) at the sample period of the log `rec`, validated.
 fn at_period(p: EstimatorParams, file: &Path, rec: &Recording) -> anyhow::Result<EstimatorParams> {
     let ts = rec.sample_period();
-    if p.sample_period != ts {
-        println!(
-            "{}: sample_period {:?} s replaced by the period of {}, {ts:?} s",
-            file.display(),
-            p.sample_period,
-            rec.origin()
-        );
-    }
+    note_period(file, &p, rec);
     let at = EstimatorParams {
         sample_period: ts,
         ..p
@@ -678,6 +671,27 @@ fn at_period(p: EstimatorParams, file: &Path, rec: &Recording) -> anyhow::Result
     Ok(at)
 }
 
+/// Says so if the parameter file `file`'s `p.sample_period` is not the period of `rec`.
+fn note_period(file: &Path, p: &EstimatorParams, rec: &Recording) {
+    let ts = rec.sample_period();
+    if p.sample_period != ts {
+        println!(
+            "{}: sample_period {:?} s replaced by the period of {}, {ts:?} s",
+            file.display(),
+            p.sample_period,
+            rec.origin()
+        );
+    }
+}
+
+/// Writes a parameter file, its directory created if missing (as `--out-dir` is).
+fn write_params(out: &Path, p: &EstimatorParams) -> anyhow::Result<()> {
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| CalibrationError::io(dir, e))?;
+    }
+    Ok(parameters::write(out, p)?)
+}
+
 /// The parameters an identification on the log `rec` starts from: the file `base` (partial:
 /// the rest the documented defaults) or the defaults, at the log's sample period, with the
 /// differentiator bandwidth lowered into the candidates there.
@@ -685,6 +699,9 @@ fn base_for_log(base: Option<&Path>, rec: &Recording) -> anyhow::Result<Estimato
     let p = base.map_or(Ok(EstimatorParams::DOCUMENTED), parameters::read)?;
     let ts = rec.sample_period();
     let at = base_for_period(&p, ts);
+    if let Some(file) = base {
+        note_period(file, &p, rec);
+    }
     if at.differentiator_bandwidth != p.differentiator_bandwidth {
         println!(
             "differentiator_bandwidth {} rad/s lowered to {} rad/s: at most {} of the sample rate of {}",
