@@ -88,6 +88,10 @@ const OFFSET_MAX_STEP: f64 = 5e-4;
 /// ... and gain errors at steps up to this [s] (at 2 ms a healthy stepwise apply's slope is
 /// 0.17).
 const GAIN_MAX_STEP: f64 = 1e-3;
+/// Steps within this relative spread count as one step for the free-motion fits: a real-time
+/// master's jitter (with 1e-6, +-0.01 % of jitter kept a +2 A offset from being found), not
+/// a master cycling its steps (0.2 and 1 ms: a factor 5).
+const STEP_JITTER: f64 = 0.05;
 /// A free-motion fit judges after this much motion [s]: the first milliseconds of an apply
 /// from rest are the torque model's acceleration transient (at 0.5 ms, a healthy 5 ms fit's
 /// offset reached 1.4 kN on the presets' random profile, a 10 ms one 0.96 kN at most).
@@ -240,6 +244,11 @@ struct Encoder {
     jump: f64,
     /// The acceleration from the last two speeds, 0 if unknown [rad/s^2].
     acceleration: f64,
+    /// The signed speed of the last interval in which the angle changed [rad/s], and whether
+    /// the still since then has been the master's: angle and current repeated bit for bit, a
+    /// sample held or sent again (a frozen encoder's current goes on changing).
+    before: f64,
+    held: bool,
 }
 
 /// The time-weighted sums of one free-motion episode: the residual `r` against
@@ -294,9 +303,11 @@ impl Fit {
         self.time >= FIT_TIME
     }
 
-    /// Whether its samples all came after one step, at most `step`.
+    /// Whether its samples all came after one step, at most `step`, to within
+    /// [`STEP_JITTER`].
     fn within(&self, step: f64) -> bool {
-        self.longest <= step * (1.0 + 1e-9) && self.longest <= self.shortest * (1.0 + 1e-6)
+        self.longest <= step * (1.0 + STEP_JITTER)
+            && self.longest <= self.shortest * (1.0 + STEP_JITTER)
     }
 
     /// The means of `x`, `w` and `r`.
@@ -409,6 +420,10 @@ pub struct FaultDetector {
     moving_repeats: u32,
     invalid: f64,
     invalids: u32,
+    /// Seconds and samples of implausible angles (NaN, infinite, beyond `angle_limit`) in a
+    /// row.
+    lost: f64,
+    losts: u32,
     /// The free-motion fit under way, and the last of each direction (closing, opening)
     /// that lasted `FIT_TIME`.
     fit: Fit,
@@ -461,6 +476,7 @@ impl FaultDetector {
             ("current", self.current.unwrap_or_default()),
             ("repeated", self.repeated),
             ("invalid", self.invalid),
+            ("lost", self.lost),
             ("direct_quiet", self.direct_quiet),
             (
                 "fit",
@@ -486,7 +502,8 @@ impl FaultDetector {
                     + encoder.moving_speed
                     + encoder.moving_mean
                     + encoder.jump
-                    + encoder.acceleration,
+                    + encoder.acceleration
+                    + encoder.before,
             ),
             ("rate", rate + interval),
         ] {
@@ -523,8 +540,33 @@ impl FaultDetector {
             if let Some(e) = self.encoder.as_mut() {
                 e.rate = None;
             }
-            return sensor.step(p, d, motor_angle, current_q);
+            self.lost += d.step;
+            self.losts = self.losts.saturating_add(1);
+            let status = sensor.step(p, d, motor_angle, current_q).status;
+            if !lasted(self.lost, fp.stuck_time) || self.losts < MIN_INVALID {
+                return sensor.estimate();
+            }
+            // A lost encoder, as a frozen one: the torque model at standstill on the current
+            // (a pad pulls no force); with the current lost too, the last estimate held.
+            self.encoder_fault.update(true, d.step, fp.recovery_time);
+            self.encoder_kind = EncoderFault::Frozen;
+            let current = current_q.is_finite() && current_q.abs() <= p.current_limit;
+            let output = if current && !self.current_fault.active {
+                d.at_rest.force(current_q)
+            } else {
+                self.output
+            };
+            self.output = output.max(0.0).min(p.force_limit);
+            sensor.fall_back(self.output, status);
+            return sensor.estimate();
         }
+        if self.losts > 0 && self.encoder_kind == EncoderFault::Frozen {
+            // The angle is back after a lost stretch: as after a freeze's catch-up, the
+            // stiffness model until the fault clears (the differentiator restarts on it).
+            self.encoder_kind = EncoderFault::CaughtUp;
+        }
+        self.lost = 0.0;
+        self.losts = 0;
         let h = d.step;
         let valid = current_q.is_finite() && current_q.abs() <= p.current_limit;
         // A bad current is skipped (as without the detector) until it has lasted
@@ -547,8 +589,12 @@ impl FaultDetector {
         }
         // The time since the last angle judged: the sensor's skipped samples are in it.
         let interval = sensor.skipped() + h;
+        let held = valid
+            && self
+                .current
+                .is_some_and(|c| c.to_bits() == current_q.to_bits());
         let (angle, jumped, overran, caught_up) =
-            self.encoder_check(fp, d, motor_angle, h, interval);
+            self.encoder_check(fp, d, motor_angle, h, interval, held);
         let previous = self.current;
         if valid {
             if previous.is_some_and(|c| c.to_bits() == current_q.to_bits()) {
@@ -667,7 +713,9 @@ impl FaultDetector {
                 EncoderFault::Frozen => at_rest.max(0.0),
                 EncoderFault::CaughtUp => e.stiffness,
             },
-            (true, true) => self.output,
+            // The last estimate, held; a pad pulls no force (a zero current's last samples
+            // may have read one).
+            (true, true) => self.output.max(0.0),
         };
         // `clamp` without its check of the bounds' order (`force_limit > 0`).
         let output = if output < -p.force_limit {
@@ -703,6 +751,7 @@ impl FaultDetector {
         raw: f64,
         h: f64,
         interval: f64,
+        held: bool,
     ) -> (f64, bool, bool, bool) {
         let Some(prev) = self.encoder else {
             self.encoder = Some(Encoder {
@@ -713,6 +762,8 @@ impl FaultDetector {
                 moving_mean: 0.0,
                 jump: 0.0,
                 acceleration: 0.0,
+                before: 0.0,
+                held: false,
             });
             return (raw + self.correction, false, false, false);
         };
@@ -721,7 +772,9 @@ impl FaultDetector {
         let (rate, moving_speed, moving_mean);
         let mut jump = 0.0;
         let mut acceleration = 0.0;
+        let (mut before, mut held_still) = (prev.before, false);
         if raw.to_bits() == prev.raw.to_bits() {
+            held_still = held && (self.still == 0.0 || prev.held);
             self.still += interval;
             // A last motion too fast to stop within the still time.
             let v = prev.moving_speed;
@@ -747,7 +800,12 @@ impl FaultDetector {
                     && moved.abs() <= reach + fp.angle_tolerance);
             // A current fault may drive the motor beyond the acceleration a working current
             // loop allows: no jump then either.
-            if let (Some((v1, h1)), false) = (prev.rate, self.current_fault.active) {
+            // After samples the master held, the motor went on at its speed from before.
+            let resumed = span > interval
+                && prev.held
+                && (angle - (prev.angle + prev.before * span)).abs() <= jump_bound(fp, span, span);
+            if let (Some((v1, h1)), false, false) = (prev.rate, self.current_fault.active, resumed)
+            {
                 let excess = angle - (prev.angle + v1 * interval);
                 let bound = if h1 == h && interval == h {
                     d.fault.jump_bound
@@ -782,8 +840,14 @@ impl FaultDetector {
                     acceleration = a.clamp(-fp.acceleration_limit, fp.acceleration_limit);
                 }
             }
+            if resumed {
+                v = moved / span;
+            }
+            if !caught_up {
+                before = v;
+            }
             // A catch-up's rate is no speed of the motor.
-            rate = (!caught_up).then_some((v, interval));
+            rate = (!caught_up).then_some((v, if resumed { span } else { interval }));
             // The least mean speed the quantised angles allow (one count in 0.05 ms is no
             // 126 rad/s: the motor may just have crossed it), and the motor may have braked at
             // `acceleration_limit` through the interval (at 2 ms, by 200 rad/s: a stop at the
@@ -801,6 +865,8 @@ impl FaultDetector {
             moving_mean,
             jump,
             acceleration,
+            before,
+            held: held_still,
         });
         (angle, jumped, overran, caught_up)
     }
@@ -875,6 +941,44 @@ mod tests {
         }
     }
 
+    /// The angle NaN for 20 ms: skipped as before for `stuck_time`, then a lost encoder (bit
+    /// 2), the output the torque model at standstill on the current, cleared `recovery_time`
+    /// after the angle is back. Before, only estimator_status said so, the estimate held.
+    #[test]
+    fn a_lost_encoder_is_an_encoder_fault_on_the_torque_model() {
+        let p = EstimatorParams::DOCUMENTED;
+        let (out, status, _) = run(&p, 800, |k, x| {
+            if (200..300).contains(&k) {
+                (f64::NAN, x.1)
+            } else {
+                x
+            }
+        });
+        let after = (p.fault.stuck_time / p.sample_period).ceil() as usize;
+        assert_eq!(status[200 + after - 2], 0);
+        assert_eq!(status[200 + after], status::ENCODER);
+        let rest = p.at_step(p.sample_period).at_rest.force(input(250).1);
+        assert_eq!(out[250].clamp_force, rest.max(0.0));
+        assert_eq!(out[250].status, SampleStatus::NonFinite);
+        let clear = (p.fault.recovery_time / p.sample_period).round() as usize;
+        assert_eq!(
+            (status[300 + clear - 5], status[300 + clear + 5]),
+            (status::ENCODER, 0)
+        );
+    }
+
+    #[test]
+    fn a_fit_at_one_step_allows_a_masters_jitter_not_a_cycle() {
+        let mut fit = Fit::default();
+        for k in 0..100 {
+            // +-1 % of jitter on 0.2 ms.
+            fit.add(1.0, 2.0, 3.0, 2e-4 * (1.0 + 0.01 * (k as f64 * 0.7).sin()));
+        }
+        assert!(fit.within(OFFSET_MAX_STEP));
+        fit.add(1.0, 2.0, 3.0, 1e-3);
+        assert!(!fit.within(GAIN_MAX_STEP));
+    }
+
     #[test]
     fn a_jump_is_found_at_once_and_removed_from_the_angle() {
         let p = EstimatorParams::DOCUMENTED;
@@ -889,6 +993,36 @@ mod tests {
         assert_eq!((status[440], status[460]), (status::ENCODER, 0));
         let k = 599;
         assert!((out[k].stiffness - clean[k].stiffness).abs() < 0.01 * clean[k].stiffness);
+    }
+
+    /// A master that re-sends a sample, or refreshes its inputs every `n`-th step only (a
+    /// slower sensor bus): angle and current repeated bit for bit, then the motion of the held
+    /// steps at once. At 400 rad/s that is beyond the jump bound of one step (0.16 rad against
+    /// 0.068 rad at 0.2 ms), yet no jump: the motor went on at its speed. Found as one, it was
+    /// removed from the angle for good (44 % of such a run with fault_status set).
+    #[test]
+    fn samples_a_master_holds_are_no_jump() {
+        let p = EstimatorParams::DOCUMENTED;
+        let fast = |k: usize| (16.0 + 400.0 * k as f64 * 2e-4, 2.0 + (k % 7) as f64 * 0.05);
+        for n in [2, 5] {
+            let mut detector = FaultDetector::default();
+            let (d, mut sensor) = (p.at_step(p.sample_period), VirtualSensor::new(&p));
+            for k in 0..400 {
+                // From the 20th sample on, once the motion's speed is known.
+                let (a, i) = fast(if k < 20 { k } else { k - k % n });
+                detector.step(&mut sensor, &p, &d, a, i);
+                assert_eq!(detector.status(), 0, "every {n}-th step, sample {k}");
+            }
+            assert_eq!(detector.angle_correction(), 0.0);
+        }
+        // One sample sent twice.
+        let mut detector = FaultDetector::default();
+        let (d, mut sensor) = (p.at_step(p.sample_period), VirtualSensor::new(&p));
+        for k in 0..400 {
+            let (a, i) = fast(if k == 200 { 199 } else { k });
+            detector.step(&mut sensor, &p, &d, a, i);
+            assert_eq!(detector.status(), 0, "sample {k}");
+        }
     }
 
     /// A rotor at 400 rad/s stopped within one step (an impact beyond `acceleration_limit`):
@@ -959,7 +1093,8 @@ mod tests {
 
     /// NaN angles for 5 ms while moving: the first speed after them spans the gap. (Taken over
     /// one step, 0.2 rad in 0.2 ms, the next sample's excess over that speed was a jump, and
-    /// the next, without end: the correction grew by 0.2 rad a sample.)
+    /// the next, without end: the correction grew by 0.2 rad a sample.) The encoder is lost
+    /// from `stuck_time` into the gap until `recovery_time` after it, no jump found.
     #[test]
     fn the_motion_over_skipped_angles_is_no_jump() {
         let p = EstimatorParams::DOCUMENTED;
@@ -972,7 +1107,12 @@ mod tests {
             }
         };
         let (out, status, detector) = run(&p, 600, gap);
-        assert!(status.iter().all(|&s| s == 0));
+        // One episode: from stuck_time (7.5 samples) into the gap to recovery_time (250
+        // samples) after it.
+        let first = status.iter().position(|&s| s != 0).unwrap();
+        let last = status.iter().rposition(|&s| s != 0).unwrap();
+        assert_eq!((first, last), (207, 224 + 250), "{status:?}");
+        assert!(status[first..=last].iter().all(|&s| s == status::ENCODER));
         assert_eq!(detector.angle_correction(), 0.0);
         assert_eq!(out[599].stiffness, clean[599].stiffness);
     }

@@ -72,7 +72,7 @@ def applies(n_applies: int, level: float = 1000.0) -> callable:
 def test_braking_heats_and_wears_the_pads(params, report):
     """Drag braking at 3 kN and 20 m/s for 10 s: the brake temperature rises by the friction
     work 2 mu F r_f v / r_w over the heat capacity less the cooling, and the pads wear by
-    wear_rate times that work."""
+    wear_rate times that work; reversing at 20 m/s the same."""
     p = params
     v = 20.0
     rec = run(int(10.0 / H), 3000.0, speed=v)
@@ -84,6 +84,10 @@ def test_braking_heats_and_wears_the_pads(params, report):
     assert temperature[-1] == pytest.approx(expected, rel=0.01)
     assert 20.0 < temperature[-1] < 80.0
     assert rec["total_pad_wear"][-1] == pytest.approx(p["wear_rate"] * work, rel=0.01)
+    # Reversing at that speed brakes alike (only the speed's size enters).
+    backwards = run(int(10.0 / H), 3000.0, speed=-v)
+    assert backwards["brake_temperature"][-1] == rec["brake_temperature"][-1]
+    assert backwards["total_pad_wear"][-1] == rec["total_pad_wear"][-1]
     # At standstill there is neither heat nor wear.
     still = run(int(1.0 / H), 3000.0)
     assert np.all(still["brake_temperature"] == p["initial_brake_temperature"])

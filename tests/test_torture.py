@@ -830,8 +830,9 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
     """The estimator on the plant's own encoder and current (the stepwise co-simulation, from
     a clamped phase on): each bad value on each input and on both, for BAD_WINDOW samples,
     then the good inputs again. No output is ever NaN or infinite; each bad sample gives
-    fmi2Warning and a non-zero estimator_status (a bad current alone holds the estimate until
-    it has lasted stuck_time, then the stiffness model goes on: a current dropout); afterwards
+    fmi2Warning and a non-zero estimator_status (a bad input holds the estimate until it has
+    lasted stuck_time, then a bad current alone is a dropout, the stiffness model goes on; a bad
+    angle alone a lost encoder, the torque model at standstill; both, the estimate held); afterwards
     clamp_force is back within
     RECOVERY_TOLERANCE of the run that never saw the bad samples in at most
     RECOVERY_BOUND samples (measured: see the property 'recovery_samples')."""
@@ -859,15 +860,22 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
             assert np.isfinite(y).all(), (column, value)
             assert set(statuses[bad_at : bad_at + BAD_WINDOW]) == {WARNING}
             assert set(statuses[:bad_at]) == {OK} and set(statuses[bad_at + BAD_WINDOW :]) == {OK}
+            # Skipped samples hold the estimate for stuck_time; the next makes it a fault.
+            held = math.ceil(STUCK_TIME / cosim.H - 1e-9) - 1
+            assert same(y[bad_at : bad_at + held], np.repeat(y[bad_at - 1 : bad_at], held, axis=0))
+            window = slice(bad_at + held, bad_at + BAD_WINDOW)
             if column == [1]:
-                # A bad current alone: skipped samples (the estimate held) for stuck_time, then a
-                # current dropout (fault_status bit 0), and the stiffness model goes on alone.
-                held = math.ceil(STUCK_TIME / cosim.H - 1e-9) - 1  # the next one makes stuck_time
-                assert same(y[bad_at : bad_at + held], np.repeat(y[bad_at - 1 : bad_at], held, axis=0))
-                assert same(y[bad_at + held : bad_at + BAD_WINDOW, force], y[bad_at + held : bad_at + BAD_WINDOW, stiffness])
+                # A bad current alone: a current dropout (fault_status bit 0), and the stiffness
+                # model goes on alone.
+                assert same(y[window, force], y[window, stiffness])
+            elif column == [0]:
+                # A bad angle alone: a lost encoder (bit 1), the torque model at standstill on
+                # the current, (km i) / gamma, at least 0.
+                km, gamma = (float(lib.variables[n].start) for n in ("torque_constant", "gear_gain"))
+                assert same(y[window, force], np.maximum(km * x[window, 1] / gamma, 0.0))
             else:
-                # Skipped samples hold the estimate.
-                assert same(y[bad_at : bad_at + BAD_WINDOW], np.repeat(y[bad_at - 1 : bad_at], BAD_WINDOW, axis=0))
+                # Both: the last estimate, held.
+                assert same(y[window, force], np.repeat(y[bad_at - 1 : bad_at, force], BAD_WINDOW - held))
             samples = _recovery(y[:, force], reference[:, force], bad_at + BAD_WINDOW, RECOVERY_TOLERANCE[lib.name])
             worst = max(worst, samples)
             measured[(tuple(column), value)] = samples
@@ -897,11 +905,11 @@ PLANT_MEMORY_OFF = (
 """The plant's lasting memories of a path, off: caliper and force-sensor hysteresis (a huge
 demand leaves the clamp on another branch), the temperature effects (a
 saturated 0.1 s heats winding and disc), the per-apply contact scatter and knock-back (a
-release draws them), the disc thickness variation (a speed taken as 0 stops the wheel: its
-phase stays behind for good) and the wear (friction work). With them off, what remains is the controller's recovery from
+release draws them), the disc thickness variation (a huge speed, bounded to 100 m/s, moves the
+wheel's phase for good) and the wear (friction work). With them off, what remains is the controller's recovery from
 saturation, the property RECOVERY_BOUND bounds. Measured on series("plant"): with the
 defaults clamp_force is still 19 N (+) / 12 N (-) off the clean run over the last 0.4 s after a
-huge demand (62 N with a huge negative speed as well); with these off it is back within 10 N
+huge demand (69 N with a huge negative speed as well); with these off it is back within 10 N
 after 1,147 (+) / 1,127 (-) samples."""
 
 
@@ -909,7 +917,7 @@ def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_pr
     """The plant: a NaN or infinite force_demand / force_feedback / vehicle_speed is refused
     (fmi2Warning, the last finite value held: the run equals the run with that value held, bit
     for bit; one warning per input and episode, not per step); a huge finite force_feedback is unused (feedback_source = 0: the clean run bit for
-    bit); a huge negative vehicle_speed is taken as 0 (the run with 0 there, bit for bit); a huge
+    bit); a huge negative vehicle_speed is taken by its size (the run with it positive, bit for bit); a huge
     finite demand saturates the controller without a NaN, and after it the plant, its memories
     of the path off (PLANT_MEMORY_OFF), is back within RECOVERY_TOLERANCE of the clean run in
     at most RECOVERY_BOUND samples; with the defaults it stays finite. (A huge positive
@@ -957,12 +965,12 @@ def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_pr
                     # A huge force_feedback is accepted but unused (feedback_source = 0).
                     assert set(statuses) == {OK} and same(y, reference)
                 elif column == [2]:
-                    # A negative speed is taken as 0.
+                    # A negative speed is taken by its size (reversing brakes as driving does).
                     assert set(statuses) == {OK}
-                    zero = x.copy()
-                    zero[bad_at : bad_at + BAD_WINDOW, 2] = 0.0
+                    forward = x.copy()
+                    forward[bad_at : bad_at + BAD_WINDOW, 2] = abs(value)
                     j = lib.ready()
-                    _, expected = j.run(zero)
+                    _, expected = j.run(forward)
                     j.free()
                     assert same(y, expected), (column, value)
                 else:

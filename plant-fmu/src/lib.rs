@@ -207,7 +207,7 @@ impl Model for PlantFmu {
             vr: vr::VEHICLE_SPEED,
             name: "vehicle_speed",
             unit: "m/s",
-            description: "Vehicle speed (0 on a bench; taken as at most 100 m/s): braking power, disc thickness variation, knock-back",
+            description: "Vehicle speed (0 on a bench; its size, taken as at most 100 m/s: reversing counts as driving): braking power, disc thickness variation, knock-back",
             field: vehicle_speed,
         },
         fmi2::integer_input! {
@@ -303,7 +303,7 @@ impl Model for PlantFmu {
             variability: Fixed,
             min: 0,
             max: i32::MAX,
-            description: "Seed of every sensor-noise source",
+            description: "Seed of every random source: the sensor noises, the contact scatter per apply and the knock-backs",
             field: params.noise_seed,
         },
         fmi2::integer_parameter! {

@@ -8,7 +8,7 @@
 //!   is an integrator, so a PI makes the loop type 2: to keep the integral from winding up over
 //!   a large step (and unwinding through a long overshoot), the force integrator only
 //!   integrates while |error| < `force_integration_band`. The plant's gain from speed to force
-//!   is the caliper's incremental stiffness, which grows ninefold from contact to 9 kN, so both
+//!   is the caliper's incremental stiffness, which grows eightfold from contact to 9 kN, so both
 //!   force gains are scheduled on the fed-back force (`Controller::stiffness_schedule`).
 //!   Until the fed-back force reaches min(`approach_force`, demand / 2) the pads are taken as
 //!   not in contact: the force integrator is frozen and the speed command is at least
@@ -168,7 +168,7 @@ impl Controller {
 
     /// Force-loop gain schedule: the nominal stiffness at `force_gain_reference` over the one
     /// at the fed-back force, bounded to \[0.1, 10\], so the loop crossover stays near its
-    /// value at the reference force over the whole (ninefold) stiffness range.
+    /// value at the reference force over the whole (eightfold) stiffness range.
     fn stiffness_schedule(&mut self, p: &PlantParams, force_feedback: f64) -> f64 {
         self.compression = compression_step(p, force_feedback, self.compression);
         let ratio = self.reference_stiffness / nominal_stiffness(p, self.compression);

@@ -185,10 +185,10 @@ impl Drifts {
             + p.current_offset_drift * (self.motor_temperature - t.ambient_temperature);
     }
 
-    /// Set the wheel speed for the coming steps (`vehicle_speed` \[m/s\], bounded to
-    /// \[0, [`MAX_VEHICLE_SPEED`]\]).
+    /// Set the wheel speed for the coming steps (`vehicle_speed` \[m/s\]; its size, bounded
+    /// to [`MAX_VEHICLE_SPEED`]: reversing brakes, heats and wears as driving forward does).
     pub(crate) fn set_vehicle_speed(&mut self, p: &PlantParams, speed: f64, dt: f64) {
-        let speed = speed.clamp(0.0, MAX_VEHICLE_SPEED);
+        let speed = speed.abs().min(MAX_VEHICLE_SPEED);
         if speed != self.wheel_speed {
             self.wheel_speed = speed;
             let step = speed * dt / p.wheel_radius;

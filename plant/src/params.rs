@@ -116,7 +116,9 @@ pub struct PlantParams {
     pub hysteresis_fraction: f64,
     /// Elastic stiffness of the elasto-plastic hysteresis element before it slips \[N/m\].
     /// Chosen for this bench: 2e7 N/m, so after a reversal the element changes sides within
-    /// 2.5 um (at 1 kN) to 12.5 um (at 5 kN) of pad travel, under one motor turn.
+    /// 6.5 um (at 1 kN) to 16.5 um (at 5 kN) of pad travel (twice its bound
+    /// `hysteresis_constant + hysteresis_fraction * F_e` over this stiffness), under one motor
+    /// turn.
     pub hysteresis_stiffness: f64,
     /// Constant part of the hysteresis bound \[N\] (guide-pin and abutment friction, present
     /// from the first newton of contact): the bound is `hysteresis_constant +

@@ -275,6 +275,8 @@ pub struct LogReport {
 impl LogReport {
     /// Largest jitter accepted, as a fraction of the sample period.
     pub const MAX_JITTER: f64 = 0.05;
+    /// A sample period from which a log in seconds is more likely one in ms or us [s].
+    pub const LONG_PERIOD: f64 = 0.05;
     /// Longest interval between two rows that is filled as dropped rows [s].
     pub const MAX_GAP: f64 = 60.0;
 
@@ -314,6 +316,13 @@ impl fmt::Display for LogReport {
             self.sample_period,
             100.0 * self.jitter_fraction()
         )?;
+        if self.sample_period >= Self::LONG_PERIOD && self.time_unit == TimeUnit::S {
+            writeln!(
+                f,
+                "  note: a period of {:?} s is long for a brake's log; if its time is not in seconds, give --time-unit ms or us",
+                self.sample_period
+            )?;
+        }
         let renamed: Vec<String> = self
             .columns
             .iter()
@@ -419,16 +428,44 @@ pub(super) fn select(
         .chain(required)
         .find(|c| !selected.iter().any(|(s, _)| s == *c))
     {
-        let free = headers
+        let free: Vec<&str> = headers
             .iter()
             .enumerate()
             .filter(|(i, h)| !selected.iter().any(|(_, s)| s == i) && !claimed(h))
-            .map(|(_, h)| h.as_str());
+            .map(|(_, h)| h.as_str())
+            .collect();
+        let name = missing.name();
+        // A header that is the name with a unit after it ("time [s]") is the likely one.
+        let suggestion = suggest(name, free.iter().copied()).or_else(|| {
+            free.iter()
+                .find(|h| {
+                    let h = h.to_lowercase();
+                    h.strip_prefix(name)
+                        .and_then(|rest| rest.chars().next())
+                        .is_some_and(|c| !c.is_alphanumeric() && c != '_')
+                })
+                .map(|h| h.to_string())
+        });
+        let taken = Column::LOG
+            .iter()
+            .find(|&&c| options.mapped(c) == Some(name) && headers.iter().any(|h| h == name));
+        let hint = match (taken, &suggestion) {
+            (Some(c), _) => format!(
+                " (its header '{name}' is taken by --column {}={name})",
+                c.name()
+            ),
+            (None, None) if !free.is_empty() => format!(
+                "; the log's unused headers: {} (--column {name}=HEADER names one)",
+                free.join(", ")
+            ),
+            _ => String::new(),
+        };
         return Err(RecordingError::MissingColumn {
             origin: origin.to_owned(),
-            column: missing.name(),
+            column: name,
             header: None,
-            suggestion: suggest(missing.name(), free),
+            suggestion,
+            hint,
         });
     }
     Ok(selected)
@@ -455,6 +492,9 @@ pub(super) fn read(
     File::open(path)
         .and_then(|f| f.take(8).read_to_end(&mut magic))
         .map_err(io_error(&origin))?;
+    if magic.starts_with(&[0xFF, 0xFE]) || magic.starts_with(&[0xFE, 0xFF]) {
+        return Err(RecordingError::Utf16 { origin });
+    }
     let table = if magic.starts_with(b"MDF ") || magic.starts_with(b"UnFinMF") {
         super::mdf4::read(path, &origin, options, required)?
     } else if magic.starts_with(b"PAR1") {
@@ -928,12 +968,14 @@ mod tests {
             assert_eq!(rec.time()[149], 149.0 * 2e-4, "{unit}");
             assert_eq!(rec.log_report().unwrap().time_unit.to_string(), unit);
         }
-        // Read as seconds, the same log is 1000 times slower.
+        // Read as seconds, the same log is 1000 times slower, and the report says so.
         let text = csv(|k| Some(k as f64 * 0.2), 150);
-        assert_eq!(
-            read(&text, &LogOptions::default()).unwrap().sample_period(),
-            0.2
-        );
+        let rec = read(&text, &LogOptions::default()).unwrap();
+        assert_eq!(rec.sample_period(), 0.2);
+        let report = rec.log_report().unwrap().to_string();
+        assert!(report.contains("give --time-unit ms or us"), "{report}");
+        let rec = read(&csv(|k| Some(k as f64 * 0.04), 150), &LogOptions::default()).unwrap();
+        assert!(!rec.log_report().unwrap().to_string().contains("note:"));
     }
 
     #[test]
@@ -1065,6 +1107,45 @@ mod tests {
                 .ends_with("data row 10 (line 11), column 'motor_current_q' (header 'Iq [mA]'): '2.5.9': not a number"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn a_missing_column_says_what_the_header_holds() {
+        let base = csv(|k| Some(k as f64 * 1e-3), 120);
+        // A unit after the name.
+        let err = read(&base.replace("time,", "time [s],"), &LogOptions::default()).unwrap_err();
+        assert!(
+            err.to_string().ends_with("did you mean 'time [s]'?"),
+            "{err}"
+        );
+        // Nothing alike: the headers left.
+        let err = read(&base.replace("time,", "tijd,"), &LogOptions::default()).unwrap_err();
+        assert!(
+            err.to_string().ends_with(
+                "required column 'time' is missing from the header; the log's unused headers: tijd \
+                 (--column time=HEADER names one)"
+            ),
+            "{err}"
+        );
+        // Its own name taken by another column's --column.
+        let err = read(&base, &options("s", &["motor_current_q=motor_angle"], &[])).unwrap_err();
+        assert!(
+            err.to_string().ends_with(
+                "required column 'motor_angle' is missing from the header (its header 'motor_angle' \
+                 is taken by --column motor_current_q=motor_angle)"
+            ),
+            "{err}"
+        );
+        // A spreadsheet's UTF-16 export.
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("unicode.txt");
+        let utf16: Vec<u8> = [0xFF, 0xFE]
+            .into_iter()
+            .chain(base.encode_utf16().flat_map(u16::to_le_bytes))
+            .collect();
+        std::fs::write(&path, utf16).unwrap();
+        let err = Recording::read_log(&path, &LogOptions::default(), &[]).unwrap_err();
+        assert!(matches!(err, RecordingError::Utf16 { .. }), "{err}");
     }
 
     #[test]

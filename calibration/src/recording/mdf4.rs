@@ -18,9 +18,19 @@ pub(super) fn read(
     options: &LogOptions,
     required: &[Column],
 ) -> Result<Table, RecordingError> {
-    let mdf_error = |source: MdfError| RecordingError::Mdf {
-        origin: origin.to_owned(),
-        source,
+    let mdf_error = |source: MdfError| match source {
+        // Its message names a line of the reader's source: said in the log's terms instead.
+        MdfError::TooShortBuffer {
+            expected, actual, ..
+        } => RecordingError::MdfTruncated {
+            origin: origin.to_owned(),
+            expected,
+            actual,
+        },
+        source => RecordingError::Mdf {
+            origin: origin.to_owned(),
+            source,
+        },
     };
     let bytes = std::fs::read(path).map_err(io_error(origin))?;
     let mdf = MDF::from_bytes(bytes).map_err(mdf_error)?;
@@ -48,6 +58,7 @@ pub(super) fn read(
                 column: Column::MotorAngle.name(),
                 header: None,
                 suggestion: None,
+                hint: String::new(),
             }));
     };
     let channels = groups[g].channels();
@@ -157,6 +168,17 @@ mod tests {
     }
 
     #[test]
+    fn a_truncated_file_is_said_to_end_early() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("cut.mf4");
+        let bytes = std::fs::read(fixture()).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let err = Recording::read_log(&path, &options(&[], &[]), &[]).unwrap_err();
+        assert!(matches!(err, RecordingError::MdfTruncated { .. }), "{err}");
+        assert!(!err.to_string().contains(".rs:"), "{err}");
+    }
+
+    #[test]
     fn refusals_name_the_channel_and_its_group() {
         let err = Recording::read_log(
             &fixture(),
@@ -174,7 +196,8 @@ mod tests {
         let err = Recording::read_log(&fixture(), &options(&[], &[]), &[]).unwrap_err();
         assert!(
             err.to_string().ends_with(
-                "asammdf.mf4: required column 'motor_current_q' is missing from the header"
+                "asammdf.mf4: required column 'motor_current_q' is missing from the header; the \
+                 log's unused headers: Iq_mA (--column motor_current_q=HEADER names one)"
             ),
             "{err}"
         );

@@ -204,6 +204,16 @@ pub enum RecordingError {
         #[source]
         source: mf4_rs::error::MdfError,
     },
+    /// An MDF4 file shorter than its blocks say.
+    #[error(
+        "{origin}: the MDF4 file ends early (a block needs {expected} bytes where {actual} are \
+         left): truncated, or still being written"
+    )]
+    MdfTruncated {
+        origin: String,
+        expected: usize,
+        actual: usize,
+    },
     /// A Parquet file the reader cannot decode.
     #[error("{origin}: cannot read the Parquet file")]
     Parquet {
@@ -223,7 +233,7 @@ pub enum RecordingError {
     },
     /// A column the caller needs is not in the header.
     #[error(
-        "{origin}: required column '{column}' is missing from the header{}{}",
+        "{origin}: required column '{column}' is missing from the header{}{}{hint}",
         header.as_ref().map(|h| format!(" (looked for '{h}', given by --column)")).unwrap_or_default(),
         did_you_mean(suggestion)
     )]
@@ -233,6 +243,8 @@ pub enum RecordingError {
         /// The header `--column` gave for it.
         header: Option<String>,
         suggestion: Option<String>,
+        /// What else the header holds, or who took the column's own name (may be empty).
+        hint: String,
     },
     /// A header given by `--column` is not in the log.
     #[error(
@@ -317,6 +329,9 @@ pub enum RecordingError {
         interval: f64,
         period: f64,
     },
+    /// A text log in UTF-16 (its byte order mark).
+    #[error("{origin}: the file is UTF-16 text (a spreadsheet's \"Unicode text\"); save the log as CSV in UTF-8")]
+    Utf16 { origin: String },
     /// A column the command needs holds no number in any row.
     #[error("{origin}: column '{column}' holds no number (every field NaN or empty)")]
     NoNumber {
@@ -615,6 +630,7 @@ impl Recording {
                 column: column.name(),
                 header: None,
                 suggestion: None,
+                hint: String::new(),
             })
     }
 
@@ -664,6 +680,7 @@ impl Recording {
                 column: missing.name(),
                 header: None,
                 suggestion: None,
+                hint: String::new(),
             });
         }
         let expected = self.len();

@@ -165,7 +165,8 @@ mod tests {
         let err = Recording::read(&fixture(), &[]).unwrap_err();
         assert!(
             err.to_string().ends_with(
-                "pyarrow.parquet: required column 'motor_current_q' is missing from the header"
+                "pyarrow.parquet: required column 'motor_current_q' is missing from the header; \
+                 the log's unused headers: Iq_mA (--column motor_current_q=HEADER names one)"
             ),
             "{err}"
         );
