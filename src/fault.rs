@@ -597,7 +597,7 @@ impl FaultDetector {
             self.encoder_check(fp, d, motor_angle, h, interval, held);
         let previous = self.current;
         if valid {
-            if previous.is_some_and(|c| c.to_bits() == current_q.to_bits()) {
+            if held {
                 self.repeated += h;
                 self.repeats = self.repeats.saturating_add(1);
                 if self.still == 0.0 {

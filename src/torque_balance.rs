@@ -170,8 +170,10 @@ impl Differentiator {
             self.current = LowPass::at(current);
             (angle, current)
         });
-        let (span, memory) = (f64::from(n) * dt, Self::MEMORY_BANDWIDTHS / bandwidth);
-        let (n, dt, from) = if span > 2.0 * memory {
+        let span = f64::from(n) * dt;
+        // `span > 2 memory`, without a division on the common path.
+        let (n, dt, from) = if span * bandwidth > 2.0 * Self::MEMORY_BANDWIDTHS {
+            let memory = Self::MEMORY_BANDWIDTHS / bandwidth;
             let dt = dt.min(Self::MAX_BANDWIDTH_SAMPLES / bandwidth);
             let n = (memory / dt).ceil();
             let from = 1.0 - n * dt / span;

@@ -652,18 +652,16 @@ pub fn identify_friction(
         .sum();
     let slope = sxy / sxx;
     let intercept = mean_h - slope * mean_f;
-    let within = |x: f64, (lo, hi): emb_force::estimator::bounds::Bounds| {
-        x.is_finite() && lo.is_none_or(|lo| x >= lo) && hi.is_none_or(|hi| x <= hi)
-    };
-    let bounds = emb_force::estimator::bounds::FRICTION_TORQUE;
-    let load_bounds = emb_force::estimator::bounds::FRICTION_LOAD_COEFFICIENT;
-    if !(within(intercept, bounds) && within(slope, load_bounds)) {
+    // The estimator's own bounds say whether it is a friction, with their message.
+    let mut fitted = *p;
+    fitted.torque_balance.friction_torque = intercept;
+    fitted.torque_balance.friction_load_coefficient = slope;
+    if let Err(e) = fitted.validate() {
         return Err(CalibrationError::data(
             origin,
             format!(
-                "the friction half-band fitted over {} force bins, friction_torque = {intercept:.3e} N m and \
-                 friction_load_coefficient = {slope:.3e} N m/N, is not a friction (friction_torque >= 0, friction_load_coefficient in [0, 1]): \
-                 apply and release torques do not separate as Eq. (9) expects; record a slow \
+                "the friction half-band fitted over {} force bins is not a friction ({e}): apply \
+                 and release torques do not separate as Eq. (9) expects; record a slow \
                  apply/release ramp and pass it with --ramp",
                 bins.len()
             ),

@@ -1153,19 +1153,13 @@ impl Model for PlantFmu {
         self.plant.advance_by(step, &self.held);
         // Parameters within their bounds may still be beyond what the integration holds (a
         // heat capacity of 1 J/K, say): a clear error, not NaN outputs with fmi2OK.
-        let i = self.plant.internals();
-        let state = [
-            i.motor_angle,
-            i.motor_speed,
-            i.current_q,
-            self.plant.outputs().clamp_force,
-        ];
-        if !state.iter().all(|x| x.is_finite()) {
+        if !self.plant.is_finite() {
+            let i = self.plant.internals();
             log.log(
                 Status::Error,
                 format_args!(
                     "fmi2DoStep: at t = {} s the plant's state is no longer finite (angle {:e} rad, speed {:e} rad/s, current {:e} A, clamp force {:e} N): its parameters are beyond what it integrates",
-                    time + step, state[0], state[1], state[2], state[3]
+                    time + step, i.motor_angle, i.motor_speed, i.current_q, self.plant.outputs().clamp_force
                 ),
             );
             return Status::Error;

@@ -320,6 +320,13 @@ impl Plant {
         self.drifts.state(&self.params)
     }
 
+    /// Whether the integrated state (rotor angle and speed, current, clamp force) is finite.
+    pub fn is_finite(&self) -> bool {
+        [self.theta, self.omega, self.current, self.caliper.force]
+            .iter()
+            .all(|x| x.is_finite())
+    }
+
     /// The effective internal step [s] (`params.dt` clamped into its range).
     pub fn dt(&self) -> f64 {
         self.dt

@@ -737,13 +737,11 @@ impl Grid {
         let sse: f64 = deviations.iter().map(|e| e * e).sum();
         let standard_error = (sse / (n - 2.0).max(1.0) / skk).sqrt();
         let period = nominal_period(slope, 3.0 * standard_error);
-        let (worst, deviation) = deviations
+        let (worst, &deviation) = deviations
             .iter()
             .enumerate()
-            .fold(
-                (0, 0.0_f64),
-                |w, (i, &e)| if e.abs() > w.1.abs() { (i, e) } else { w },
-            );
+            .reduce(|w, x| if x.1.abs() > w.1.abs() { x } else { w })
+            .expect("at least 2 rows");
         if deviation.abs() > LogReport::MAX_JITTER * slope {
             return Err(GridError::Jitter(worst, deviation, period));
         }
