@@ -404,6 +404,23 @@ def fault_fallback(rep: dict) -> str:
         f"by at most {worst * 100:.2f} % of the force (at least 1 kN; target 5 %). An offset's verdict is renewed only by "
         f"the next free motions of both directions: here {offset_cleared}, the fused estimate up to "
         f"{offset['worst_difference'] * 100:.0f} % from the estimator's alone in the meantime (the stiffness model)."
+        + encoder_fallback(rep["encoder_fallback"])
+    )
+
+
+def encoder_fallback(runs: list) -> str:
+    """The frozen encoder's fallback: fused and estimator-alone RMSE per case at each step."""
+    steps = sorted({r["step"] for r in runs})
+    at = " / ".join(f"{s * 1e3:g}" for s in steps)
+    cases = []
+    for case in dict.fromkeys(r["case"] for r in runs):
+        by_step = {r["step"]: r for r in runs if r["case"] == case}
+        fused = " / ".join(f"{by_step[s]['rmse']:.0f}" for s in steps)
+        alone = " / ".join(f"{by_step[s]['alone_rmse']:.0f}" for s in steps)
+        cases.append(f"{case} {fused} N (the estimator alone on the frozen angle {alone} N)")
+    return (
+        f" A frozen encoder (stepwise, the plant's loop hunting on the frozen angle), from its detection, "
+        f"fused RMSE at {at} ms: " + "; ".join(cases) + "."
     )
 
 

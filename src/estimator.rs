@@ -662,6 +662,17 @@ impl VirtualSensor {
         self.adaptation.curve(&d.stiffness)
     }
 
+    /// The curve of Eq. (14) for the step of `d` that the estimator runs on: the adaptive
+    /// mode's, or the calibrated one.
+    #[inline]
+    pub fn curve(&self, p: &EstimatorParams, d: &Discretisation) -> StiffnessParams {
+        if p.adaptive.adaptive() {
+            self.adapted_curve(d)
+        } else {
+            d.stiffness
+        }
+    }
+
     /// The contact angle [rad] and stiffness scale [1] of the curve Eq. (14) runs on: the
     /// adaptive mode's estimates, in the method's mode the calibrated `contact_angle` and 1.
     pub fn curve_estimate(&self, p: &EstimatorParams) -> (f64, f64) {

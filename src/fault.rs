@@ -37,17 +37,20 @@
 //!   by the residual: both bias one model against the other in both directions.)
 //!
 //! Isolation: current faults touch the torque model only, encoder faults both. Fallback: on a
-//! current fault the fused output is the stiffness model; on a frozen encoder, the torque
-//! model at standstill (Eq. 10: its inertia term is the freeze's artefact), at least 0; once
-//! the angle has caught up, the stiffness model (the torque model's differentiator restarts
-//! at rest on the catch-up and settles); on both, the last estimate held. A fault clears
-//! `recovery_time` after its last evidence (hysteresis).
+//! current fault the fused output is the stiffness model; on a frozen or lost encoder, the
+//! stiffness model's curve at the angle of a [`Rotor`] run forward on the current from the
+//! last angle it could trust (the torque model's inertia term needs the encoder: at
+//! standstill it read the rotor's accelerations as force), at least 0; once the angle has
+//! caught up, the stiffness model (the torque model's differentiator restarts at rest on the
+//! catch-up and settles); on both, the last estimate held. A fault clears `recovery_time`
+//! after its last evidence (hysteresis).
 
 use serde::{Deserialize, Serialize};
 
 use crate::estimator::{
     Discretisation, Estimate, EstimatorParams, SampleStatus, StateError, VirtualSensor,
 };
+use crate::torque_balance::Rotor;
 
 /// The bounds of the detector's parameters, `(min, max)`, as in [`crate::estimator::bounds`].
 pub mod bounds {
@@ -384,13 +387,26 @@ impl Flag {
     }
 }
 
+/// The clamp force at the angle [N] of the static curve ([`VirtualSensor::curve`], at a lag
+/// `a0` its gain over `1 - a0`), that loads the [`Rotor`].
+#[inline]
+fn rotor_load(
+    sensor: &VirtualSensor,
+    p: &EstimatorParams,
+    d: &Discretisation,
+) -> impl Fn(f64) -> f64 + Copy {
+    let curve = sensor.curve(p, d);
+    let gain = 1.0 / (1.0 - curve.a0);
+    move |angle| gain * curve.input_force(angle)
+}
+
 /// The kind of an encoder fault, which decides the output while it lasts.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 enum EncoderFault {
     /// A jump, removed from the angle: the fused estimate on the corrected angle.
     #[default]
     Jump,
-    /// A still encoder: the torque model at standstill, at least 0.
+    /// A still (or lost) encoder: the curve at the rotor's angle, at least 0.
     Frozen,
     /// The angle caught up after a freeze, the differentiator restarted at rest there: the
     /// stiffness model on the angle, right again, while the torque model's speed and
@@ -432,6 +448,8 @@ pub struct FaultDetector {
     direct_quiet: f64,
     current_fault: Flag,
     encoder_fault: Flag,
+    /// The rotor run forward on the current ([`Rotor`]), none before the first angle.
+    rotor: Option<Rotor>,
     /// The output of the last sample [N].
     output: f64,
 }
@@ -466,6 +484,12 @@ impl FaultDetector {
         };
         within("fault detector output", self.output, p.force_limit)?;
         within("fault detector correction", self.correction, p.angle_limit)?;
+        let rotor = self.rotor.unwrap_or_default();
+        within(
+            "fault detector rotor angle",
+            rotor.angle,
+            2.0 * p.angle_limit,
+        )?;
         let fits = [Some(self.fit), self.fitted[0], self.fitted[1]];
         let encoder = self.encoder.unwrap_or_default();
         let (rate, interval) = encoder.rate.unwrap_or_default();
@@ -506,6 +530,7 @@ impl FaultDetector {
                     + encoder.before,
             ),
             ("rate", rate + interval),
+            ("rotor", rotor.speed + rotor.current),
         ] {
             within(quantity, value, f64::MAX)?;
         }
@@ -535,6 +560,19 @@ impl FaultDetector {
         }
         // A fault detected up to the last sample is not learned as drift.
         sensor.freeze_adaptation(self.fault_active());
+        let load = rotor_load(sensor, p, d);
+        if let Some(r) = self.rotor.as_mut() {
+            let plausible = current_q.is_finite() && current_q.abs() <= p.current_limit;
+            let current = if plausible { current_q } else { r.current };
+            // Within the corrected angles' range (raw and correction each within `angle_limit`).
+            r.advance(
+                &p.torque_balance,
+                load,
+                current,
+                d.step,
+                2.0 * p.angle_limit,
+            );
+        }
         if !motor_angle.is_finite() || motor_angle.abs() > p.angle_limit {
             // Skipped by the sensor; the next interval's speed is unknown: no jump test on it.
             if let Some(e) = self.encoder.as_mut() {
@@ -546,16 +584,17 @@ impl FaultDetector {
             if !lasted(self.lost, fp.stuck_time) || self.losts < MIN_INVALID {
                 return sensor.estimate();
             }
-            // A lost encoder, as a frozen one: the torque model at standstill on the current
-            // (a pad pulls no force); with the current lost too, the last estimate held.
+            // A lost encoder, as a frozen one: the curve at the rotor's angle (a pad pulls no
+            // force); with the current lost too, the last estimate held.
             self.encoder_fault.update(true, d.step, fp.recovery_time);
             self.encoder_kind = EncoderFault::Frozen;
             let current = current_q.is_finite() && current_q.abs() <= p.current_limit;
-            let output = if current && !self.current_fault.active {
-                d.at_rest.force(current_q)
-            } else {
-                self.output
-            };
+            let output =
+                if let (true, false, Some(r)) = (current, self.current_fault.active, self.rotor) {
+                    load(r.angle)
+                } else {
+                    self.output
+                };
             self.output = output.max(0.0).min(p.force_limit);
             sensor.fall_back(self.output, status);
             return sensor.estimate();
@@ -593,6 +632,7 @@ impl FaultDetector {
             && self
                 .current
                 .is_some_and(|c| c.to_bits() == current_q.to_bits());
+        let span = self.still + interval;
         let (angle, jumped, overran, caught_up) =
             self.encoder_check(fp, d, motor_angle, h, interval, held);
         let previous = self.current;
@@ -646,6 +686,7 @@ impl FaultDetector {
             self.imbalanced = 0.0;
         }
         let frozen = overran || (self.still > 0.0 && lasted(self.imbalanced, fp.frozen_time));
+        self.track_rotor(fp, angle, current, span);
 
         if !valid || stuck {
             // A fit over a broken current loop's motion says nothing of the sensor after it.
@@ -710,7 +751,7 @@ impl FaultDetector {
             (false, true) => match self.encoder_kind {
                 EncoderFault::Jump => e.clamp_force,
                 // A pad pulls no force: a current driving the motor back is no negative one.
-                EncoderFault::Frozen => at_rest.max(0.0),
+                EncoderFault::Frozen => self.rotor.map_or(0.0, |r| load(r.angle).max(0.0)),
                 EncoderFault::CaughtUp => e.stiffness,
             },
             // The last estimate, held; a pad pulls no force (a zero current's last samples
@@ -737,6 +778,35 @@ impl FaultDetector {
         }
         self.output = output;
         sensor.estimate()
+    }
+
+    /// The rotor on the corrected `angle` after `span` seconds since the last count: set to it
+    /// when the angle moved; at rest on it when still, unless the still could be a freeze: a
+    /// last motion too fast to stop unseen ([`FaultParams::angle_tolerance`] away at
+    /// `acceleration_limit`), a torque imbalance, or a freeze found; else run forward on the
+    /// current.
+    #[inline]
+    fn track_rotor(&mut self, fp: &FaultParams, angle: f64, current: f64, span: f64) {
+        let Some(r) = self.rotor.as_mut() else {
+            self.rotor = Some(Rotor {
+                angle,
+                speed: 0.0,
+                current,
+            });
+            return;
+        };
+        if self.still == 0.0 {
+            r.correct(angle, span);
+            return;
+        }
+        let v = self.encoder.map_or(0.0, |e| e.moving_speed);
+        let frozen = self.encoder_fault.active && self.encoder_kind == EncoderFault::Frozen;
+        if !frozen
+            && self.imbalanced == 0.0
+            && v * v <= 2.0 * fp.acceleration_limit * fp.angle_tolerance
+        {
+            r.rest_at(angle);
+        }
     }
 
     /// The jump and freeze tests on a finite raw angle: the corrected angle, whether it jumped
@@ -941,28 +1011,38 @@ mod tests {
         }
     }
 
-    /// The angle NaN for 20 ms: skipped as before for `stuck_time`, then a lost encoder (bit
-    /// 2), the output the torque model at standstill on the current, cleared `recovery_time`
-    /// after the angle is back. Before, only estimator_status said so, the estimate held.
+    /// The angle NaN for 20 ms in a hold: skipped as before for `stuck_time`, then a lost
+    /// encoder (bit 2), cleared `recovery_time` after the angle is back. The output is the
+    /// rotor's: at rest at the hold's angle, the current inside the stiction band, so the
+    /// stiffness model there (the torque model at standstill read the current's place in the
+    /// band as force: 2.0 kN off). Before, only estimator_status said so, the estimate held.
     #[test]
-    fn a_lost_encoder_is_an_encoder_fault_on_the_torque_model() {
+    fn a_lost_encoder_in_a_hold_reads_the_holds_force() {
         let p = EstimatorParams::DOCUMENTED;
-        let (out, status, _) = run(&p, 800, |k, x| {
-            if (200..300).contains(&k) {
-                (f64::NAN, x.1)
-            } else {
-                x
+        let hold = 22.0;
+        let force = p.stiffness.input_force(hold);
+        let tb = p.torque_balance;
+        let band = tb.friction_torque + tb.friction_load_coefficient * force;
+        let current = (tb.gear_gain * force + 0.9 * band) / tb.torque_constant;
+        let (out, status, _) = run(&p, 800, |k, _| {
+            // Slowing to a stop at `hold`; the current with a few mA of noise.
+            let angle = hold - (hold - 16.0) * (1.0 - k.min(100) as f64 / 100.0).powi(2);
+            let noise = (k % 7) as f64 * 1e-3;
+            match k {
+                0..100 => (angle, 10.0 + noise),
+                300..400 => (f64::NAN, current + noise),
+                _ => (angle, current + noise),
             }
         });
         let after = (p.fault.stuck_time / p.sample_period).ceil() as usize;
-        assert_eq!(status[200 + after - 2], 0);
-        assert_eq!(status[200 + after], status::ENCODER);
-        let rest = p.at_step(p.sample_period).at_rest.force(input(250).1);
-        assert_eq!(out[250].clamp_force, rest.max(0.0));
-        assert_eq!(out[250].status, SampleStatus::NonFinite);
+        assert_eq!(status[300 + after - 2], 0);
+        assert_eq!(status[300 + after], status::ENCODER);
+        assert_eq!(out[350].clamp_force, force);
+        assert!(p.at_step(p.sample_period).at_rest.force(current) - force > 600.0);
+        assert_eq!(out[350].status, SampleStatus::NonFinite);
         let clear = (p.fault.recovery_time / p.sample_period).round() as usize;
         assert_eq!(
-            (status[300 + clear - 5], status[300 + clear + 5]),
+            (status[400 + clear - 5], status[400 + clear + 5]),
             (status::ENCODER, 0)
         );
     }

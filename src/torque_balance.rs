@@ -245,6 +245,89 @@ impl Differentiator {
     pub const MEMORY_BANDWIDTHS: f64 = 40.0;
 }
 
+/// The motor and screw of Eq. (5)-(8) run forward from the q-axis current, where the encoder
+/// says nothing (frozen or lost): `J th'' = km i - gamma F(th) - s Tf(F)`, the load `F(th)` the
+/// stiffness model's curve at the angle, the friction `Tf(F)` of Eq. (9) against the motion, and
+/// at rest a stiction band: the screw stays while `|km i - gamma F|` is within `Tf(F)`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Rotor {
+    /// Motor angle [rad].
+    pub angle: f64,
+    /// Motor speed [rad/s].
+    pub speed: f64,
+    /// The current at the end of the last interval [A].
+    pub current: f64,
+}
+
+impl Rotor {
+    /// Longest substep [s]: the rotor's spring on the stiffness curve rings at about 190 rad/s
+    /// on the bench, its friction stops it within a substep.
+    pub const MAX_SUBSTEP: f64 = 2e-4;
+
+    /// Largest number of substeps of one interval: a longer interval is integrated over its
+    /// last `MAX_SUBSTEPS` substeps only (0.1 s), so that the work stays bounded at any step.
+    pub const MAX_SUBSTEPS: u32 = 500;
+
+    /// Integrates over `span` seconds, the current linear from the last interval's end to
+    /// `current`, with the clamp force `load(angle)` [N]. A rotor that would leave
+    /// `+-angle_limit` or turn non-finite (a curve that does not stiffen) stays where it was,
+    /// at rest.
+    #[inline]
+    pub fn advance(
+        &mut self,
+        p: &TorqueBalanceParams,
+        load: impl Fn(f64) -> f64,
+        current: f64,
+        span: f64,
+        angle_limit: f64,
+    ) {
+        if span.is_nan() || span <= 0.0 {
+            return;
+        }
+        let start = self.angle;
+        let n = Differentiator::substeps(span, Self::MAX_SUBSTEP).min(Self::MAX_SUBSTEPS);
+        let dt = (span / f64::from(n)).min(Self::MAX_SUBSTEP);
+        let from = 1.0 - f64::from(n) * dt / span;
+        let current_0 = self.current;
+        for j in 1..=n {
+            let f = from + (1.0 - from) * (f64::from(j) / f64::from(n));
+            let drive = p.torque_constant * (current_0 + f * (current - current_0));
+            let force = load(self.angle);
+            let drive = drive - p.gear_gain * force;
+            let band = p.friction_torque + p.friction_load_coefficient * force.abs();
+            if self.speed == 0.0 {
+                if drive.abs() > band {
+                    self.speed = dt * (drive - band.copysign(drive)) / p.inertia;
+                }
+            } else {
+                let speed = self.speed + dt * (drive - band.copysign(self.speed)) / p.inertia;
+                // Friction stops the screw; it does not turn it back.
+                self.speed = if speed * self.speed < 0.0 { 0.0 } else { speed };
+            }
+            self.angle += dt * self.speed;
+        }
+        if !(self.angle.abs() <= angle_limit && self.speed.is_finite()) {
+            self.rest_at(start);
+        }
+        self.current = current;
+    }
+
+    /// The encoder read `angle` after `span` seconds of no count: the rotor set there, its
+    /// speed corrected by half the prediction error over the span.
+    #[inline]
+    pub fn correct(&mut self, angle: f64, span: f64) {
+        self.speed += 0.5 * (angle - self.angle) / span;
+        self.angle = angle;
+    }
+
+    /// At rest at `angle`.
+    #[inline]
+    pub fn rest_at(&mut self, angle: f64) {
+        self.angle = angle;
+        self.speed = 0.0;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -325,6 +408,50 @@ mod tests {
         let m = whole.update(50.0, 3.0, wc, u32::MAX, 1e300 / f64::from(u32::MAX));
         assert!(m.speed.is_finite() && m.acceleration.is_finite(), "{m:?}");
         assert_eq!((m.angle, m.current), (50.0, 3.0));
+    }
+
+    #[test]
+    fn the_rotor_accelerates_against_friction_and_sticks_inside_the_band() {
+        // In the air gap (no load) 10 A drive (0.2 - 0.01) N m against the friction: the
+        // acceleration 1.9e4 rad/s^2, exact for the speed over 10 ms.
+        let mut r = Rotor {
+            current: 10.0,
+            ..Rotor::default()
+        };
+        r.advance(&P, |_| 0.0, 10.0, 1e-2, 1e4);
+        assert!((r.speed - 190.0).abs() < 1e-9, "{r:?}");
+        // Against a 9 kN load (0.18 N m, band 0.01 + 0.018 N m) 10 A stays at rest.
+        let mut r = Rotor {
+            angle: 3.0,
+            current: 10.0,
+            ..Rotor::default()
+        };
+        r.advance(&P, |_| 9000.0, 10.0, 1e-2, 1e4);
+        assert_eq!((r.angle, r.speed), (3.0, 0.0));
+        // Released at 50 rad/s, friction (1e3 rad/s^2) stops it within 50 ms; it does not
+        // turn it back.
+        let mut r = Rotor {
+            speed: 50.0,
+            ..Rotor::default()
+        };
+        r.advance(&P, |_| 0.0, 0.0, 1e-2, 1e4);
+        assert!((r.speed - 40.0).abs() < 1e-9, "{r:?}");
+        r.advance(&P, |_| 0.0, 0.0, 5e-2, 1e4);
+        assert_eq!(r.speed, 0.0);
+        // Any interval in bounded work: its last 0.1 s, 1.9e4 rad/s^2 for 0.1 s; a rotor that
+        // would run beyond the limit stays.
+        let mut r = Rotor {
+            current: 10.0,
+            ..Rotor::default()
+        };
+        r.advance(&P, |_| 0.0, 10.0, 1e300, 1e4);
+        assert!((r.speed - 1900.0).abs() < 1e-9, "{r:?}");
+        let mut r = Rotor {
+            current: 10.0,
+            ..Rotor::default()
+        };
+        r.advance(&P, |_| 0.0, 10.0, 1e300, 10.0);
+        assert_eq!((r.angle, r.speed), (0.0, 0.0));
     }
 
     #[test]

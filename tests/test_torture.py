@@ -813,6 +813,7 @@ STUCK_TIME = 1.5e-3  # [s] the estimator's stuck_time: a bad current for this lo
 # for good. The plant never returns exactly (its friction and hysteresis remember the path:
 # 0.3-0.7 N stay after a huge demand), hence its wider band.
 RECOVERY_TOLERANCE = {"estimator": 1.0, "plant": 10.0}  # [N]
+LOST_ENCODER_ERROR = 800.0  # [N]
 RECOVERY_BOUND = {"estimator": 500, "plant": 2_500}  # [samples], documented in docs/fmi.md
 
 
@@ -832,7 +833,7 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
     then the good inputs again. No output is ever NaN or infinite; each bad sample gives
     fmi2Warning and a non-zero estimator_status (a bad input holds the estimate until it has
     lasted stuck_time, then a bad current alone is a dropout, the stiffness model goes on; a bad
-    angle alone a lost encoder, the torque model at standstill; both, the estimate held); afterwards
+    angle alone a lost encoder, the rotor's fallback near the exact force; both, the estimate held); afterwards
     clamp_force is back within
     RECOVERY_TOLERANCE of the run that never saw the bad samples in at most
     RECOVERY_BOUND samples (measured: see the property 'recovery_samples')."""
@@ -846,7 +847,7 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
     force = lib.config["outputs"].index("clamp_force")
     stiffness = lib.config["outputs"].index("clamp_force_stiffness")
     status_vr = vrs(lib.vr("estimator_status"))
-    worst, measured = 0, {}
+    worst, measured, lost_error = 0, {}, 0.0
     for column in ([0], [1], [0, 1]):
         for value in BAD_VALUES:
             dirty_x = x.copy()
@@ -869,10 +870,14 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
                 # model goes on alone.
                 assert same(y[window, force], y[window, stiffness])
             elif column == [0]:
-                # A bad angle alone: a lost encoder (bit 1), the torque model at standstill on
-                # the current, (km i) / gamma, at least 0.
-                km, gamma = (float(lib.variables[n].start) for n in ("torque_constant", "gear_gain"))
-                assert same(y[window, force], np.maximum(km * x[window, 1] / gamma, 0.0))
+                # A bad angle alone: a lost encoder (bit 1), the curve at the angle of the rotor
+                # run forward on the current, at rest in this 6.7 kN hold: within
+                # LOST_ENCODER_ERROR of the exact force (measured 706.7 N, the stiffness model on
+                # the true angle 716.2 N; the torque model at standstill, the fallback before,
+                # 2270.1 N).
+                exact = stepwise["clamp_force"][k0 : k0 + n][window]
+                lost_error = max(lost_error, float(np.abs(y[window, force] - exact).max()))
+                assert lost_error <= LOST_ENCODER_ERROR, (value, lost_error)
             else:
                 # Both: the last estimate, held.
                 assert same(y[window, force], np.repeat(y[bad_at - 1 : bad_at, force], BAD_WINDOW - held))
@@ -883,6 +888,7 @@ def test_nan_inf_and_huge_inputs_never_reach_clamp_force_and_the_estimate_recove
             assert lib.fmi2GetInteger(i.c, status_vr, 1, C.byref(code)) == OK and code.value == 0
             i.free()
     record_property("recovery_samples", worst)
+    print(f"estimator: a lost encoder's fallback at most {lost_error:.1f} N from the exact force")
     print(f"estimator recovery [samples] by (input columns, value): {measured}")
     print(f"estimator: clamp_force within {RECOVERY_TOLERANCE[lib.name]} N of the clean run {worst} samples after the bad inputs")
 

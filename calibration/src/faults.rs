@@ -502,6 +502,65 @@ pub fn fallback(p: &EstimatorParams) -> Result<Vec<Fallback>, CalibrationError> 
         .collect()
 }
 
+/// The encoder freezes of [`encoder_fallback`]: label, onset [s], duration [s].
+pub const ENCODER_FALLBACK_CASES: [(&str, f64, f64); 2] = [
+    ("frozen 0.3 s in the apply to 7 kN", APPLY, 0.3),
+    ("frozen 0.8 s from the 1.25 kN hold", HOLD, 0.8),
+];
+
+/// The fused estimate while a frozen encoder is reported: the rotor's angle on the stiffness
+/// model's curve ([`emb_force::fault`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EncoderFallback {
+    pub case: String,
+    /// The communication step [s].
+    pub step: f64,
+    /// From the fault's detection to its end: the fused RMSE and largest error, and the RMSE
+    /// of the estimator alone on the same inputs (the frozen angle) [N].
+    pub rmse: f64,
+    pub max_error: f64,
+    pub alone_rmse: f64,
+}
+
+/// [`ENCODER_FALLBACK_CASES`] at 0.2 and 1 ms on the stepwise profile, the plant's loop on its
+/// own sensors (it hunts on the frozen angle, the force swings by kilonewtons).
+///
+/// # Errors
+/// [`CalibrationError::Data`] if a freeze is never detected.
+pub fn encoder_fallback(p: &EstimatorParams) -> Result<Vec<EncoderFallback>, CalibrationError> {
+    let cases: Vec<_> = [2e-4, 1e-3]
+        .into_iter()
+        .flat_map(|h| ENCODER_FALLBACK_CASES.map(|c| (h, c)))
+        .collect();
+    cases
+        .par_iter()
+        .map(|&(h, (case, onset, duration))| {
+            let plant = faulted(FaultKind::EncoderStuck, onset, duration, 1.0);
+            let t = run(p, Profile::Stepwise, plant, h, (0.0, onset + duration));
+            let k0 = (onset / h).round() as usize;
+            let detected = k0
+                + t.status[k0..]
+                    .iter()
+                    .position(|&s| s & status::ENCODER != 0)
+                    .ok_or_else(|| {
+                        CalibrationError::data(case, "the frozen encoder is never detected")
+                    })?;
+            let (fused, exact) = (&t.fused[detected..], &t.exact[detected..]);
+            Ok(EncoderFallback {
+                case: case.to_owned(),
+                step: h,
+                rmse: rmse(fused, exact),
+                max_error: fused
+                    .iter()
+                    .zip(exact)
+                    .map(|(f, x)| (f - x).abs())
+                    .fold(0.0, f64::max),
+                alone_rmse: rmse(&t.plain[detected..], exact),
+            })
+        })
+        .collect()
+}
+
 /// The plant presets and variants of the fault-free runs, by name.
 fn variants() -> Vec<(String, PlantParams)> {
     let presets = ["@hot", "@worn", "@method-like"].map(str::to_owned);
@@ -661,6 +720,7 @@ pub struct FaultReport {
     pub fallback_step: f64,
     pub fallback_after: f64,
     pub fallback: Vec<Fallback>,
+    pub encoder_fallback: Vec<EncoderFallback>,
     pub fault_free: Vec<FaultFree>,
 }
 
@@ -675,6 +735,7 @@ impl FaultReport {
             fallback_step: FALLBACK_STEP,
             fallback_after: FALLBACK_AFTER,
             fallback: fallback(p)?,
+            encoder_fallback: encoder_fallback(p)?,
             fault_free: fault_free(p),
         })
     }
@@ -682,9 +743,10 @@ impl FaultReport {
     /// The detection table (docs/faults.md), the fallback figures and the fault-free runs.
     pub fn markdown(&self) -> String {
         format!(
-            "{}\n{}\n{}",
+            "{}\n{}{}\n{}",
             detection_table(&self.detection),
             fallback_lines(&self.fallback, self.fallback_after),
+            encoder_fallback_lines(&self.encoder_fallback),
             fault_free_lines(&self.fault_free)
         )
     }
@@ -747,6 +809,22 @@ pub fn fallback_lines(runs: &[Fallback], after: f64) -> String {
                     |c| format!("{:.1} ms", c * 1e3)
                 ),
                 f.worst_difference * 100.0
+            )
+        })
+        .collect()
+}
+
+/// One line per encoder fallback run.
+pub fn encoder_fallback_lines(runs: &[EncoderFallback]) -> String {
+    runs.iter()
+        .map(|f| {
+            format!(
+                "encoder {} at {} ms: from its detection, fused RMSE {:.1} N (max {:.0} N), the estimator alone {:.1} N\n",
+                f.case,
+                f.step * 1e3,
+                f.rmse,
+                f.max_error,
+                f.alone_rmse
             )
         })
         .collect()

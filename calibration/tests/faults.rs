@@ -106,6 +106,77 @@ fn a_current_fault_falls_back_to_the_stiffness_model_and_recovers() {
     }
 }
 
+/// A frozen encoder, once found, falls back to the rotor run forward on the current: in the
+/// apply (the plant's loop hunting on the frozen angle, the force swinging 2-12 kN) within
+/// 1.2 kN RMSE at 0.2 and 1 ms, in the hold likewise (the torque model at standstill, the
+/// fallback before, was 19.4 kN and 19.3 kN off there, worse than the estimator alone: it read
+/// the rotor's accelerations as force), and at most a fifth of the estimator alone.
+#[test]
+fn a_frozen_encoder_falls_back_to_the_rotor_on_the_current() {
+    let runs = faults::encoder_fallback(&params()).unwrap();
+    print!("{}", faults::encoder_fallback_lines(&runs));
+    for f in &runs {
+        assert!(f.rmse <= 1200.0, "{} at {}: {}", f.case, f.step, f.rmse);
+        assert!(
+            f.rmse <= 0.2 * f.alone_rmse,
+            "{} at {}: {f:?}",
+            f.case,
+            f.step
+        );
+    }
+}
+
+/// A lost encoder (the angle NaN) on a healthy plant, the force following the stepwise
+/// demand: once found, the rotor runs on the current alone, in the apply to 7 kN, the 1.25 kN
+/// hold and the release to 0, at 0.2 and 1 ms. Measured: RMSE 72-448 N, at most 747 N off (the
+/// stiffness model on the true angle: 66-502 N RMSE); the torque model at standstill, the
+/// fallback before, reached 34.6 kN through the apply.
+#[test]
+fn a_lost_encoder_runs_the_rotor_on_the_current() {
+    let p = params();
+    for h in [2e-4, 1e-3] {
+        let d = p.at_step(h);
+        for (onset, duration) in [
+            (faults::APPLY, 0.3),
+            (faults::HOLD, 0.5),
+            (faults::RELEASE, 0.3),
+        ] {
+            let mut rig = Plant::new(Default::default());
+            let (mut sensor, mut detector) = (VirtualSensor::new(&p), FaultDetector::default());
+            let (mut squares, mut samples, mut worst) = (0.0, 0, 0.0f64);
+            for k in 0..((onset + duration) / h).round() as usize {
+                let t = k as f64 * h;
+                let out = rig.outputs();
+                let angle = if t >= onset {
+                    f64::NAN
+                } else {
+                    out.motor_angle
+                };
+                let e = detector.step(&mut sensor, &p, &d, angle, out.motor_current_q);
+                if t >= onset && detector.status() != 0 {
+                    let error = e.clamp_force - out.clamp_force;
+                    (squares, samples, worst) =
+                        (squares + error * error, samples + 1, worst.max(error.abs()));
+                }
+                let demand = Profile::Stepwise.demand(t);
+                rig.advance_by(
+                    h,
+                    &Inputs {
+                        force_demand: demand,
+                        ..Inputs::default()
+                    },
+                );
+            }
+            let rmse = (squares / f64::from(samples)).sqrt();
+            println!("lost encoder from {onset} s for {duration} s at {} ms: RMSE {rmse:.1} N, max {worst:.0} N", h * 1e3);
+            assert!(
+                samples > 0 && rmse <= 600.0 && worst <= 1000.0,
+                "{onset} {h}: {rmse} {worst}"
+            );
+        }
+    }
+}
+
 /// In the adaptive mode a detected fault freezes the adapted curve (a fault is never learned
 /// as drift); with the detector off the same run learns the stuck current.
 #[test]

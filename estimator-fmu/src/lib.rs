@@ -191,7 +191,7 @@ impl Model for EstimatorFmu {
         model_identifier: "EmbForceEstimator",
         description: "Virtual clamping-force sensor of an electro-mechanical brake: dynamic stiffness and torque balance models fused by a Kalman filter",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 12,
+        state_version: 13,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -275,7 +275,7 @@ impl Model for EstimatorFmu {
         fmi2::integer_output! {
             vr: vr::FAULT_STATUS,
             name: "fault_status",
-            description: "Sensor faults detected (bits): 1 = current sensor (clamp_force is the stiffness model), 2 = encoder (a jump, removed from the angle; a freeze, or an angle NaN or beyond angle_limit for stuck_time: clamp_force is the torque model at standstill); 0 = none",
+            description: "Sensor faults detected (bits): 1 = current sensor (clamp_force is the stiffness model), 2 = encoder (a jump, removed from the angle; a freeze, or an angle NaN or beyond angle_limit for stuck_time: clamp_force is the stiffness model at the angle of a rotor model run on the current); 0 = none",
             get: |m| m.detector.status() as i32,
         },
         fmi2::real_parameter! {
