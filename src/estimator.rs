@@ -662,14 +662,14 @@ impl VirtualSensor {
         self.adaptation.curve(&d.stiffness)
     }
 
-    /// The curve of Eq. (14) for the step of `d` that the estimator runs on: the adaptive
-    /// mode's, or the calibrated one.
+    /// The curve of Eq. (14) that the estimator runs on, from the `calibrated` one (that of
+    /// a step, or `p.stiffness`): the adaptive mode's, or that one.
     #[inline]
-    pub fn curve(&self, p: &EstimatorParams, d: &Discretisation) -> StiffnessParams {
+    pub fn curve(&self, p: &EstimatorParams, calibrated: &StiffnessParams) -> StiffnessParams {
         if p.adaptive.adaptive() {
-            self.adapted_curve(d)
+            self.adaptation.curve(calibrated)
         } else {
-            d.stiffness
+            *calibrated
         }
     }
 

@@ -387,17 +387,19 @@ impl Flag {
     }
 }
 
-/// The clamp force at the angle [N] of the static curve ([`VirtualSensor::curve`], at a lag
-/// `a0` its gain over `1 - a0`), that loads the [`Rotor`].
+/// The clamp force at the angle [N] of the static curve ([`VirtualSensor::curve`] at the
+/// reference period, at a lag `a0` its gain over `1 - a0`) and its slope [N/rad], that load the
+/// [`Rotor`].
 #[inline]
-fn rotor_load(
-    sensor: &VirtualSensor,
-    p: &EstimatorParams,
-    d: &Discretisation,
-) -> impl Fn(f64) -> f64 + Copy {
-    let curve = sensor.curve(p, d);
+fn rotor_load(sensor: &VirtualSensor, p: &EstimatorParams) -> impl Fn(f64) -> (f64, f64) + Copy {
+    let curve = sensor.curve(p, &p.stiffness);
     let gain = 1.0 / (1.0 - curve.a0);
-    move |angle| gain * curve.input_force(angle)
+    move |angle| {
+        (
+            gain * curve.input_force(angle),
+            gain * curve.input_slope(angle),
+        )
+    }
 }
 
 /// The kind of an encoder fault, which decides the output while it lasts.
@@ -560,7 +562,7 @@ impl FaultDetector {
         }
         // A fault detected up to the last sample is not learned as drift.
         sensor.freeze_adaptation(self.fault_active());
-        let load = rotor_load(sensor, p, d);
+        let load = rotor_load(sensor, p);
         if let Some(r) = self.rotor.as_mut() {
             let plausible = current_q.is_finite() && current_q.abs() <= p.current_limit;
             let current = if plausible { current_q } else { r.current };
@@ -585,16 +587,16 @@ impl FaultDetector {
                 return sensor.estimate();
             }
             // A lost encoder, as a frozen one: the curve at the rotor's angle (a pad pulls no
-            // force); with the current lost too, the last estimate held.
+            // force), before any angle the torque model at standstill; with the current lost
+            // too, the last estimate held.
             self.encoder_fault.update(true, d.step, fp.recovery_time);
             self.encoder_kind = EncoderFault::Frozen;
             let current = current_q.is_finite() && current_q.abs() <= p.current_limit;
-            let output =
-                if let (true, false, Some(r)) = (current, self.current_fault.active, self.rotor) {
-                    load(r.angle)
-                } else {
-                    self.output
-                };
+            let output = match (current && !self.current_fault.active, self.rotor) {
+                (true, Some(r)) => load(r.angle).0,
+                (true, None) => d.at_rest.force(current_q),
+                (false, _) => self.output,
+            };
             self.output = output.max(0.0).min(p.force_limit);
             sensor.fall_back(self.output, status);
             return sensor.estimate();
@@ -751,7 +753,7 @@ impl FaultDetector {
             (false, true) => match self.encoder_kind {
                 EncoderFault::Jump => e.clamp_force,
                 // A pad pulls no force: a current driving the motor back is no negative one.
-                EncoderFault::Frozen => self.rotor.map_or(0.0, |r| load(r.angle).max(0.0)),
+                EncoderFault::Frozen => self.rotor.map_or(0.0, |r| load(r.angle).0.max(0.0)),
                 EncoderFault::CaughtUp => e.stiffness,
             },
             // The last estimate, held; a pad pulls no force (a zero current's last samples

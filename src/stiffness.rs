@@ -38,6 +38,16 @@ impl StiffnessParams {
         ((self.a3 * th + self.a2) * th + self.a1) * th
     }
 
+    /// The slope of [`StiffnessParams::input_force`] over the motor angle [N/rad].
+    #[inline]
+    pub fn input_slope(&self, motor_angle: f64) -> f64 {
+        if motor_angle <= self.contact_angle {
+            return 0.0;
+        }
+        let th = motor_angle - self.contact_angle;
+        (3.0 * self.a3 * th + 2.0 * self.a2) * th + self.a1
+    }
+
     /// Eq. (14): `F(k) = a3*th^3 + a2*th^2 + a1*th + a0*F(k-1)`.
     #[inline]
     pub fn force(&self, motor_angle: f64, previous_force: f64) -> f64 {

@@ -269,14 +269,16 @@ impl Rotor {
     pub const MAX_SUBSTEPS: u32 = 500;
 
     /// Integrates over `span` seconds, the current linear from the last interval's end to
-    /// `current`, with the clamp force `load(angle)` [N]. A rotor that would leave
-    /// `+-angle_limit` or turn non-finite (a curve that does not stiffen) stays where it was,
-    /// at rest.
+    /// `current`, with the clamp force and its slope over the angle, `load(angle)` [N, N/rad].
+    /// Semi-implicit Euler with the load's stiffening taken implicitly (linearised), so that
+    /// a small inertia stays stable. A rotor that would leave `+-angle_limit` or turn
+    /// non-finite (`inertia = 0` in free travel, a curve that softens) stays where it was, at
+    /// rest.
     #[inline]
     pub fn advance(
         &mut self,
         p: &TorqueBalanceParams,
-        load: impl Fn(f64) -> f64,
+        load: impl Fn(f64) -> (f64, f64),
         current: f64,
         span: f64,
         angle_limit: f64,
@@ -291,16 +293,19 @@ impl Rotor {
         let current_0 = self.current;
         for j in 1..=n {
             let f = from + (1.0 - from) * (f64::from(j) / f64::from(n));
-            let drive = p.torque_constant * (current_0 + f * (current - current_0));
-            let force = load(self.angle);
-            let drive = drive - p.gear_gain * force;
+            let (force, slope) = load(self.angle);
+            let drive =
+                p.torque_constant * (current_0 + f * (current - current_0)) - p.gear_gain * force;
             let band = p.friction_torque + p.friction_load_coefficient * force.abs();
+            // J (w' - w) = dt (drive - gamma k dt w' - friction), k the load's slope.
+            let mass = p.inertia + dt * dt * p.gear_gain * slope.max(0.0);
             if self.speed == 0.0 {
                 if drive.abs() > band {
-                    self.speed = dt * (drive - band.copysign(drive)) / p.inertia;
+                    self.speed = dt * (drive - band.copysign(drive)) / mass;
                 }
             } else {
-                let speed = self.speed + dt * (drive - band.copysign(self.speed)) / p.inertia;
+                let speed =
+                    (p.inertia * self.speed + dt * (drive - band.copysign(self.speed))) / mass;
                 // Friction stops the screw; it does not turn it back.
                 self.speed = if speed * self.speed < 0.0 { 0.0 } else { speed };
             }
@@ -418,7 +423,7 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| 0.0, 10.0, 1e-2, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 10.0, 1e-2, 1e4);
         assert!((r.speed - 190.0).abs() < 1e-9, "{r:?}");
         // Against a 9 kN load (0.18 N m, band 0.01 + 0.018 N m) 10 A stays at rest.
         let mut r = Rotor {
@@ -426,7 +431,7 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| 9000.0, 10.0, 1e-2, 1e4);
+        r.advance(&P, |_| (9000.0, 0.0), 10.0, 1e-2, 1e4);
         assert_eq!((r.angle, r.speed), (3.0, 0.0));
         // Released at 50 rad/s, friction (1e3 rad/s^2) stops it within 50 ms; it does not
         // turn it back.
@@ -434,9 +439,9 @@ mod tests {
             speed: 50.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| 0.0, 0.0, 1e-2, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 0.0, 1e-2, 1e4);
         assert!((r.speed - 40.0).abs() < 1e-9, "{r:?}");
-        r.advance(&P, |_| 0.0, 0.0, 5e-2, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 0.0, 5e-2, 1e4);
         assert_eq!(r.speed, 0.0);
         // Any interval in bounded work: its last 0.1 s, 1.9e4 rad/s^2 for 0.1 s; a rotor that
         // would run beyond the limit stays.
@@ -444,13 +449,13 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| 0.0, 10.0, 1e300, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 10.0, 1e300, 1e4);
         assert!((r.speed - 1900.0).abs() < 1e-9, "{r:?}");
         let mut r = Rotor {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| 0.0, 10.0, 1e300, 10.0);
+        r.advance(&P, |_| (0.0, 0.0), 10.0, 1e300, 10.0);
         assert_eq!((r.angle, r.speed), (0.0, 0.0));
     }
 

@@ -128,7 +128,7 @@ fn a_frozen_encoder_falls_back_to_the_rotor_on_the_current() {
 
 /// A lost encoder (the angle NaN) on a healthy plant, the force following the stepwise
 /// demand: once found, the rotor runs on the current alone, in the apply to 7 kN, the 1.25 kN
-/// hold and the release to 0, at 0.2 and 1 ms. Measured: RMSE 72-448 N, at most 747 N off (the
+/// hold and the release to 0, at 0.2 and 1 ms. Measured: RMSE 73-463 N, at most 774 N off (the
 /// stiffness model on the true angle: 66-502 N RMSE); the torque model at standstill, the
 /// fallback before, reached 34.6 kN through the apply.
 #[test]

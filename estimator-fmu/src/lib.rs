@@ -52,7 +52,8 @@ A fused estimate that is not finite or beyond <code>force_limit</code> restarts 
 current-sensor fault (NaN/Inf or beyond <code>current_limit</code> for <code>stuck_time</code>, a reading exactly repeated for
 <code>stuck_time</code>, or an offset or gain error in the free-motion fit of the torque model below contact): <code>clamp_force</code> is
 then the stiffness model. Bit 1 is an encoder fault: a jump (an angle step beyond <code>acceleration_limit</code>), removed from
-every later angle, or a frozen encoder: <code>clamp_force</code> is then the torque model at standstill. Both: the last estimate is held.
+every later angle, or a frozen or lost encoder: <code>clamp_force</code> is then the stiffness model at the angle of a rotor model run forward on the
+current (Eq. 8 with stiction). Both: the last estimate is held.
 A fault clears <code>recovery_time</code> after its last evidence; a change of <code>fault_status</code> is logged once.</p>
 <h2>Parameter file</h2>
 <p>The parameters' start values are read at <code>fmi2Instantiate</code> from <code>resources/parameters.json</code>,
