@@ -348,7 +348,7 @@ impl EstimatorParams {
                 step / f64::from(substeps)
             },
             at_rest: self.torque_balance.at_rest(),
-            fault: FaultConstants::new(&self.fault, step),
+            fault: FaultConstants::new(&self.fault, a0, step),
         }
     }
 }

@@ -10,8 +10,9 @@
 //!   what the last acceleration explains, is removed from every later angle (a lost count
 //!   does not come back), so both models go on with the corrected angle. Beyond the bound the
 //!   same way at the next sample too, the motion outran the prediction (a stop at a high
-//!   force): no jump, the first is given back. Not tested while a current fault is active (a
-//!   broken current loop drives the motor beyond the limit) nor after a skipped sample.
+//!   force): no jump, the first is given back. While a current fault is active (a broken
+//!   current loop drives the motor beyond the limit) against [`CURRENT_FAULT_ACCELERATION`]
+//!   times the limit, at steps up to 0.5 ms only; not after a skipped sample.
 //! - **Encoder frozen**: the angle exactly repeated while the motor must be moving: after
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
@@ -50,7 +51,7 @@ use serde::{Deserialize, Serialize};
 use crate::estimator::{
     Discretisation, Estimate, EstimatorParams, SampleStatus, StateError, VirtualSensor,
 };
-use crate::torque_balance::Rotor;
+use crate::torque_balance::{Rotor, RotorSubsteps};
 
 /// The bounds of the detector's parameters, `(min, max)`, as in [`crate::estimator::bounds`].
 pub mod bounds {
@@ -212,13 +213,18 @@ impl Default for FaultParams {
 pub struct FaultConstants {
     /// The jump test's bound after an interval of `h` as well.
     jump_bound: f64,
+    /// The rotor's substeps over `h`, and its load's gain over the curve, `1 / (1 - a0)`.
+    rotor: RotorSubsteps,
+    load_gain: f64,
 }
 
 impl FaultConstants {
-    /// The constants for the step `h`.
-    pub fn new(fp: &FaultParams, h: f64) -> Self {
+    /// The constants for the step `h`, Eq. (14)'s lag `a0` at the reference period.
+    pub fn new(fp: &FaultParams, a0: f64, h: f64) -> Self {
         FaultConstants {
             jump_bound: jump_bound(fp, h, h),
+            rotor: Rotor::substeps(h),
+            load_gain: 1.0 / (1.0 - a0),
         }
     }
 }
@@ -227,8 +233,25 @@ impl FaultConstants {
 /// quantisation margin and the motion `acceleration_limit` allows.
 #[inline]
 fn jump_bound(fp: &FaultParams, h: f64, h1: f64) -> f64 {
-    fp.angle_tolerance * (1.0 + h / h1) + fp.acceleration_limit * h * (h + h1) / 2.0
+    jump_bound_at(fp, fp.acceleration_limit, h, h1)
 }
+
+/// [`jump_bound`] at the acceleration limit `limit` [rad/s^2].
+#[inline]
+fn jump_bound_at(fp: &FaultParams, limit: f64, h: f64, h1: f64) -> f64 {
+    fp.angle_tolerance * (1.0 + h / h1) + limit * h * (h + h1) / 2.0
+}
+
+/// How far beyond `acceleration_limit` a broken current loop may drive the motor: the jump
+/// test's limit while a current fault is active. Measured on the stepwise profile, current
+/// faults of every kind at five onsets, steps 0.1-2 ms: the angle's second difference beyond
+/// its quantisation margin up to 2.5 x (a zero reading in the apply at 0.5-1 ms).
+const CURRENT_FAULT_ACCELERATION: f64 = 4.0;
+
+/// Longest step of the jump test while a current fault is active [s]: beyond, the broken
+/// loop's motion within one step is not told from a jump (at 1 ms a 1 rad jump in the
+/// stepwise hold with a stuck reading was removed as 1.54 rad).
+const CURRENT_FAULT_MAX_STEP: f64 = 5e-4 * (1.0 + 1e-9);
 
 /// The encoder history of the jump and freeze tests.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -391,9 +414,12 @@ impl Flag {
 /// reference period, at a lag `a0` its gain over `1 - a0`) and its slope [N/rad], that load the
 /// [`Rotor`].
 #[inline]
-fn rotor_load(sensor: &VirtualSensor, p: &EstimatorParams) -> impl Fn(f64) -> (f64, f64) + Copy {
-    let curve = sensor.curve(p, &p.stiffness);
-    let gain = 1.0 / (1.0 - curve.a0);
+fn rotor_load(
+    sensor: &VirtualSensor,
+    p: &EstimatorParams,
+    d: &Discretisation,
+) -> impl Fn(f64) -> (f64, f64) + Copy {
+    let (curve, gain) = (sensor.curve(p, &p.stiffness), d.fault.load_gain);
     move |angle| {
         (
             gain * curve.input_force(angle),
@@ -562,7 +588,7 @@ impl FaultDetector {
         }
         // A fault detected up to the last sample is not learned as drift.
         sensor.freeze_adaptation(self.fault_active());
-        let load = rotor_load(sensor, p);
+        let load = rotor_load(sensor, p, d);
         if let Some(r) = self.rotor.as_mut() {
             let plausible = current_q.is_finite() && current_q.abs() <= p.current_limit;
             let current = if plausible { current_q } else { r.current };
@@ -571,7 +597,7 @@ impl FaultDetector {
                 &p.torque_balance,
                 load,
                 current,
-                d.step,
+                &d.fault.rotor,
                 2.0 * p.angle_limit,
             );
         }
@@ -622,8 +648,9 @@ impl FaultDetector {
                 return sensor.step(p, d, motor_angle, current_q);
             }
         }
-        if self.invalid > 0.0 {
-            // Samples were skipped: the last interval is unknown, no jump test on this one.
+        if !valid && sensor.skipped() > 0.0 {
+            // A dropout's skipped samples: the last interval is unknown, no jump test on this
+            // one (after a shorter burst, on the interval with them).
             if let Some(e) = self.encoder.as_mut() {
                 e.rate = None;
             }
@@ -870,16 +897,27 @@ impl FaultDetector {
                     && self.imbalanced > 0.0
                     && moved * self.drive > 0.0
                     && moved.abs() <= reach + fp.angle_tolerance);
-            // A current fault may drive the motor beyond the acceleration a working current
-            // loop allows: no jump then either.
             // After samples the master held, the motor went on at its speed from before.
             let resumed = span > interval
                 && prev.held
                 && (angle - (prev.angle + prev.before * span)).abs() <= jump_bound(fp, span, span);
-            if let (Some((v1, h1)), false, false) = (prev.rate, self.current_fault.active, resumed)
-            {
+            // A current fault may drive the motor beyond the acceleration a working current
+            // loop allows: a wider bound then, and at short steps only.
+            let limit = if self.current_fault.active {
+                CURRENT_FAULT_ACCELERATION * fp.acceleration_limit
+            } else {
+                fp.acceleration_limit
+            };
+            let tested = !self.current_fault.active
+                || (interval <= CURRENT_FAULT_MAX_STEP
+                    && prev
+                        .rate
+                        .is_some_and(|(_, h1)| h1 <= CURRENT_FAULT_MAX_STEP));
+            if let (Some((v1, h1)), true, false) = (prev.rate, tested, resumed) {
                 let excess = angle - (prev.angle + v1 * interval);
-                let bound = if h1 == h && interval == h {
+                let bound = if self.current_fault.active {
+                    jump_bound_at(fp, limit, interval, h1)
+                } else if h1 == h && interval == h {
                     d.fault.jump_bound
                 } else {
                     jump_bound(fp, interval, h1)
@@ -909,7 +947,7 @@ impl FaultDetector {
                 }
                 if !caught_up {
                     let a = (v - v1) / ((interval + h1) / 2.0);
-                    acceleration = a.clamp(-fp.acceleration_limit, fp.acceleration_limit);
+                    acceleration = a.clamp(-limit, limit);
                 }
             }
             if resumed {

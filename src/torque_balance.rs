@@ -245,6 +245,14 @@ impl Differentiator {
     pub const MEMORY_BANDWIDTHS: f64 = 40.0;
 }
 
+/// The substeps of one interval of a [`Rotor`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RotorSubsteps {
+    n: u32,
+    dt: f64,
+    from: f64,
+}
+
 /// The motor and screw of Eq. (5)-(8) run forward from the q-axis current, where the encoder
 /// says nothing (frozen or lost): `J th'' = km i - gamma F(th) - s Tf(F)`, the load `F(th)` the
 /// stiffness model's curve at the angle, the friction `Tf(F)` of Eq. (9) against the motion, and
@@ -268,31 +276,42 @@ impl Rotor {
     /// last `MAX_SUBSTEPS` substeps only (0.1 s), so that the work stays bounded at any step.
     pub const MAX_SUBSTEPS: u32 = 500;
 
-    /// Integrates over `span` seconds, the current linear from the last interval's end to
-    /// `current`, with the clamp force and its slope over the angle, `load(angle)` [N, N/rad].
-    /// Semi-implicit Euler with the load's stiffening taken implicitly (linearised), so that
-    /// a small inertia stays stable. A rotor that would leave `+-angle_limit` or turn
-    /// non-finite (`inertia = 0` in free travel, a curve that softens) stays where it was, at
-    /// rest.
+    /// The substeps of an interval of `span` seconds (> 0): their number and length, and the
+    /// fraction of the interval before them (0 but beyond `MAX_SUBSTEPS`).
+    pub fn substeps(span: f64) -> RotorSubsteps {
+        let n = Differentiator::substeps(span, Self::MAX_SUBSTEP).min(Self::MAX_SUBSTEPS);
+        let dt = (span / f64::from(n)).min(Self::MAX_SUBSTEP);
+        RotorSubsteps {
+            n,
+            dt,
+            from: 1.0 - f64::from(n) * dt / span,
+        }
+    }
+
+    /// Integrates over an interval in the substeps `steps` ([`Rotor::substeps`]), the current
+    /// linear from the last interval's end to `current`, with the clamp force and its slope
+    /// over the angle, `load(angle)` [N, N/rad]. Semi-implicit Euler with the load's
+    /// stiffening taken implicitly (linearised), so that a small inertia stays stable. A rotor
+    /// that would leave `+-angle_limit` or turn non-finite (`inertia = 0` in free travel, a
+    /// curve that softens) stays where it was, at rest.
     #[inline]
     pub fn advance(
         &mut self,
         p: &TorqueBalanceParams,
         load: impl Fn(f64) -> (f64, f64),
         current: f64,
-        span: f64,
+        steps: &RotorSubsteps,
         angle_limit: f64,
     ) {
-        if span.is_nan() || span <= 0.0 {
-            return;
-        }
+        let (n, dt, from) = (steps.n, steps.dt, steps.from);
         let start = self.angle;
-        let n = Differentiator::substeps(span, Self::MAX_SUBSTEP).min(Self::MAX_SUBSTEPS);
-        let dt = (span / f64::from(n)).min(Self::MAX_SUBSTEP);
-        let from = 1.0 - f64::from(n) * dt / span;
         let current_0 = self.current;
         for j in 1..=n {
-            let f = from + (1.0 - from) * (f64::from(j) / f64::from(n));
+            let f = if n == 1 {
+                1.0
+            } else {
+                from + (1.0 - from) * (f64::from(j) / f64::from(n))
+            };
             let (force, slope) = load(self.angle);
             let drive =
                 p.torque_constant * (current_0 + f * (current - current_0)) - p.gear_gain * force;
@@ -423,7 +442,7 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 10.0, 1e-2, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e-2), 1e4);
         assert!((r.speed - 190.0).abs() < 1e-9, "{r:?}");
         // Against a 9 kN load (0.18 N m, band 0.01 + 0.018 N m) 10 A stays at rest.
         let mut r = Rotor {
@@ -431,7 +450,7 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (9000.0, 0.0), 10.0, 1e-2, 1e4);
+        r.advance(&P, |_| (9000.0, 0.0), 10.0, &Rotor::substeps(1e-2), 1e4);
         assert_eq!((r.angle, r.speed), (3.0, 0.0));
         // Released at 50 rad/s, friction (1e3 rad/s^2) stops it within 50 ms; it does not
         // turn it back.
@@ -439,9 +458,9 @@ mod tests {
             speed: 50.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 0.0, 1e-2, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 0.0, &Rotor::substeps(1e-2), 1e4);
         assert!((r.speed - 40.0).abs() < 1e-9, "{r:?}");
-        r.advance(&P, |_| (0.0, 0.0), 0.0, 5e-2, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 0.0, &Rotor::substeps(5e-2), 1e4);
         assert_eq!(r.speed, 0.0);
         // Any interval in bounded work: its last 0.1 s, 1.9e4 rad/s^2 for 0.1 s; a rotor that
         // would run beyond the limit stays.
@@ -449,13 +468,13 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 10.0, 1e300, 1e4);
+        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e300), 1e4);
         assert!((r.speed - 1900.0).abs() < 1e-9, "{r:?}");
         let mut r = Rotor {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 10.0, 1e300, 10.0);
+        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e300), 10.0);
         assert_eq!((r.angle, r.speed), (0.0, 0.0));
     }
 

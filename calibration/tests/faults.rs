@@ -10,7 +10,7 @@
 use calibration::faults::{self, faulted, FaultReport, FALLBACK_AFTER};
 use emb_force::estimator::EstimatorParams;
 use emb_force::estimator::VirtualSensor;
-use emb_force::fault::FaultDetector;
+use emb_force::fault::{status, FaultDetector};
 use plant::{FaultKind, Inputs, Plant, Profile};
 
 /// A file of target/fmu/report/, which `./build-fmu` writes.
@@ -172,6 +172,66 @@ fn a_lost_encoder_runs_the_rotor_on_the_current() {
             assert!(
                 samples > 0 && rmse <= 600.0 && worst <= 1000.0,
                 "{onset} {h}: {rmse} {worst}"
+            );
+        }
+    }
+}
+
+/// A 1 rad encoder jump while a current fault is active (stuck, NaN or zero from the onset, 0.3
+/// s, the jump 100 ms after it), at steps up to 0.5 ms: found within 10 ms (measured: at once)
+/// and removed to within 0.1 rad (measured: 0.925-1.013 rad); the same faults without a jump remove
+/// nothing. At 1 and 2 ms the test is off while a current fault is active (on, a 1 rad jump in
+/// the hold with a stuck reading was removed as 1.54 rad at 1 ms).
+#[test]
+fn a_jump_during_a_current_fault_is_found_and_removed() {
+    let p = params();
+    let run = |h: f64, kind: FaultKind, onset: f64, jump: f64| {
+        let d = p.at_step(h);
+        let mut rig = Plant::new(faulted(kind, onset, 0.3, 1.0));
+        let (mut sensor, mut detector) = (VirtualSensor::new(&p), FaultDetector::default());
+        let at = onset + 0.1;
+        let mut found = None;
+        for k in 0..((onset + 0.3) / h).round() as usize {
+            let t = k as f64 * h;
+            let out = rig.outputs();
+            let angle = out.motor_angle + if t >= at { jump } else { 0.0 };
+            detector.step(&mut sensor, &p, &d, angle, out.motor_current_q);
+            if t >= at && found.is_none() && detector.status() & status::ENCODER != 0 {
+                found = Some(t - at);
+            }
+            let demand = Profile::Stepwise.demand(t);
+            rig.advance_by(
+                h,
+                &Inputs {
+                    force_demand: demand,
+                    ..Inputs::default()
+                },
+            );
+        }
+        (found, detector.angle_correction())
+    };
+    use FaultKind::{CurrentNan, CurrentStuck, CurrentZero};
+    for h in [1e-4, 2e-4, 5e-4] {
+        for (kind, onset, jump) in [
+            (CurrentStuck, faults::APPLY, 1.0),
+            (CurrentNan, faults::APPLY, 1.0),
+            (CurrentStuck, faults::HOLD, 1.0),
+            (CurrentZero, faults::HOLD, -1.0),
+        ] {
+            let (found, correction) = run(h, kind, onset, jump);
+            println!("{kind:?} from {onset} s, jump {jump} rad at {} ms: found after {found:?} s, {correction:.3} rad removed", h * 1e3);
+            assert!(
+                found.is_some_and(|t| t <= 0.01),
+                "{kind:?} {onset} {h}: {found:?}"
+            );
+            assert!(
+                (correction + jump).abs() <= 0.1,
+                "{kind:?} {onset} {h}: {correction}"
+            );
+            assert_eq!(
+                run(h, kind, onset, 0.0),
+                (None, 0.0),
+                "{kind:?} {onset} {h}"
             );
         }
     }
