@@ -12,7 +12,9 @@
 //!   same way at the next sample too, the motion outran the prediction (a stop at a high
 //!   force): no jump, the first is given back. While a current fault is active (a broken
 //!   current loop drives the motor beyond the limit) against [`CURRENT_FAULT_ACCELERATION`]
-//!   times the limit, at steps up to 0.5 ms only; not after a skipped sample.
+//!   times the limit, at steps up to 0.5 ms and from a moving angle only (a still one may be
+//!   a master's held sample, which a dropout's current cannot show); not after a skipped
+//!   sample.
 //! - **Encoder frozen**: the angle exactly repeated while the motor must be moving: after
 //!   a last motion too fast to stop within the still time at `acceleration_limit`, or while
 //!   the current's torque and the stiffness model's load disagree by more than
@@ -902,14 +904,15 @@ impl FaultDetector {
                 && prev.held
                 && (angle - (prev.angle + prev.before * span)).abs() <= jump_bound(fp, span, span);
             // A current fault may drive the motor beyond the acceleration a working current
-            // loop allows: a wider bound then, and at short steps only.
+            // loop allows: a wider bound then, at short steps and after a moving angle only.
             let limit = if self.current_fault.active {
                 CURRENT_FAULT_ACCELERATION * fp.acceleration_limit
             } else {
                 fp.acceleration_limit
             };
             let tested = !self.current_fault.active
-                || (interval <= CURRENT_FAULT_MAX_STEP
+                || (span == interval
+                    && interval <= CURRENT_FAULT_MAX_STEP
                     && prev
                         .rate
                         .is_some_and(|(_, h1)| h1 <= CURRENT_FAULT_MAX_STEP));
@@ -1055,7 +1058,7 @@ mod tests {
     /// encoder (bit 2), cleared `recovery_time` after the angle is back. The output is the
     /// rotor's: at rest at the hold's angle, the current inside the stiction band, so the
     /// stiffness model there (the torque model at standstill read the current's place in the
-    /// band as force: 2.0 kN off). Before, only estimator_status said so, the estimate held.
+    /// band as force: 0.66 kN off). Before, only estimator_status said so, the estimate held.
     #[test]
     fn a_lost_encoder_in_a_hold_reads_the_holds_force() {
         let p = EstimatorParams::DOCUMENTED;
@@ -1085,6 +1088,29 @@ mod tests {
             (status[400 + clear - 5], status[400 + clear + 5]),
             (status::ENCODER, 0)
         );
+    }
+
+    /// A current dropout (NaN from samples 100-104) under a master that refreshes its inputs
+    /// every 5th sample while the motor turns at 300 rad/s: no jump. (Tested after the held
+    /// samples against one sample's bound, every 0.3 rad move was a jump: 29.4 rad removed.)
+    #[test]
+    fn held_samples_in_a_current_dropout_are_no_jump() {
+        let p = EstimatorParams::DOCUMENTED;
+        for start in 100..105 {
+            let (_, status, detector) = run(&p, 600, |k, _| {
+                // Fresh every sample until 50, then every 5th.
+                let fresh = if k < 50 { k } else { k - k % 5 };
+                let angle = 16.0 + 300.0 * fresh as f64 * 2e-4;
+                let current = if k >= start {
+                    f64::NAN
+                } else {
+                    20.0 + (fresh % 7) as f64 * 0.05
+                };
+                (angle, current)
+            });
+            assert_eq!(status[599], status::CURRENT, "{start}");
+            assert_eq!(detector.angle_correction(), 0.0, "{start}");
+        }
     }
 
     #[test]

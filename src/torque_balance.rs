@@ -268,8 +268,8 @@ pub struct Rotor {
 }
 
 impl Rotor {
-    /// Longest substep [s]: the rotor's spring on the stiffness curve rings at about 190 rad/s
-    /// on the bench, its friction stops it within a substep.
+    /// Longest substep [s]: the rotor's spring on the stiffness curve rings at 25-110 rad/s on
+    /// the bench (0-30 kN), a few hundredths of a radian per substep.
     pub const MAX_SUBSTEP: f64 = 2e-4;
 
     /// Largest number of substeps of one interval: a longer interval is integrated over its

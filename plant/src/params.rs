@@ -292,8 +292,8 @@ pub struct PlantParams {
     /// Clearance-mode speed-command limit \[rad/s\]. Chosen for this bench.
     pub release_speed_limit: f64,
     /// Speed-command limit while an encoder fault is reported \[rad/s\]: the force feedback
-    /// of an estimator without the encoder misses the rotor's inertia, so the rotor's kinetic
-    /// energy, which then overshoots the force, is kept small. Chosen for this bench: 100
+    /// of an estimator without the encoder is a model's (its rotor run on the current), so the
+    /// rotor's kinetic energy, which would overshoot the force, is kept small. Chosen for this bench: 100
     /// rad/s.
     pub encoder_fault_speed_limit: f64,
     /// Minimum closing speed command while the fed-back force is below `approach_force`
