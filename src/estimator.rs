@@ -657,11 +657,6 @@ impl VirtualSensor {
         self.adaptation_frozen = frozen;
     }
 
-    /// The adaptive mode's curve of Eq. (14) for the step of `d` (that of the last sample).
-    pub fn adapted_curve(&self, d: &Discretisation) -> StiffnessParams {
-        self.adaptation.curve(&d.stiffness)
-    }
-
     /// The curve of Eq. (14) that the estimator runs on, from the `calibrated` one (that of
     /// a step, or `p.stiffness`): the adaptive mode's, or that one.
     #[inline]

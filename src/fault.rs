@@ -590,10 +590,10 @@ impl FaultDetector {
         }
         // A fault detected up to the last sample is not learned as drift.
         sensor.freeze_adaptation(self.fault_active());
+        let valid = current_q.is_finite() && current_q.abs() <= p.current_limit;
         let load = rotor_load(sensor, p, d);
         if let Some(r) = self.rotor.as_mut() {
-            let plausible = current_q.is_finite() && current_q.abs() <= p.current_limit;
-            let current = if plausible { current_q } else { r.current };
+            let current = if valid { current_q } else { r.current };
             // Within the corrected angles' range (raw and correction each within `angle_limit`).
             r.advance(
                 &p.torque_balance,
@@ -619,8 +619,7 @@ impl FaultDetector {
             // too, the last estimate held.
             self.encoder_fault.update(true, d.step, fp.recovery_time);
             self.encoder_kind = EncoderFault::Frozen;
-            let current = current_q.is_finite() && current_q.abs() <= p.current_limit;
-            let output = match (current && !self.current_fault.active, self.rotor) {
+            let output = match (valid && !self.current_fault.active, self.rotor) {
                 (true, Some(r)) => load(r.angle).0,
                 (true, None) => d.at_rest.force(current_q),
                 (false, _) => self.output,
@@ -637,7 +636,6 @@ impl FaultDetector {
         self.lost = 0.0;
         self.losts = 0;
         let h = d.step;
-        let valid = current_q.is_finite() && current_q.abs() <= p.current_limit;
         // A bad current is skipped (as without the detector) until it has lasted
         // `stuck_time`: then it is a dropout, and the angle goes on alone.
         if valid {
@@ -918,12 +916,10 @@ impl FaultDetector {
                         .is_some_and(|(_, h1)| h1 <= CURRENT_FAULT_MAX_STEP));
             if let (Some((v1, h1)), true, false) = (prev.rate, tested, resumed) {
                 let excess = angle - (prev.angle + v1 * interval);
-                let bound = if self.current_fault.active {
-                    jump_bound_at(fp, limit, interval, h1)
-                } else if h1 == h && interval == h {
+                let bound = if !self.current_fault.active && h1 == h && interval == h {
                     d.fault.jump_bound
                 } else {
-                    jump_bound(fp, interval, h1)
+                    jump_bound_at(fp, limit, interval, h1)
                 };
                 if excess.abs() > bound && catching_up {
                     caught_up = true;

@@ -73,7 +73,7 @@ impl AdaptiveOutputs {
                     d.substeps,
                     d.substep,
                 );
-                let curve = sensor.adapted_curve(&d);
+                let curve = sensor.curve(&p, &d.stiffness);
                 let sign = p.torque_balance.sign(motion.speed);
                 (
                     sign,

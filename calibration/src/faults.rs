@@ -31,6 +31,15 @@ pub struct Trace {
     pub status: Vec<u32>,
 }
 
+impl Trace {
+    /// The first sample at `from` [s] or later with the `fault_status` bit `bit` set (at the
+    /// constant step of the tables' runs).
+    fn first(&self, from: f64, bit: u32) -> Option<usize> {
+        let k0 = (from / self.h).round() as usize;
+        Some(k0 + self.status[k0..].iter().position(|&s| s & bit != 0)?)
+    }
+}
+
 /// Runs `profile` on `plant` at the constant step `h` with the estimator `p` and its fault
 /// detector, and beside it the estimator alone; keeps the samples of `span` [s] (from, to).
 pub fn run(
@@ -383,9 +392,7 @@ impl DetectionRow {
 
 /// The first sample at or after `from` [s] with `bit` set, as a delay from `reference` [s].
 fn delay(t: &Trace, from: f64, reference: f64, bit: u32) -> Option<f64> {
-    let k0 = (from / t.h).round() as usize;
-    let k = t.status[k0..].iter().position(|&s| s & bit != 0)?;
-    Some((k0 + k) as f64 * t.h - reference)
+    Some(t.first(from, bit)? as f64 * t.h - reference)
 }
 
 /// The detection delay of every case of [`CASES`] at every step of [`DETECTION_STEPS`], and
@@ -473,16 +480,12 @@ pub fn fallback(p: &EstimatorParams) -> Result<Vec<Fallback>, CalibrationError> 
             );
             let k0 = (onset / h).round() as usize;
             let k1 = ((onset + duration) / h).round() as usize;
-            let detected = k0
-                + t.status[k0..]
-                    .iter()
-                    .position(|&s| s & status::CURRENT != 0)
-                    .ok_or_else(|| {
-                        CalibrationError::data(
-                            &format!("fallback {kind:?} {m}"),
-                            "the current fault is never detected",
-                        )
-                    })?;
+            let detected = t.first(onset, status::CURRENT).ok_or_else(|| {
+                CalibrationError::data(
+                    &format!("fallback {kind:?} {m}"),
+                    "the current fault is never detected",
+                )
+            })?;
             let from = if kind == CurrentOffset { detected } else { k0 };
             let ratio = rmse(&t.fused[from..k1], &t.exact[from..k1])
                 / rmse(&t.stiffness[from..k1], &t.exact[from..k1]);
@@ -537,14 +540,9 @@ pub fn encoder_fallback(p: &EstimatorParams) -> Result<Vec<EncoderFallback>, Cal
         .map(|&(h, (case, onset, duration))| {
             let plant = faulted(FaultKind::EncoderStuck, onset, duration, 1.0);
             let t = run(p, Profile::Stepwise, plant, h, (0.0, onset + duration));
-            let k0 = (onset / h).round() as usize;
-            let detected = k0
-                + t.status[k0..]
-                    .iter()
-                    .position(|&s| s & status::ENCODER != 0)
-                    .ok_or_else(|| {
-                        CalibrationError::data(case, "the frozen encoder is never detected")
-                    })?;
+            let detected = t.first(onset, status::ENCODER).ok_or_else(|| {
+                CalibrationError::data(case, "the frozen encoder is never detected")
+            })?;
             let (fused, exact) = (&t.fused[detected..], &t.exact[detected..]);
             Ok(EncoderFallback {
                 case: case.to_owned(),

@@ -126,6 +126,36 @@ fn a_frozen_encoder_falls_back_to_the_rotor_on_the_current() {
     }
 }
 
+/// The stepwise profile on `plant` at the step `h` up to `end` [s], the estimator with its
+/// detector fed the plant's current and `angle(t, encoder angle)`; after each sample
+/// `each(t, fused estimate, exact force, detector)`.
+fn stepwise_with_angle(
+    p: &EstimatorParams,
+    plant: plant::PlantParams,
+    h: f64,
+    end: f64,
+    angle: impl Fn(f64, f64) -> f64,
+    mut each: impl FnMut(f64, f64, f64, &FaultDetector),
+) {
+    let d = p.at_step(h);
+    let mut rig = Plant::new(plant);
+    let (mut sensor, mut detector) = (VirtualSensor::new(p), FaultDetector::default());
+    for k in 0..(end / h).round() as usize {
+        let t = k as f64 * h;
+        let out = rig.outputs();
+        let a = angle(t, out.motor_angle);
+        let fused = detector
+            .step(&mut sensor, p, &d, a, out.motor_current_q)
+            .clamp_force;
+        each(t, fused, out.clamp_force, &detector);
+        let inputs = Inputs {
+            force_demand: Profile::Stepwise.demand(t),
+            ..Inputs::default()
+        };
+        rig.advance_by(h, &inputs);
+    }
+}
+
 /// A lost encoder (the angle NaN) on a healthy plant, the force following the stepwise
 /// demand: once found, the rotor runs on the current alone, in the apply to 7 kN, the 1.25 kN
 /// hold and the release to 0, at 0.2 and 1 ms. Measured: RMSE 73-463 N, at most 774 N off (the
@@ -135,38 +165,27 @@ fn a_frozen_encoder_falls_back_to_the_rotor_on_the_current() {
 fn a_lost_encoder_runs_the_rotor_on_the_current() {
     let p = params();
     for h in [2e-4, 1e-3] {
-        let d = p.at_step(h);
         for (onset, duration) in [
             (faults::APPLY, 0.3),
             (faults::HOLD, 0.5),
             (faults::RELEASE, 0.3),
         ] {
-            let mut rig = Plant::new(Default::default());
-            let (mut sensor, mut detector) = (VirtualSensor::new(&p), FaultDetector::default());
             let (mut squares, mut samples, mut worst) = (0.0, 0, 0.0f64);
-            for k in 0..((onset + duration) / h).round() as usize {
-                let t = k as f64 * h;
-                let out = rig.outputs();
-                let angle = if t >= onset {
-                    f64::NAN
-                } else {
-                    out.motor_angle
-                };
-                let e = detector.step(&mut sensor, &p, &d, angle, out.motor_current_q);
-                if t >= onset && detector.status() != 0 {
-                    let error = e.clamp_force - out.clamp_force;
-                    (squares, samples, worst) =
-                        (squares + error * error, samples + 1, worst.max(error.abs()));
-                }
-                let demand = Profile::Stepwise.demand(t);
-                rig.advance_by(
-                    h,
-                    &Inputs {
-                        force_demand: demand,
-                        ..Inputs::default()
-                    },
-                );
-            }
+            let lost = |t: f64, a: f64| if t >= onset { f64::NAN } else { a };
+            stepwise_with_angle(
+                &p,
+                Default::default(),
+                h,
+                onset + duration,
+                lost,
+                |t, fused, exact, detector| {
+                    if t >= onset && detector.status() != 0 {
+                        let error = fused - exact;
+                        (squares, samples, worst) =
+                            (squares + error * error, samples + 1, worst.max(error.abs()));
+                    }
+                },
+            );
             let rmse = (squares / f64::from(samples)).sqrt();
             println!("lost encoder from {onset} s for {duration} s at {} ms: RMSE {rmse:.1} N, max {worst:.0} N", h * 1e3);
             assert!(
@@ -186,29 +205,23 @@ fn a_lost_encoder_runs_the_rotor_on_the_current() {
 fn a_jump_during_a_current_fault_is_found_and_removed() {
     let p = params();
     let run = |h: f64, kind: FaultKind, onset: f64, jump: f64| {
-        let d = p.at_step(h);
-        let mut rig = Plant::new(faulted(kind, onset, 0.3, 1.0));
-        let (mut sensor, mut detector) = (VirtualSensor::new(&p), FaultDetector::default());
         let at = onset + 0.1;
-        let mut found = None;
-        for k in 0..((onset + 0.3) / h).round() as usize {
-            let t = k as f64 * h;
-            let out = rig.outputs();
-            let angle = out.motor_angle + if t >= at { jump } else { 0.0 };
-            detector.step(&mut sensor, &p, &d, angle, out.motor_current_q);
-            if t >= at && found.is_none() && detector.status() & status::ENCODER != 0 {
-                found = Some(t - at);
-            }
-            let demand = Profile::Stepwise.demand(t);
-            rig.advance_by(
-                h,
-                &Inputs {
-                    force_demand: demand,
-                    ..Inputs::default()
-                },
-            );
-        }
-        (found, detector.angle_correction())
+        let (mut found, mut correction) = (None, 0.0);
+        let jumped = |t: f64, a: f64| if t >= at { a + jump } else { a };
+        stepwise_with_angle(
+            &p,
+            faulted(kind, onset, 0.3, 1.0),
+            h,
+            onset + 0.3,
+            jumped,
+            |t, _, _, detector| {
+                if t >= at && found.is_none() && detector.status() & status::ENCODER != 0 {
+                    found = Some(t - at);
+                }
+                correction = detector.angle_correction();
+            },
+        );
+        (found, correction)
     };
     use FaultKind::{CurrentNan, CurrentStuck, CurrentZero};
     for h in [1e-4, 2e-4, 5e-4] {
