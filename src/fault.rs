@@ -520,6 +520,7 @@ impl FaultDetector {
             rotor.angle,
             2.0 * p.angle_limit,
         )?;
+        within("fault detector rotor stop", rotor.stop, 2.0 * p.angle_limit)?;
         let fits = [Some(self.fit), self.fitted[0], self.fitted[1]];
         let encoder = self.encoder.unwrap_or_default();
         let (rate, interval) = encoder.rate.unwrap_or_default();
@@ -817,11 +818,7 @@ impl FaultDetector {
     #[inline]
     fn track_rotor(&mut self, fp: &FaultParams, angle: f64, current: f64, span: f64) {
         let Some(r) = self.rotor.as_mut() else {
-            self.rotor = Some(Rotor {
-                angle,
-                speed: 0.0,
-                current,
-            });
+            self.rotor = Some(Rotor::at(angle, current));
             return;
         };
         if self.still == 0.0 {

@@ -256,7 +256,9 @@ pub struct RotorSubsteps {
 /// The motor and screw of Eq. (5)-(8) run forward from the q-axis current, where the encoder
 /// says nothing (frozen or lost): `J th'' = km i - gamma F(th) - s Tf(F)`, the load `F(th)` the
 /// stiffness model's curve at the angle, the friction `Tf(F)` of Eq. (9) against the motion, and
-/// at rest a stiction band: the screw stays while `|km i - gamma F|` is within `Tf(F)`.
+/// at rest a stiction band: the screw stays while `|km i - gamma F|` is within `Tf(F)`. The
+/// lowest angle the encoder showed is its stop: the model has no viscous term, and a release
+/// on it alone overran the motor's released position by tens of radians.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Rotor {
     /// Motor angle [rad].
@@ -265,6 +267,8 @@ pub struct Rotor {
     pub speed: f64,
     /// The current at the end of the last interval [A].
     pub current: f64,
+    /// The lowest angle shown [rad].
+    pub stop: f64,
 }
 
 impl Rotor {
@@ -329,11 +333,24 @@ impl Rotor {
                 self.speed = if speed * self.speed < 0.0 { 0.0 } else { speed };
             }
             self.angle += dt * self.speed;
+            if self.angle < self.stop {
+                self.rest_at(self.stop);
+            }
         }
         if !(self.angle.abs() <= angle_limit && self.speed.is_finite()) {
             self.rest_at(start);
         }
         self.current = current;
+    }
+
+    /// At rest at the first angle shown.
+    pub fn at(angle: f64, current: f64) -> Self {
+        Rotor {
+            angle,
+            speed: 0.0,
+            current,
+            stop: angle,
+        }
     }
 
     /// The encoder read `angle` after `span` seconds of no count: the rotor set there, its
@@ -342,13 +359,15 @@ impl Rotor {
     pub fn correct(&mut self, angle: f64, span: f64) {
         self.speed += 0.5 * (angle - self.angle) / span;
         self.angle = angle;
+        self.stop = self.stop.min(angle);
     }
 
-    /// At rest at `angle`.
+    /// At rest at `angle` (one shown or one it reached).
     #[inline]
     pub fn rest_at(&mut self, angle: f64) {
         self.angle = angle;
         self.speed = 0.0;
+        self.stop = self.stop.min(angle);
     }
 }
 
@@ -476,6 +495,13 @@ mod tests {
         };
         r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e300), 10.0);
         assert_eq!((r.angle, r.speed), (0.0, 0.0));
+        // Driven back, it stops at the lowest angle shown and starts from there.
+        let mut r = Rotor::at(2.0, -10.0);
+        r.correct(1.5, 1e-3);
+        r.advance(&P, |_| (0.0, 0.0), -10.0, &Rotor::substeps(1e-2), 1e4);
+        assert_eq!((r.angle, r.speed), (1.5, 0.0));
+        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e-2), 1e4);
+        assert!(r.angle > 1.5 && r.speed > 0.0, "{r:?}");
     }
 
     #[test]

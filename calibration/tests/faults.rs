@@ -196,6 +196,57 @@ fn a_lost_encoder_runs_the_rotor_on_the_current() {
     }
 }
 
+/// An encoder lost for good at the first release of the stepwise run (1.809 s, then 30 s of
+/// releases, applies and holds), at 0.2 and 1 ms: the rotor on the current alone stops at the
+/// lowest angle the encoder showed (the released position), so that each apply starts from
+/// there. Measured: RMSE 584 / 549 N, at most 3.4 / 3.2 kN off (the stiffness model on the
+/// true angle 436 N). Without the stop each release overran the released position by tens of
+/// radians: 2.4 / 1.7 kN RMSE, up to 73 kN.
+#[test]
+fn an_encoder_lost_for_good_starts_each_apply_from_the_released_position() {
+    let p = params();
+    for h in [2e-4, 1e-3] {
+        let (onset, end) = (faults::RELEASE, Profile::Stepwise.duration());
+        let d = p.at_step(h);
+        let mut truth = VirtualSensor::new(&p);
+        let (mut squares, mut alone, mut samples, mut worst) = (0.0, 0.0, 0, 0.0f64);
+        let true_angle = std::cell::Cell::new(0.0);
+        stepwise_with_angle(
+            &p,
+            Default::default(),
+            h,
+            end,
+            |t, a| {
+                true_angle.set(a);
+                if t >= onset {
+                    f64::NAN
+                } else {
+                    a
+                }
+            },
+            |t, fused, exact, detector| {
+                let stiffness = truth.step(&p, &d, true_angle.get(), 0.0).stiffness;
+                if t >= onset && detector.status() != 0 {
+                    let error = fused - exact;
+                    (squares, samples, worst) =
+                        (squares + error * error, samples + 1, worst.max(error.abs()));
+                    alone += (stiffness - exact).powi(2);
+                }
+            },
+        );
+        let rmse = (squares / f64::from(samples)).sqrt();
+        let alone = (alone / f64::from(samples)).sqrt();
+        println!(
+            "encoder lost from {onset} s to {end} s at {} ms: RMSE {rmse:.1} N, max {worst:.0} N (the stiffness model on the true angle {alone:.1} N)",
+            h * 1e3
+        );
+        assert!(
+            samples as f64 >= 0.99 * (end - onset) / h && rmse <= 800.0 && worst <= 5000.0,
+            "{h}: {samples} {rmse} {worst}"
+        );
+    }
+}
+
 /// A 1 rad encoder jump while a current fault is active (stuck, NaN or zero from the onset, 0.3
 /// s, the jump 100 ms after it), at steps up to 0.5 ms: found within 10 ms (measured: at once)
 /// and removed to within 0.1 rad (measured: 0.925-1.013 rad); the same faults without a jump remove

@@ -192,7 +192,7 @@ impl Model for EstimatorFmu {
         model_identifier: "EmbForceEstimator",
         description: "Virtual clamping-force sensor of an electro-mechanical brake: dynamic stiffness and torque balance models fused by a Kalman filter",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 13,
+        state_version: 14,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
