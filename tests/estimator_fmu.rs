@@ -246,6 +246,50 @@ fn nan_and_inf_inputs_skip_the_sample_and_the_next_good_one_bridges_their_time()
 }
 
 #[test]
+fn a_flickering_input_is_one_episode_logged_once_per_status() {
+    // A NaN current every 2nd sample, then NaN and 1e300 in turn, 0.8 s each: a warning per
+    // status, not per sample (before: 2,000 and 4,001 lines), and one line once the input
+    // has stayed good for 0.05 s.
+    let f = Fmu::ready("flicker");
+    let mut k = 0;
+    for bad in [[f64::NAN; 2], [f64::NAN, 1e300]] {
+        let before = f.log.len();
+        for j in 0..4000 {
+            let (angle, current) = input(k);
+            let current = if j % 2 == 0 { bad[j / 2 % 2] } else { current };
+            let (s, out) = step(&f, k, (angle, current));
+            assert_eq!(s, if j % 2 == 0 { WARNING } else { OK }, "step {k}");
+            assert!(out[0].is_finite(), "step {k}");
+            k += 1;
+        }
+        let lines: Vec<_> = f.log[before..].iter().map(|l| l.2.clone()).collect();
+        assert_eq!(
+            lines.len(),
+            usize::from(bad[1].is_finite()) + 1,
+            "{lines:?}"
+        );
+        assert!(
+            lines.iter().all(|m| m.contains("logged once per episode")),
+            "{lines:?}"
+        );
+        let before = f.log.len();
+        for _ in 0..300 {
+            assert_eq!(step(&f, k, input(k)).0, OK);
+            k += 1;
+        }
+        let lines: Vec<_> = f.log[before..].iter().map(|l| l.2.clone()).collect();
+        assert_eq!(lines.len(), 1, "{lines:?}");
+        assert!(
+            lines[0].contains(&format!(
+                "has been 0 for 0.05 s, after {} unusual steps",
+                2000
+            )),
+            "{lines:?}"
+        );
+    }
+}
+
+#[test]
 fn fmu_state_round_trips_continue_bit_identically() {
     let f = Fmu::ready("states");
     for k in 0..700 {

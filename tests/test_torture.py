@@ -995,6 +995,23 @@ def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_pr
     print(f"plant, defaults: |clamp_force - clean| [N] over the last 0.4 s after a huge demand: {lasting}")
 
 
+def test_a_flickering_plant_input_is_one_episode(libraries):
+    """A NaN force_demand every 2nd step for 0.8 s is one episode: one warning, and one line
+    once the demand has stayed finite for 0.05 s (before: a line per refused step)."""
+    lib = libraries["plant"]
+    n, bad_at, bad = 8_000, 1_000, 4_000
+    x = series("plant", n)
+    x[bad_at : bad_at + bad : 2, 0] = math.nan
+    i = lib.ready()
+    statuses, y = i.run(x)
+    i.free()
+    assert np.isfinite(y).all()
+    assert statuses[bad_at : bad_at + bad : 2].tolist() == [WARNING] * (bad // 2)
+    episode = [(status, message) for status, _, message, _ in i.log if "force_demand" in message]
+    assert [status for status, _ in episode] == [WARNING, OK], episode
+    assert f"after {bad // 2} refused steps" in episode[1][1], episode
+
+
 def test_any_step_size_is_bounded_work_or_refused(libraries):
     """A communication step of 1e300 s: the estimator takes it (the differentiator integrates
     the end of a long interval only, from its steady state), the next step's outputs finite, in

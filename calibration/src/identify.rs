@@ -72,6 +72,9 @@ const A0_TOLERANCE: f64 = 1e-13;
 /// runs the GA's decoupled kernel. If the error at this `a0` is no smaller than at 0, the
 /// search stops at `a0 = 0`.
 const A0_NEGLIGIBLE: f64 = 1e-9;
+/// A force at rest below this share of the peak is a tare offset, not a log starting in
+/// contact.
+const TARE_FRACTION: f64 = 0.05;
 /// Most refits of the contact angle.
 const CONTACT_ITERATIONS: usize = 20;
 /// Speed above which a ramp sample counts as moving [rad/s].
@@ -225,9 +228,9 @@ pub fn identify_with(
     })
 }
 
-/// Reference force above which a sample counts as in contact (see the module docs). NaN
-/// samples (of the angle while at rest, of the force) are left out.
-pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
+/// Mean and standard deviation of the reference force while the motor rests at the start of
+/// the recording, and the samples they are of (at least 10), NaN samples left out.
+fn rest_level(angle: &[f64], force: &[f64]) -> Option<(f64, f64, usize)> {
     let first = angle.iter().copied().find(|a| !a.is_nan());
     let rest = angle
         .iter()
@@ -238,14 +241,64 @@ pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
         .copied()
         .filter(|f| !f.is_nan())
         .collect();
-    let sigma = if rest.len() >= 10 {
+    (rest.len() >= 10).then(|| {
         let mean = rest.iter().sum::<f64>() / rest.len() as f64;
-        (rest.iter().map(|f| (f - mean) * (f - mean)).sum::<f64>() / (rest.len() - 1) as f64).sqrt()
-    } else {
-        0.0
-    };
+        let sigma = (rest.iter().map(|f| (f - mean) * (f - mean)).sum::<f64>()
+            / (rest.len() - 1) as f64)
+            .sqrt();
+        (mean, sigma, rest.len())
+    })
+}
+
+/// Reference force above which a sample counts as in contact (see the module docs). NaN
+/// samples (of the angle while at rest, of the force) are left out.
+pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
+    let sigma = rest_level(angle, force).map_or(0.0, |(_, sigma, _)| sigma);
     let peak = force.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
     (CONTACT_SIGMAS * sigma).max(CONTACT_FRACTION * peak)
+}
+
+/// Refuses a reference force that reads beyond the contact threshold at rest but is small
+/// against its peak: a force sensor's tare offset, which moves the contact found and every
+/// constant fitted (a +100 N offset found no contact, a -100 N one fitted a3 2.7 x).
+fn check_tare(angle: &[f64], force: &[f64], origin: &str) -> Result<(), CalibrationError> {
+    let threshold = contact_threshold(angle, force);
+    let peak = force.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
+    match rest_level(angle, force) {
+        Some((mean, sigma, n)) if mean.abs() > threshold && mean.abs() < TARE_FRACTION * peak => {
+            Err(CalibrationError::data(
+                origin,
+                format!(
+                    "the reference force reads {mean:.1} N (standard deviation {sigma:.1} N) over the \
+                     {n} samples the motor rests at the start, beyond the contact threshold \
+                     {threshold:.1} N: a tare offset of the force sensor; zero it, or remove it \
+                     with --offset COLUMN={:.1} (COLUMN the reference's, e.g. clamp_force_sensor)",
+                    -mean
+                ),
+            ))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// Whether, over the samples above `threshold`, the force falls with the angle (their
+/// covariance is negative).
+fn falls_with_angle(angle: &[f64], force: &[f64], threshold: f64) -> bool {
+    let contact: Vec<(f64, f64)> = angle
+        .iter()
+        .zip(force)
+        .filter(|(a, f)| a.is_finite() && **f > threshold)
+        .map(|(&a, &f)| (a, f))
+        .collect();
+    let n = contact.len() as f64;
+    let (ma, mf) = contact
+        .iter()
+        .fold((0.0, 0.0), |(sa, sf), (a, f)| (sa + a / n, sf + f / n));
+    contact
+        .iter()
+        .map(|(a, f)| (a - ma) * (f - mf))
+        .sum::<f64>()
+        < 0.0
 }
 
 /// Identifies Eq. (14) and the contact angle from the encoder angle and the reference force
@@ -259,6 +312,7 @@ pub fn identify_stiffness(
     force: &[f64],
     origin: &str,
 ) -> Result<StiffnessFit, CalibrationError> {
+    check_tare(angle, force, origin)?;
     let threshold = contact_threshold(angle, force);
     // Crossings between consecutive samples with a finite angle and force (a reference logged
     // at half the rate, NaN in between, still crosses).
@@ -275,9 +329,23 @@ pub fn identify_stiffness(
         }
     }
     if !threshold_angle.is_finite() {
+        let lowest = force.iter().fold(0.0_f64, |m, &f| m.min(f));
+        let hint = if -lowest > threshold {
+            format!("; it falls to {lowest:.0} N: if the sensor reads compression negative, give --scale COLUMN=-1 (COLUMN the reference's)")
+        } else {
+            String::new()
+        };
         return Err(CalibrationError::data(
             origin,
-            format!("the force never rises above the contact threshold {threshold:.1} N on apply: no contact to identify Eq. (14) on"),
+            format!("the force never rises above the contact threshold {threshold:.1} N on apply: no contact to identify Eq. (14) on{hint}"),
+        ));
+    }
+    if falls_with_angle(angle, force, threshold) {
+        return Err(CalibrationError::data(
+            origin,
+            "in contact the force rises as the angle falls: the encoder counts the other way (a \
+             closing motor turns it negative); give --scale motor_angle=-1, and --scale \
+             motor_current_q=-1 if the current's sign is reversed too",
         ));
     }
     let fit = OutputErrorFit::new(angle, force, threshold, threshold_angle);
@@ -555,6 +623,7 @@ pub fn identify_friction(
         gear_gain: gamma,
         ..
     } = p.torque_balance;
+    check_tare(angle, force, origin)?;
     let threshold = contact_threshold(angle, force);
     let (bandwidth, ts) = (p.differentiator_bandwidth, p.sample_period);
     // The estimator's substeps at the recording's period (one for the bandwidths that the
@@ -690,6 +759,54 @@ mod tests {
         (0..n)
             .map(|k| 20.0 + 12.0 * (k as f64 * 7e-4).sin() + 3.0 * (k as f64 * 3.1e-3).sin())
             .collect()
+    }
+
+    /// A log that rests at 10 rad for 100 samples, then moves along [`trajectory`], and its
+    /// force on the curve of contact angle 12.5 rad with the sensor's noise, 5 N.
+    fn resting_log() -> (Vec<f64>, Vec<f64>) {
+        let truth = StiffnessParams {
+            a3: 1.1,
+            a2: 0.0,
+            a1: 130.0,
+            a0: 0.0,
+            contact_angle: 12.5,
+        };
+        let angle: Vec<f64> = std::iter::repeat_n(10.0, 100)
+            .chain(trajectory(20_000))
+            .collect();
+        let force = angle
+            .iter()
+            .enumerate()
+            .map(|(k, &a)| truth.input_force(a) + 5.0 * (k as f64 * 1.7).sin())
+            .collect();
+        (angle, force)
+    }
+
+    #[test]
+    fn a_tare_offset_or_a_reversed_encoder_is_refused_with_its_remedy() {
+        let (angle, force) = resting_log();
+        assert!(identify_stiffness(&angle, &force, "log").is_ok());
+        for tare in [100.0, -100.0] {
+            let tared: Vec<f64> = force.iter().map(|f| f + tare).collect();
+            let err = identify_stiffness(&angle, &tared, "log")
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains(&format!("reads {tare:.1} N"))
+                    && err.contains(&format!("--offset COLUMN={:.1}", -tare)),
+                "{err}"
+            );
+        }
+        let reversed: Vec<f64> = angle.iter().map(|a| -a).collect();
+        let err = identify_stiffness(&reversed, &force, "log")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("--scale motor_angle=-1"), "{err}");
+        let negative: Vec<f64> = force.iter().map(|f| -f).collect();
+        let err = identify_stiffness(&angle, &negative, "log")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("--scale COLUMN=-1"), "{err}");
     }
 
     #[test]

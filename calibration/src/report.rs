@@ -149,8 +149,9 @@ impl Regimes {
         let errors = |estimate: &[f64]| {
             let of = |keep: &dyn Fn(i8) -> bool| {
                 let (mut sum, mut n) = (0.0, 0usize);
+                // A NaN reference sample is left out, as from every RMSE.
                 for ((e, r), &g) in estimate.iter().zip(reference).zip(&regime) {
-                    if keep(g) {
+                    if keep(g) && !r.is_nan() {
                         sum += (e - r) * (e - r);
                         n += 1;
                     }
@@ -1263,6 +1264,24 @@ mod tests {
         assert!(r[..95].iter().all(|&g| g == 1));
         assert!(r[106..195].iter().all(|&g| g == 0));
         assert!(r[206..].iter().all(|&g| g == -1));
+        // A NaN reference sample is left out of every regime's RMSE.
+        let rec = Recording::new(
+            "regimes",
+            [
+                (Column::Time, time),
+                (Column::MotorAngle, angle),
+                (Column::MotorCurrentQ, vec![0.0; 300]),
+            ],
+        )
+        .unwrap();
+        let mut reference = vec![1.0; 300];
+        reference[150] = f64::NAN;
+        let zero = vec![0.0; 300];
+        let r = Regimes::new(&rec, &zero, &zero, &zero, &reference);
+        assert_eq!(
+            (r.fused.moving, r.fused.standstill, r.fused.applying),
+            (1.0, 1.0, 1.0)
+        );
     }
 
     #[test]

@@ -7,7 +7,7 @@ pub mod parameters;
 
 use std::path::Path;
 
-use fmi2::{DefaultExperiment, InitError, Logger, Model, ModelInfo, Status, Variable};
+use fmi2::{DefaultExperiment, Episode, InitError, Logger, Model, ModelInfo, Status, Variable};
 use serde::{Deserialize, Serialize};
 
 use emb_force::adaptive::bounds as adaptive_limits;
@@ -42,7 +42,7 @@ are those of the reference period <code>Ts = sample_period</code>, the period th
 <p>A sample with a NaN/infinite input, or one beyond <code>angle_limit</code>/<code>current_limit</code>, is skipped:
 the state is untouched, the outputs hold (the next sample used is discretised for the whole interval since the last one, up to 10 ms; after a longer gap the differentiator restarts at rest), <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.
 A fused estimate that is not finite or beyond <code>force_limit</code> restarts the filter from the stiffness model
-(<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps, not per step.</p>
+(<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps and status, not per step; an episode ends 0.05 s after its last such step.</p>
 <p><code>estimator_mode = 1</code> (beyond the method): Eq. (14) runs on the curve <code>s*f(th - c)</code>, the stiffness scale
 <code>s</code> and contact angle <code>c</code> fitted every 10 ms to the torque model's apply/release mean per 0.75 rad angle bin
 (friction cancels over a cycle), forgetting with <code>adaptation_time_constant</code>; R is multiplied by
@@ -76,8 +76,8 @@ pub struct EstimatorFmu {
     detector: FaultDetector,
     /// The `fault_status` last logged.
     fault_logged: u32,
-    /// The status of the episode of unusual steps under way, and the steps it has lasted.
-    episode: Option<(SampleStatus, u64)>,
+    /// The episode of unusual steps under way, if any (kinds: the `estimator_status` codes).
+    episode: Episode,
     /// The previous step [s]: the time between the previous sample and the next one, taken
     /// from the step sizes alone, never from the clock. The time of skipped samples is the
     /// sensor's to bridge ([`VirtualSensor::skipped`]).
@@ -104,7 +104,7 @@ impl EstimatorFmu {
             sensor: VirtualSensor::new(params),
             detector: FaultDetector::default(),
             fault_logged: 0,
-            episode: None,
+            episode: Episode::default(),
             elapsed: None,
             discretisation: None,
         }
@@ -651,7 +651,7 @@ impl Model for EstimatorFmu {
         self.sensor = VirtualSensor::new(&self.params);
         self.detector = FaultDetector::default();
         self.fault_logged = 0;
-        self.episode = None;
+        self.episode = Episode::default();
         self.elapsed = None;
         self.discretisation = None;
         Ok(())
@@ -664,6 +664,11 @@ impl Model for EstimatorFmu {
         if let Some(step) = self.elapsed.filter(|s| !(s.is_finite() && *s > 0.0)) {
             return Err(format!("the previous step {step} s is not a finite positive time").into());
         }
+        if !self.episode.is_valid() {
+            return Err(
+                format!("the log episode {:?} is not one a run makes", self.episode).into(),
+            );
+        }
         self.sensor.check(&self.params)?;
         Ok(self.detector.check(&self.params)?)
     }
@@ -671,8 +676,8 @@ impl Model for EstimatorFmu {
     /// One update on the inputs of the communication point `time`, discretised for the time
     /// since the previous one (the previous step; for the first sample, `step`). The
     /// discretisation of the last interval is kept, so a constant step computes it once. An unusual step returns
-    /// fmi2Warning; the first of an episode of them logs one warning, the first usual step
-    /// after it one line saying how long it lasted.
+    /// fmi2Warning; the first of each status in an [`Episode`] of them logs one warning, its
+    /// end one line saying how many there were.
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
         let interval = self.elapsed.unwrap_or(step);
         // The cached discretisation by reference: it is not copied per step.
@@ -703,44 +708,39 @@ impl Model for EstimatorFmu {
             );
             self.fault_logged = faults;
         }
-        match self.episode {
-            None if status == SampleStatus::Ok => Status::Ok,
-            Some((previous, steps)) if status == SampleStatus::Ok => {
+        if status == SampleStatus::Ok {
+            if let Some(steps) = self.episode.usual(step) {
                 log.log(
                     Status::Ok,
                     format_args!(
-                        "fmi2DoStep: at t = {time} s estimator_status is 0 again, after {steps} steps of {previous:?}"
+                        "fmi2DoStep: at t = {time} s estimator_status has been 0 for {} s, after {steps} unusual steps",
+                        Episode::QUIET
                     ),
                 );
-                self.episode = None;
-                Status::Ok
             }
-            Some((previous, steps)) if previous == status => {
-                self.episode = Some((previous, steps + 1));
-                Status::Warning
-            }
-            _ => {
-                log.log(
-                    Status::Warning,
-                    format_args!(
-                        "fmi2DoStep: at t = {time} s estimator_status {} ({status:?}): motor_angle = {:e}, motor_current_q = {:e}, clamp_force = {:e}; {}; logged once until the status changes",
-                        status as u8,
-                        self.motor_angle,
-                        self.motor_current_q,
-                        clamp_force,
-                        match status {
-                            SampleStatus::Diverged => "the filter restarted from the stiffness model",
-                            _ if faults & emb_force::fault::status::CURRENT != 0 && self.motor_angle.is_finite() => {
-                                "current refused, the stiffness model goes on (fault_status bit 0)"
-                            }
-                            _ => "sample skipped, estimate held",
-                        }
-                    ),
-                );
-                self.episode = Some((status, 1));
-                Status::Warning
-            }
+            return Status::Ok;
         }
+        if self.episode.unusual(u32::from(status as u8)) {
+            log.log(
+                Status::Warning,
+                format_args!(
+                    "fmi2DoStep: at t = {time} s estimator_status {} ({status:?}): motor_angle = {:e}, motor_current_q = {:e}, clamp_force = {:e}; {}; logged once per episode (until estimator_status stays 0 for {} s)",
+                    status as u8,
+                    self.motor_angle,
+                    self.motor_current_q,
+                    clamp_force,
+                    match status {
+                        SampleStatus::Diverged => "the filter restarted from the stiffness model",
+                        _ if faults & emb_force::fault::status::CURRENT != 0 && self.motor_angle.is_finite() => {
+                            "current refused, the stiffness model goes on (fault_status bit 0)"
+                        }
+                        _ => "sample skipped, estimate held",
+                    },
+                    Episode::QUIET
+                ),
+            );
+        }
+        Status::Warning
     }
 }
 

@@ -19,7 +19,7 @@ pub mod table;
 pub mod uri;
 
 pub use declare::bounds;
-pub use logger::{Category, Logger, UnknownCategory};
+pub use logger::{Category, Episode, Logger, UnknownCategory};
 pub use machine::State;
 pub use model::{
     Causality, Chain, DefaultExperiment, InitError, Kind, Model, ModelInfo, Variability, Variable,

@@ -7,6 +7,50 @@ use std::fmt::{self, Write};
 use crate::ffi::{CallbackLogger, ComponentEnvironment};
 use crate::Status;
 
+/// An episode of unusual steps (refused inputs, skipped samples), which a model logs once per
+/// kind of step and once at its end, never per step: it begins with the first such step and
+/// ends after [`Episode::QUIET`] of simulated time without one, so that an input flickering
+/// between good and bad samples makes one episode (ended at the first good sample, a NaN
+/// every 2nd sample logged a line per bad sample).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Episode {
+    /// Unusual steps so far, 0 when no episode is under way.
+    pub steps: u64,
+    /// The kinds of step seen in it (bit `k` for kind `k`).
+    kinds: u32,
+    /// Time since its last unusual step [s].
+    quiet: f64,
+}
+
+impl Episode {
+    /// Time without an unusual step that ends an episode [s].
+    pub const QUIET: f64 = 0.05;
+
+    /// An unusual step of `kind` (below 32): whether the kind is new to the episode (to log).
+    #[inline]
+    pub fn unusual(&mut self, kind: u32) -> bool {
+        let bit = 1 << kind;
+        let new = self.kinds & bit == 0;
+        (self.steps, self.kinds, self.quiet) = (self.steps + 1, self.kinds | bit, 0.0);
+        new
+    }
+
+    /// A usual step of `step` seconds: the episode's unusual steps if it ends with it (to log).
+    #[inline]
+    pub fn usual(&mut self, step: f64) -> Option<u64> {
+        if self.steps == 0 {
+            return None;
+        }
+        self.quiet += step;
+        (self.quiet >= Self::QUIET).then(|| std::mem::take(self).steps)
+    }
+
+    /// Whether the state is one this type makes: finite quiet time, kinds only with steps.
+    pub fn is_valid(&self) -> bool {
+        self.quiet.is_finite() && self.quiet >= 0.0 && (self.steps > 0 || self.kinds == 0)
+    }
+}
+
 /// A log category of the `LogCategories` element.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Category {
@@ -234,5 +278,30 @@ mod tests {
             logger.set_debug_logging(true, [c"logNothing"]),
             Err(UnknownCategory(c"logNothing".into()))
         );
+    }
+}
+
+#[cfg(test)]
+mod episode_tests {
+    use super::Episode;
+
+    #[test]
+    fn a_flickering_input_is_one_episode_logged_once_per_kind() {
+        let mut e = Episode::default();
+        let mut lines = 0;
+        for k in 0..4000 {
+            // A bad sample every 2nd step, of two kinds in turn, for 0.8 s at 0.2 ms.
+            if k % 2 == 0 {
+                lines += u32::from(e.unusual((k / 2 % 2) as u32 + 1));
+            } else {
+                lines += u32::from(e.usual(2e-4).is_some());
+            }
+        }
+        assert_eq!((lines, e.steps), (2, 2000));
+        // It ends after 0.05 s of good steps (250 at 0.2 ms), with its count.
+        let ends: Vec<Option<u64>> = (0..250).map(|_| e.usual(2e-4)).collect();
+        assert!(ends[..248].iter().all(Option::is_none), "{ends:?}");
+        assert_eq!(ends[248..].iter().flatten().count(), 1, "{ends:?}");
+        assert_eq!(e, Episode::default());
     }
 }

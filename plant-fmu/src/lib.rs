@@ -2,8 +2,8 @@
 //! (`fmi2`); the cdylib in `fmus/plant` exports it as `EmbPlant`.
 
 use fmi2::{
-    bounds, Causality, DefaultExperiment, InitError, Kind, Logger, Model, ModelInfo, Status,
-    Variable,
+    bounds, Causality, DefaultExperiment, Episode, InitError, Kind, Logger, Model, ModelInfo,
+    Status, Variable,
 };
 use serde::{Deserialize, Serialize};
 
@@ -24,7 +24,7 @@ Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt
 <li>Fault injection: <code>fault_kind</code> changes one sensor reading (what the controller and an estimator see) on <code>[fault_start, fault_start + fault_duration)</code>: stuck (the last reading before the onset), offset, gain, NaN or zero current; encoder jump (persists) or stuck; force sensor stuck or offset. The controller holds its last finite current over a NaN.</li>
 <li><code>stiffness_scale</code>, <code>pad_wear</code>, <code>encoder_offset</code>, <code>ambient_temperature</code> are tunable: a master may set them between steps.</li>
 </ul>
-<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning; one warning is logged per episode of such steps, not per step.</p>
+<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning; one warning is logged per episode of such steps, not per step; an episode ends 0.05 s after its last such step.</p>
 "#;
 
 /// Parameters, inputs and the plant state of one instance.
@@ -40,9 +40,9 @@ pub struct PlantFmu {
     sensor_fault_status: i32,
     /// The last finite inputs, held over refused ones.
     held: Inputs,
-    /// Per input (`force_demand`, `force_feedback`, `vehicle_speed`): the steps of the episode
-    /// of refused values under way, 0 when none is.
-    refusing: [u64; 3],
+    /// Per input (`force_demand`, `force_feedback`, `vehicle_speed`): the episode of refused
+    /// values under way, if any.
+    refusing: [Episode; 3],
     plant: Plant,
 }
 
@@ -58,7 +58,7 @@ impl Default for PlantFmu {
             vehicle_speed: 0.0,
             sensor_fault_status: 0,
             held: Inputs::default(),
-            refusing: [0; 3],
+            refusing: [Episode::default(); 3],
         }
     }
 }
@@ -184,7 +184,7 @@ impl Model for PlantFmu {
         model_identifier: "EmbPlant",
         description: "EMB virtual test bench: PMSM, planetary gear and ball screw, caliper with air gap, viscoelasticity and hysteresis, cascaded PI control, encoder, current and force sensors",
         version: env!("CARGO_PKG_VERSION"),
-        state_version: 4,
+        state_version: 5,
         default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 32.0, step_size: 2e-4 },
     };
 
@@ -1087,10 +1087,16 @@ impl Model for PlantFmu {
         Ok(())
     }
 
+    fn check_state(&self) -> Result<(), InitError> {
+        match self.refusing.iter().find(|e| !e.is_valid()) {
+            Some(e) => Err(format!("the log episode {e:?} is not one a run makes").into()),
+            None => Ok(()),
+        }
+    }
+
     /// Advances the plant over the step with the inputs held; a NaN or infinite input is
     /// refused and its last finite value held (fmi2Warning). The first refused step of an
-    /// episode logs one warning, the first finite value after it one line saying how long it
-    /// lasted.
+    /// [`Episode`] logs one warning, its end one line saying how many there were.
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status {
         if step > MAX_STEP {
             log.log(
@@ -1125,26 +1131,26 @@ impl Model for PlantFmu {
         {
             if value.is_finite() {
                 *held = value;
-                if *refusing > 0 {
+                if let Some(steps) = refusing.usual(step) {
                     log.log(
                         Status::Ok,
                         format_args!(
-                            "fmi2DoStep: at t = {time} s {name} is finite again, after {refusing} refused steps"
+                            "fmi2DoStep: at t = {time} s {name} has been finite for {} s, after {steps} refused steps",
+                            Episode::QUIET
                         ),
                     );
-                    *refusing = 0;
                 }
             } else {
                 status = Status::Warning;
-                if *refusing == 0 {
+                if refusing.unusual(0) {
                     log.log(
                         Status::Warning,
                         format_args!(
-                            "fmi2DoStep: {name} = {value} at t = {time} s refused; holding {held}; logged once until it is finite again"
+                            "fmi2DoStep: {name} = {value} at t = {time} s refused; holding {held}; logged once per episode (until it stays finite for {} s)",
+                            Episode::QUIET
                         ),
                     );
                 }
-                *refusing += 1;
             }
         }
         self.held.use_external_feedback = self.feedback_source == 1;

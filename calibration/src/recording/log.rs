@@ -21,6 +21,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use super::screen::{self, Implausible, Limits, Refusal};
 use super::{suggest, Column, Recording, RecordingError};
 
 /// The unit of the time column of a log.
@@ -59,13 +60,17 @@ impl fmt::Display for TimeUnit {
 
 /// How a log's columns become a recording's: the unit of time, the log's header of a column
 /// (`--column NAME=HEADER`; by default the column's own name) and a factor from the log's
-/// unit to SI (`--scale NAME=FACTOR`). `Default`: time in seconds, no renaming, no scaling.
+/// unit to SI (`--scale NAME=FACTOR`), and the estimator's limits its samples are screened by.
+/// `Default`: time in seconds, no renaming, no scaling, the documented estimator's limits.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LogOptions {
     /// Unit of the time column.
     pub time_unit: TimeUnit,
     headers: Vec<(Column, String)>,
     scales: Vec<(Column, f64)>,
+    offsets: Vec<(Column, f64)>,
+    /// The estimator's limits the samples are screened by (module [`screen`](super::screen)).
+    pub limits: Limits,
 }
 
 impl LogOptions {
@@ -137,6 +142,43 @@ impl LogOptions {
             options.scales.push((column, factor));
         }
         Ok(options)
+    }
+
+    /// The options with the command line's `--offset NAME=VALUE` values `offsets`: VALUE a
+    /// finite number in SI units, added after the `--scale` factor (a force sensor's tare).
+    ///
+    /// # Errors
+    /// As [`LogOptions::parse`].
+    pub fn with_offsets(mut self, offsets: &[String]) -> Result<LogOptions, RecordingError> {
+        for given in offsets {
+            let (column, text) = name_value("--offset", given, "VALUE")?;
+            let bad = |reason: String| RecordingError::BadOption {
+                option: "--offset",
+                given: given.clone(),
+                reason,
+            };
+            if column == Column::Time {
+                return Err(bad("time is placed on the log's own grid".to_owned()));
+            }
+            let value = text
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| bad(format!("the value '{text}' is not a finite number")))?;
+            if self.offset(column).is_some() {
+                return Err(bad(format!("'{column}' is offset twice")));
+            }
+            self.offsets.push((column, value));
+        }
+        Ok(self)
+    }
+
+    /// The value `--offset` adds to `column` (in SI units), if it gave one.
+    pub fn offset(&self, column: Column) -> Option<f64> {
+        self.offsets
+            .iter()
+            .find(|&&(c, _)| c == column)
+            .map(|&(_, v)| v)
     }
 
     /// The log's header of `column`.
@@ -221,6 +263,9 @@ pub struct LogColumn {
     pub header: String,
     /// The `--scale` factor applied, if any.
     pub scale: Option<f64>,
+    /// The `--offset` added after it, if any.
+    #[serde(default)]
+    pub offset: Option<f64>,
 }
 
 /// Rows missing from a log (an interval of more than 1.5 periods), filled with NaN (module
@@ -270,6 +315,9 @@ pub struct LogReport {
     pub gaps: Vec<Gap>,
     /// Columns holding NaN samples, in [`Column::ALL`] order.
     pub bad_fields: Vec<BadFields>,
+    /// Samples made NaN by the screening, by column and reason.
+    #[serde(default)]
+    pub implausible: Vec<Implausible>,
 }
 
 impl LogReport {
@@ -326,10 +374,11 @@ impl fmt::Display for LogReport {
         let renamed: Vec<String> = self
             .columns
             .iter()
-            .filter(|c| c.header != c.column || c.scale.is_some())
+            .filter(|c| c.header != c.column || c.scale.is_some() || c.offset.is_some())
             .map(|c| {
                 let scale = c.scale.map(|s| format!(" x {s:?}")).unwrap_or_default();
-                format!("{} = '{}'{scale}", c.column, c.header)
+                let offset = c.offset.map(|o| format!(" + {o:?}")).unwrap_or_default();
+                format!("{} = '{}'{scale}{offset}", c.column, c.header)
             })
             .collect();
         if !renamed.is_empty() {
@@ -351,17 +400,32 @@ impl fmt::Display for LogReport {
                 shown.join(", ")
             )?;
         }
+        let effect = |column: &str| match Column::from_name(column) {
+            Some(Column::MotorAngle | Column::MotorCurrentQ) => {
+                "skipped by the estimator (state held)"
+            }
+            _ => "left out of RMSE, identification and tuning",
+        };
         for bad in &self.bad_fields {
-            let effect = match Column::from_name(&bad.column) {
-                Some(Column::MotorAngle | Column::MotorCurrentQ) => {
-                    "skipped by the estimator (state held)"
-                }
-                _ => "left out of RMSE, identification and tuning",
-            };
             writeln!(
                 f,
-                "  {}: {} NaN or empty samples (first at {:?} s), {effect}",
-                bad.column, bad.count, bad.first_time
+                "  {}: {} NaN or empty samples (first at {:?} s), {}",
+                bad.column,
+                bad.count,
+                bad.first_time,
+                effect(&bad.column)
+            )?;
+        }
+        for i in &self.implausible {
+            writeln!(
+                f,
+                "  {}: {} implausible samples, {} (first at {:?} s: {:?}), {}",
+                i.column,
+                i.count,
+                i.reason,
+                i.first_time,
+                i.first_value,
+                effect(&i.column)
             )?;
         }
         Ok(())
@@ -539,8 +603,13 @@ fn place(origin: String, table: Table, options: &LogOptions) -> Result<Recording
                 values.iter_mut().for_each(|t| *t /= per_second);
             }
             time = values.clone();
-        } else if let Some(factor) = options.scale(*column) {
-            values.iter_mut().for_each(|v| *v *= factor);
+        } else {
+            if let Some(factor) = options.scale(*column) {
+                values.iter_mut().for_each(|v| *v *= factor);
+            }
+            if let Some(offset) = options.offset(*column) {
+                values.iter_mut().for_each(|v| *v += offset);
+            }
         }
     }
     if rows < 2 {
@@ -563,6 +632,7 @@ fn place(origin: String, table: Table, options: &LogOptions) -> Result<Recording
             column: column.name().to_owned(),
             header,
             scale: options.scale(column),
+            offset: options.offset(column),
         });
         out[column as usize] = Some(if column == Column::Time {
             (0..samples).map(|k| t0 + k as f64 * grid.period).collect()
@@ -594,6 +664,25 @@ fn place(origin: String, table: Table, options: &LogOptions) -> Result<Recording
             })
         })
         .collect();
+    let implausible = screen::screen(&mut out, grid.period, t0, &options.limits).map_err(
+        |refusal| match refusal {
+            Refusal::Jump { sample, size } => {
+                let row = grid.slots.partition_point(|&s| s < sample) + 1;
+                RecordingError::AngleJump {
+                    origin: origin.clone(),
+                    row,
+                    line: line(row),
+                    time: at(sample),
+                    size,
+                }
+            }
+            Refusal::Spikes { count, bound } => RecordingError::AngleSpikes {
+                origin: origin.clone(),
+                count,
+                bound,
+            },
+        },
+    )?;
     let report = LogReport {
         format,
         delimiter,
@@ -606,6 +695,7 @@ fn place(origin: String, table: Table, options: &LogOptions) -> Result<Recording
         jitter: grid.jitter,
         gaps,
         bad_fields,
+        implausible,
     };
     let recording = Recording {
         origin,
@@ -811,6 +901,22 @@ mod tests {
     fn read(text: &str, options: &LogOptions) -> Result<Recording, RecordingError> {
         let (_dir, path) = log_file("log.csv", text);
         Recording::read_log(&path, options, &[])
+    }
+
+    #[test]
+    fn a_last_line_cut_off_is_named_a_short_one_before_it_the_csv_error() {
+        let text = csv(|k| Some(k as f64 * 1e-3), 200);
+        let err = read(&format!("{text}0.2,1"), &LogOptions::default()).unwrap_err();
+        assert_eq!(
+            err.to_string().split_once(": ").unwrap().1,
+            "line 202, the last, has 2 of the header's 3 fields: a log cut off while it was written; delete that line"
+        );
+        let short = text.replacen("\n0.1,", "\n0.1\n0.1,", 1);
+        let err = read(&short, &LogOptions::default()).unwrap_err();
+        assert!(
+            matches!(err, RecordingError::Csv { row: Some(101), .. }),
+            "{err}"
+        );
     }
 
     fn options(time_unit: &str, columns: &[&str], scales: &[&str]) -> LogOptions {
@@ -1077,12 +1183,14 @@ mod tests {
                 "clamp_force_sensor=clamp_force",
             ],
             &["motor_angle=0.017453292519943295", "motor_current_q=1e-3"],
-        );
+        )
+        .with_offsets(&["clamp_force_sensor=-0.25".to_owned()])
+        .unwrap();
         let rec = read(&text, &options).unwrap();
         assert_eq!(rec.sample_period(), 2e-4);
         assert_eq!(rec.motor_angle()[10], 90.0 * 0.017453292519943295);
         assert_eq!(rec.motor_current_q()[10], 260.0 * 1e-3);
-        assert_eq!(rec.column(Column::ClampForceSensor).unwrap()[0], 1.0);
+        assert_eq!(rec.column(Column::ClampForceSensor).unwrap()[0], 0.75);
         assert!(rec.column(Column::ClampForce).is_none());
         let log = rec.log_report().unwrap();
         assert_eq!(
@@ -1090,14 +1198,16 @@ mod tests {
             LogColumn {
                 column: "motor_current_q".into(),
                 header: "Iq [mA]".into(),
-                scale: Some(1e-3)
+                scale: Some(1e-3),
+                offset: None,
             }
         );
-        assert!(
-            log.to_string()
-                .contains("motor_angle = 'phi [deg]' x 0.017453292519943295"),
-            "{log}"
-        );
+        for shown in [
+            "motor_angle = 'phi [deg]' x 0.017453292519943295",
+            "clamp_force_sensor = 'clamp_force' + -0.25",
+        ] {
+            assert!(log.to_string().contains(shown), "{log}");
+        }
         // A refused value names the recording's column and the log's header.
         let err = read(&text.replace(";259;", ";2.5.9;"), &options).unwrap_err();
         assert!(
@@ -1223,7 +1333,7 @@ mod tests {
                 (Column::Time, (0..n).map(|k| k as f64 * 2e-4).collect()),
                 (
                     Column::MotorAngle,
-                    (0..n).map(|k| (k as f64 * 0.37).sin() * 20.0).collect(),
+                    (0..n).map(|k| (k as f64 * 3.7e-3).sin() * 20.0).collect(),
                 ),
                 (
                     Column::MotorCurrentQ,

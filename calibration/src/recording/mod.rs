@@ -19,9 +19,11 @@
 mod log;
 mod mdf4;
 mod parquet_file;
+mod screen;
 mod text;
 
 pub use log::{BadFields, Gap, LogColumn, LogFormat, LogOptions, LogReport, TimeUnit};
+pub use screen::{Implausible, Limits};
 
 use std::fmt;
 use std::fs::File;
@@ -197,6 +199,17 @@ pub enum RecordingError {
         #[source]
         source: csv::Error,
     },
+    /// The last line of a text log has fewer fields than the header.
+    #[error(
+        "{origin}: line {line}, the last, has {fields} of the header's {expected} fields: a log \
+         cut off while it was written; delete that line"
+    )]
+    Truncated {
+        origin: String,
+        line: usize,
+        fields: u64,
+        expected: u64,
+    },
     /// An MDF4 file the reader cannot decode.
     #[error("{origin}: cannot read the MDF4 file")]
     Mdf {
@@ -332,6 +345,32 @@ pub enum RecordingError {
     /// A text log in UTF-16 (its byte order mark).
     #[error("{origin}: the file is UTF-16 text (a spreadsheet's \"Unicode text\"); save the log as CSV in UTF-8")]
     Utf16 { origin: String },
+    /// The encoder angle jumps beyond the jump bound and goes on from there.
+    #[error(
+        "{origin}: {}, column 'motor_angle': the angle jumps by {size:+.3} rad at {time:?} s and \
+         goes on from there: counts lost or gained, which the calibration cannot tell from \
+         motion; cut the log there",
+        at(*row, *line)
+    )]
+    AngleJump {
+        origin: String,
+        row: usize,
+        line: Option<usize>,
+        time: f64,
+        size: f64,
+    },
+    /// Too many encoder spikes to be glitches.
+    #[error(
+        "{origin}: column 'motor_angle': {count} samples off the motion by more than the jump \
+         bound {bound:.3} rad: the encoder is coarser or noisier than angle_tolerance allows; \
+         give its resolution as angle_tolerance in the --base file (the FMU's jump test needs \
+         it too)"
+    )]
+    AngleSpikes {
+        origin: String,
+        count: usize,
+        bound: f64,
+    },
     /// A column the command needs holds no number in any row.
     #[error("{origin}: column '{column}' holds no number (every field NaN or empty)")]
     NoNumber {

@@ -60,10 +60,24 @@ pub(super) fn read(
     let mut lines = Vec::new();
     let mut record = csv::ByteRecord::new();
     let mut row = 0;
-    while reader
-        .read_byte_record(&mut record)
-        .map_err(|e| csv_error(Some(row + 1), e))?
-    {
+    let rows = record_lines.len().saturating_sub(1);
+    while reader.read_byte_record(&mut record).map_err(|e| {
+        // The last line short of fields: a log cut off while it was written.
+        match (e.kind(), row + 1 == rows) {
+            (
+                csv::ErrorKind::UnequalLengths {
+                    expected_len, len, ..
+                },
+                true,
+            ) => RecordingError::Truncated {
+                origin: origin.to_owned(),
+                line: record_lines[rows],
+                fields: *len,
+                expected: *expected_len,
+            },
+            _ => csv_error(Some(row + 1), e),
+        }
+    })? {
         row += 1;
         let line = record_lines.get(row).copied().unwrap_or(0);
         lines.push(line);

@@ -14,7 +14,7 @@ use calibration::adaptive::{
 };
 use calibration::faults::FaultReport;
 use calibration::identify::{identify, Identification};
-use calibration::recording::{Column, LogOptions, Recording};
+use calibration::recording::{Column, Limits, LogOptions, Recording};
 use calibration::report::{self, Log, Report, Row, Traces, TuningSummary};
 use calibration::steps::StepReport;
 use calibration::tune::{
@@ -224,20 +224,28 @@ struct LogArgs {
     /// motor_angle, motor_current_q, motor_speed, clamp_force, clamp_force_sensor); repeatable.
     #[arg(long = "column", value_name = "NAME=HEADER")]
     columns: Vec<String>,
+    /// NAME=VALUE: added to the log column NAME after its --scale, in SI units (a force
+    /// sensor's tare: --offset clamp_force_sensor=-100); repeatable.
+    #[arg(long = "offset", value_name = "NAME=VALUE", allow_hyphen_values = true)]
+    offsets: Vec<String>,
 }
 
 impl LogArgs {
-    /// The reader's options, with the `--scale NAME=FACTOR` values `scales`.
-    fn options(&self, scales: &[String]) -> anyhow::Result<LogOptions> {
-        Ok(LogOptions::parse(
+    /// The reader's options, with the `--scale NAME=FACTOR` values `scales`, screening the
+    /// samples by the limits of the estimator `p`.
+    fn options(&self, scales: &[String], p: &EstimatorParams) -> anyhow::Result<LogOptions> {
+        let mut options = LogOptions::parse(
             self.time_unit.as_deref().unwrap_or("s"),
             &self.columns,
             scales,
-        )?)
+        )?
+        .with_offsets(&self.offsets)?;
+        options.limits = Limits::of(p);
+        Ok(options)
     }
 
     fn given(&self) -> bool {
-        self.time_unit.is_some() || !self.columns.is_empty()
+        self.time_unit.is_some() || !self.columns.is_empty() || !self.offsets.is_empty()
     }
 }
 
@@ -379,7 +387,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             scales,
             out,
         } => {
-            let options = log.options(&scales)?;
+            let options = log.options(&scales, &base_params(base.as_deref())?)?;
             let r = r.reference();
             let dynamic = read_log(&stiffness, &options, r)?;
             let ramp = read_log(&ramp, &options, r)?;
@@ -399,8 +407,9 @@ fn run(command: Command) -> anyhow::Result<()> {
         } => {
             let (genes, scales) = split_scales(&scales)?;
             let r = r.reference();
-            let rec = read_log(&recording, &log.options(&scales)?, r)?;
-            let base = at_period(parameters::read(&params)?, &params, &rec)?;
+            let p = parameters::read(&params)?;
+            let rec = read_log(&recording, &log.options(&scales, &p)?, r)?;
+            let base = at_period(p, &params, &rec)?;
             let (tuning, wall) = run_ga(&rec, &base, r, &ga.options(genes))?;
             print_tuning(&tuning, wall);
             write_params(&out, &tuning.params)
@@ -412,8 +421,8 @@ fn run(command: Command) -> anyhow::Result<()> {
             scales,
             recordings,
         } => {
-            let options = log.options(&scales)?;
             let (r, p) = (r.reference(), parameters::read(&params)?);
+            let options = log.options(&scales, &p)?;
             let recs = recordings
                 .iter()
                 .map(|path| read_log(path, &options, r))
@@ -463,14 +472,14 @@ fn run(command: Command) -> anyhow::Result<()> {
                         recording,
                         ramp,
                         reference: reference.map_or(Reference::Sensor, RefArg::reference),
+                        log: log.options(&scales, &base_params(base.as_deref())?)?,
                         base,
-                        log: log.options(&scales)?,
                     };
                     all_on_logs(&out_dir, &options, &logs)
                 }
                 None => {
                     if log.given() || !scales.is_empty() {
-                        bail!("--time-unit, --column and --scale NAME=FACTOR read a log: give it with --recording");
+                        bail!("--time-unit, --column, --offset and --scale NAME=FACTOR read a log: give it with --recording");
                     }
                     all_on_bench(&out_dir, &options, &plant.set_plant)
                 }
@@ -653,6 +662,11 @@ fn logs(recs: &[Recording]) -> Vec<Log> {
         .collect()
 }
 
+/// The parameter file `base`, else the documented defaults.
+fn base_params(base: Option<&Path>) -> anyhow::Result<EstimatorParams> {
+    Ok(base.map_or(Ok(EstimatorParams::DOCUMENTED), parameters::read)?)
+}
+
 /// `p` (from the parameter file `file`) at the sample period of the log `rec`, validated.
 fn at_period(p: EstimatorParams, file: &Path, rec: &Recording) -> anyhow::Result<EstimatorParams> {
     let ts = rec.sample_period();
@@ -696,7 +710,7 @@ fn write_params(out: &Path, p: &EstimatorParams) -> anyhow::Result<()> {
 /// the rest the documented defaults) or the defaults, at the log's sample period, with the
 /// differentiator bandwidth lowered into the candidates there.
 fn base_for_log(base: Option<&Path>, rec: &Recording) -> anyhow::Result<EstimatorParams> {
-    let p = base.map_or(Ok(EstimatorParams::DOCUMENTED), parameters::read)?;
+    let p = base_params(base)?;
     let ts = rec.sample_period();
     let at = base_for_period(&p, ts);
     if let Some(file) = base {
