@@ -527,6 +527,7 @@ impl FaultDetector {
             2.0 * p.angle_limit,
         )?;
         within("fault detector rotor stop", rotor.stop, 2.0 * p.angle_limit)?;
+
         let fits = [Some(self.fit), self.fitted[0], self.fitted[1]];
         let encoder = self.encoder.unwrap_or_default();
         let (rate, interval) = encoder.rate.unwrap_or_default();
@@ -607,6 +608,7 @@ impl FaultDetector {
                 load,
                 current,
                 &d.fault.rotor,
+                sensor.curve_estimate(p).0,
                 2.0 * p.angle_limit,
             );
         }

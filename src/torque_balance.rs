@@ -257,8 +257,9 @@ pub struct RotorSubsteps {
 /// says nothing (frozen or lost): `J th'' = km i - gamma F(th) - s Tf(F)`, the load `F(th)` the
 /// stiffness model's curve at the angle, the friction `Tf(F)` of Eq. (9) against the motion, and
 /// at rest a stiction band: the screw stays while `|km i - gamma F|` is within `Tf(F)`. The
-/// lowest angle the encoder showed is its stop: the model has no viscous term, and a release
-/// on it alone overran the motor's released position by tens of radians.
+/// lowest angle the encoder showed, or the contact angle if lower, is its stop: the model has
+/// no viscous term, and a release on it alone overran the motor's released position by tens
+/// of radians.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Rotor {
     /// Motor angle [rad].
@@ -295,9 +296,10 @@ impl Rotor {
     /// Integrates over an interval in the substeps `steps` ([`Rotor::substeps`]), the current
     /// linear from the last interval's end to `current`, with the clamp force and its slope
     /// over the angle, `load(angle)` [N, N/rad]. Semi-implicit Euler with the load's
-    /// stiffening taken implicitly (linearised), so that a small inertia stays stable. A rotor
-    /// that would leave `+-angle_limit` or turn non-finite (`inertia = 0` in free travel, a
-    /// curve that softens) stays where it was, at rest.
+    /// stiffening taken implicitly (linearised), so that a small inertia stays stable. It stops
+    /// at the lower of its stop and `contact` (a run that starts in contact releases to it). A
+    /// rotor that would leave `+-angle_limit` or turn non-finite (`inertia = 0` in free travel,
+    /// a curve that softens) stays where it was, at rest.
     #[inline]
     pub fn advance(
         &mut self,
@@ -305,9 +307,11 @@ impl Rotor {
         load: impl Fn(f64) -> (f64, f64),
         current: f64,
         steps: &RotorSubsteps,
+        contact: f64,
         angle_limit: f64,
     ) {
         let (n, dt, from) = (steps.n, steps.dt, steps.from);
+        let stop = self.stop.min(contact);
         let start = self.angle;
         let current_0 = self.current;
         for j in 1..=n {
@@ -333,8 +337,8 @@ impl Rotor {
                 self.speed = if speed * self.speed < 0.0 { 0.0 } else { speed };
             }
             self.angle += dt * self.speed;
-            if self.angle < self.stop {
-                self.rest_at(self.stop);
+            if self.angle < stop {
+                (self.angle, self.speed) = (stop, 0.0);
             }
         }
         if !(self.angle.abs() <= angle_limit && self.speed.is_finite()) {
@@ -461,7 +465,14 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e-2), 1e4);
+        r.advance(
+            &P,
+            |_| (0.0, 0.0),
+            10.0,
+            &Rotor::substeps(1e-2),
+            f64::INFINITY,
+            1e4,
+        );
         assert!((r.speed - 190.0).abs() < 1e-9, "{r:?}");
         // Against a 9 kN load (0.18 N m, band 0.01 + 0.018 N m) 10 A stays at rest.
         let mut r = Rotor {
@@ -469,7 +480,14 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (9000.0, 0.0), 10.0, &Rotor::substeps(1e-2), 1e4);
+        r.advance(
+            &P,
+            |_| (9000.0, 0.0),
+            10.0,
+            &Rotor::substeps(1e-2),
+            f64::INFINITY,
+            1e4,
+        );
         assert_eq!((r.angle, r.speed), (3.0, 0.0));
         // Released at 50 rad/s, friction (1e3 rad/s^2) stops it within 50 ms; it does not
         // turn it back.
@@ -477,9 +495,23 @@ mod tests {
             speed: 50.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 0.0, &Rotor::substeps(1e-2), 1e4);
+        r.advance(
+            &P,
+            |_| (0.0, 0.0),
+            0.0,
+            &Rotor::substeps(1e-2),
+            f64::INFINITY,
+            1e4,
+        );
         assert!((r.speed - 40.0).abs() < 1e-9, "{r:?}");
-        r.advance(&P, |_| (0.0, 0.0), 0.0, &Rotor::substeps(5e-2), 1e4);
+        r.advance(
+            &P,
+            |_| (0.0, 0.0),
+            0.0,
+            &Rotor::substeps(5e-2),
+            f64::INFINITY,
+            1e4,
+        );
         assert_eq!(r.speed, 0.0);
         // Any interval in bounded work: its last 0.1 s, 1.9e4 rad/s^2 for 0.1 s; a rotor that
         // would run beyond the limit stays.
@@ -487,21 +519,53 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e300), 1e4);
+        r.advance(
+            &P,
+            |_| (0.0, 0.0),
+            10.0,
+            &Rotor::substeps(1e300),
+            f64::INFINITY,
+            1e4,
+        );
         assert!((r.speed - 1900.0).abs() < 1e-9, "{r:?}");
         let mut r = Rotor {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e300), 10.0);
+        r.advance(
+            &P,
+            |_| (0.0, 0.0),
+            10.0,
+            &Rotor::substeps(1e300),
+            f64::INFINITY,
+            10.0,
+        );
         assert_eq!((r.angle, r.speed), (0.0, 0.0));
         // Driven back, it stops at the lowest angle shown and starts from there.
         let mut r = Rotor::at(2.0, -10.0);
         r.correct(1.5, 1e-3);
-        r.advance(&P, |_| (0.0, 0.0), -10.0, &Rotor::substeps(1e-2), 1e4);
+        r.advance(
+            &P,
+            |_| (0.0, 0.0),
+            -10.0,
+            &Rotor::substeps(1e-2),
+            f64::INFINITY,
+            1e4,
+        );
         assert_eq!((r.angle, r.speed), (1.5, 0.0));
-        r.advance(&P, |_| (0.0, 0.0), 10.0, &Rotor::substeps(1e-2), 1e4);
+        r.advance(
+            &P,
+            |_| (0.0, 0.0),
+            10.0,
+            &Rotor::substeps(1e-2),
+            f64::INFINITY,
+            1e4,
+        );
         assert!(r.angle > 1.5 && r.speed > 0.0, "{r:?}");
+        // A run that starts in contact, at 25 rad, releases to the contact angle.
+        let mut r = Rotor::at(25.0, -10.0);
+        r.advance(&P, |_| (0.0, 0.0), -10.0, &Rotor::substeps(0.1), 18.0, 1e4);
+        assert_eq!((r.angle, r.speed), (18.0, 0.0));
     }
 
     #[test]

@@ -72,9 +72,10 @@ const A0_TOLERANCE: f64 = 1e-13;
 /// runs the GA's decoupled kernel. If the error at this `a0` is no smaller than at 0, the
 /// search stops at `a0 = 0`.
 const A0_NEGLIGIBLE: f64 = 1e-9;
-/// A force at rest below this share of the peak is a tare offset, not a log starting in
-/// contact.
+/// A force at rest below this share of the peak may be a tare offset ([`check_tare`]).
 const TARE_FRACTION: f64 = 0.05;
+/// A log that releases this much further than its start shows its sensor's zero there [rad].
+const RELEASED_FURTHER: f64 = 1.0;
 /// Most refits of the contact angle.
 const CONTACT_ITERATIONS: usize = 20;
 /// Speed above which a ramp sample counts as moving [rad/s].
@@ -259,26 +260,42 @@ pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
 }
 
 /// Refuses a reference force that reads beyond the contact threshold at rest but is small
-/// against its peak: a force sensor's tare offset, which moves the contact found and every
-/// constant fitted (a +100 N offset found no contact, a -100 N one fitted a3 2.7 x).
+/// against its peak, unless the log later releases further (by [`RELEASED_FURTHER`]) and reads
+/// within the threshold there (then it started in contact): a force sensor's tare offset, which
+/// moves the contact found and every constant fitted (a +100 N offset found no contact, a
+/// -100 N one fitted a3 2.7 x).
 fn check_tare(angle: &[f64], force: &[f64], origin: &str) -> Result<(), CalibrationError> {
     let threshold = contact_threshold(angle, force);
     let peak = force.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
-    match rest_level(angle, force) {
-        Some((mean, sigma, n)) if mean.abs() > threshold && mean.abs() < TARE_FRACTION * peak => {
-            Err(CalibrationError::data(
-                origin,
-                format!(
-                    "the reference force reads {mean:.1} N (standard deviation {sigma:.1} N) over the \
-                     {n} samples the motor rests at the start, beyond the contact threshold \
-                     {threshold:.1} N: a tare offset of the force sensor; zero it, or remove it \
-                     with --offset COLUMN={:.1} (COLUMN the reference's, e.g. clamp_force_sensor)",
-                    -mean
-                ),
-            ))
-        }
-        _ => Ok(()),
+    let Some((mean, sigma, n)) = rest_level(angle, force) else {
+        return Ok(());
+    };
+    if mean.abs() <= threshold || mean.abs() >= TARE_FRACTION * peak {
+        return Ok(());
     }
+    let first = angle.iter().copied().find(|a| a.is_finite()).unwrap_or(0.0);
+    let lowest = angle.iter().copied().fold(f64::INFINITY, f64::min);
+    if lowest < first - RELEASED_FURTHER {
+        let (sum, count) = angle
+            .iter()
+            .zip(force)
+            .filter(|(a, f)| **a <= lowest + 0.5 * RELEASED_FURTHER && f.is_finite())
+            .fold((0.0, 0usize), |(s, c), (_, f)| (s + f, c + 1));
+        if count > 0 && (sum / count as f64).abs() <= threshold {
+            return Ok(());
+        }
+    }
+    Err(CalibrationError::data(
+        origin,
+        format!(
+            "the reference force reads {mean:.1} N (standard deviation {sigma:.1} N) over the {n} \
+             samples the motor rests at the start, beyond the contact threshold {threshold:.1} N: \
+             a tare offset of the force sensor (remove it with --offset COLUMN={:.1}, COLUMN the \
+             reference's, e.g. clamp_force_sensor; it applies to every log of the command), or a \
+             log that starts in contact and never releases further (start it released)",
+            -mean
+        ),
+    ))
 }
 
 /// Whether, over the samples above `threshold`, the force falls with the angle (their
@@ -312,8 +329,16 @@ pub fn identify_stiffness(
     force: &[f64],
     origin: &str,
 ) -> Result<StiffnessFit, CalibrationError> {
-    check_tare(angle, force, origin)?;
     let threshold = contact_threshold(angle, force);
+    if falls_with_angle(angle, force, threshold) {
+        return Err(CalibrationError::data(
+            origin,
+            "in contact the force rises as the angle falls: the encoder counts the other way (a \
+             closing motor turns it negative); give --scale motor_angle=-1, and --scale \
+             motor_current_q=-1 if the current's sign is reversed too",
+        ));
+    }
+    check_tare(angle, force, origin)?;
     // Crossings between consecutive samples with a finite angle and force (a reference logged
     // at half the rate, NaN in between, still crosses).
     let mut threshold_angle = f64::INFINITY;
@@ -338,14 +363,6 @@ pub fn identify_stiffness(
         return Err(CalibrationError::data(
             origin,
             format!("the force never rises above the contact threshold {threshold:.1} N on apply: no contact to identify Eq. (14) on{hint}"),
-        ));
-    }
-    if falls_with_angle(angle, force, threshold) {
-        return Err(CalibrationError::data(
-            origin,
-            "in contact the force rises as the angle falls: the encoder counts the other way (a \
-             closing motor turns it negative); give --scale motor_angle=-1, and --scale \
-             motor_current_q=-1 if the current's sign is reversed too",
         ));
     }
     let fit = OutputErrorFit::new(angle, force, threshold, threshold_angle);
@@ -731,7 +748,8 @@ pub fn identify_friction(
             format!(
                 "the friction half-band fitted over {} force bins is not a friction ({e}): apply \
                  and release torques do not separate as Eq. (9) expects; record a slow \
-                 apply/release ramp and pass it with --ramp",
+                 apply/release ramp and pass it with --ramp, or, if the log is not in rad, A \
+                 and N, give --scale NAME=FACTOR",
                 bins.len()
             ),
         ));
@@ -761,16 +779,19 @@ mod tests {
             .collect()
     }
 
+    /// A cubic without memory, contact at 12.5 rad.
+    const CUBIC: StiffnessParams = StiffnessParams {
+        a3: 1.1,
+        a2: 0.0,
+        a1: 130.0,
+        a0: 0.0,
+        contact_angle: 12.5,
+    };
+
     /// A log that rests at 10 rad for 100 samples, then moves along [`trajectory`], and its
-    /// force on the curve of contact angle 12.5 rad with the sensor's noise, 5 N.
+    /// force on [`CUBIC`] with the sensor's noise, 5 N.
     fn resting_log() -> (Vec<f64>, Vec<f64>) {
-        let truth = StiffnessParams {
-            a3: 1.1,
-            a2: 0.0,
-            a1: 130.0,
-            a0: 0.0,
-            contact_angle: 12.5,
-        };
+        let truth = CUBIC;
         let angle: Vec<f64> = std::iter::repeat_n(10.0, 100)
             .chain(trajectory(20_000))
             .collect();
@@ -797,11 +818,26 @@ mod tests {
                 "{err}"
             );
         }
+        // Reversed, noisy or not.
         let reversed: Vec<f64> = angle.iter().map(|a| -a).collect();
-        let err = identify_stiffness(&reversed, &force, "log")
-            .unwrap_err()
-            .to_string();
-        assert!(err.contains("--scale motor_angle=-1"), "{err}");
+        let smooth: Vec<f64> = reversed.iter().map(|&a| CUBIC.input_force(-a)).collect();
+        for force in [&force, &smooth] {
+            let err = identify_stiffness(&reversed, force, "log")
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains("--scale motor_angle=-1"), "{err}");
+        }
+        // A log that starts at rest in contact, then releases further to 0 N: no tare.
+        let in_contact: Vec<f64> = std::iter::repeat_n(CUBIC.contact_angle + 2.0, 100)
+            .chain(trajectory(20_000))
+            .collect();
+        let force: Vec<f64> = in_contact.iter().map(|&a| CUBIC.input_force(a)).collect();
+        assert!(
+            force[0] > 200.0 && force[0] < 0.05 * 15_000.0,
+            "{}",
+            force[0]
+        );
+        assert!(identify_stiffness(&in_contact, &force, "log").is_ok());
         let negative: Vec<f64> = force.iter().map(|f| -f).collect();
         let err = identify_stiffness(&angle, &negative, "log")
             .unwrap_err()
@@ -939,13 +975,7 @@ mod tests {
 
     #[test]
     fn a_reference_at_half_the_rate_crosses_and_a_few_samples_in_contact_are_refused() {
-        let truth = StiffnessParams {
-            a3: 1.1,
-            a2: 0.0,
-            a1: 130.0,
-            a0: 0.0,
-            contact_angle: 12.5,
-        };
+        let truth = CUBIC;
         let angle = trajectory(40_000);
         let exact: Vec<f64> = angle.iter().map(|&a| truth.input_force(a)).collect();
         // Every other sample NaN: no two neighbours to compare, the crossing still found.

@@ -45,9 +45,9 @@ impl Episode {
         (self.quiet >= Self::QUIET).then(|| std::mem::take(self).steps)
     }
 
-    /// Whether the state is one this type makes: finite quiet time, kinds only with steps.
+    /// Whether the state is one this type makes: a finite quiet time, kinds exactly with steps.
     pub fn is_valid(&self) -> bool {
-        self.quiet.is_finite() && self.quiet >= 0.0 && (self.steps > 0 || self.kinds == 0)
+        self.quiet.is_finite() && self.quiet >= 0.0 && (self.steps > 0) == (self.kinds != 0)
     }
 }
 

@@ -666,20 +666,19 @@ fn place(origin: String, table: Table, options: &LogOptions) -> Result<Recording
         .collect();
     let implausible = screen::screen(&mut out, grid.period, t0, &options.limits).map_err(
         |refusal| match refusal {
-            Refusal::Jump { sample, size } => {
-                let row = grid.slots.partition_point(|&s| s < sample) + 1;
-                RecordingError::AngleJump {
-                    origin: origin.clone(),
-                    row,
-                    line: line(row),
-                    time: at(sample),
-                    size,
-                }
-            }
-            Refusal::Spikes { count, bound } => RecordingError::AngleSpikes {
+            Refusal::Beyond {
+                column,
+                count,
+                limit,
+            } => RecordingError::Beyond {
+                origin: origin.clone(),
+                column: column.name(),
+                count,
+                limit,
+            },
+            Refusal::Spikes { count } => RecordingError::AngleSpikes {
                 origin: origin.clone(),
                 count,
-                bound,
             },
         },
     )?;

@@ -345,32 +345,26 @@ pub enum RecordingError {
     /// A text log in UTF-16 (its byte order mark).
     #[error("{origin}: the file is UTF-16 text (a spreadsheet's \"Unicode text\"); save the log as CSV in UTF-8")]
     Utf16 { origin: String },
-    /// The encoder angle jumps beyond the jump bound and goes on from there.
+    /// More than 1 % of a column beyond its limit: a log in another unit.
     #[error(
-        "{origin}: {}, column 'motor_angle': the angle jumps by {size:+.3} rad at {time:?} s and \
-         goes on from there: counts lost or gained, which the calibration cannot tell from \
-         motion; cut the log there",
-        at(*row, *line)
+        "{origin}: column '{column}': {count} samples beyond {limit}: the log is likely in \
+         another unit (mA, encoder counts, degrees, mN); give --scale {column}=FACTOR, or the \
+         limit in the --base file"
     )]
-    AngleJump {
+    Beyond {
         origin: String,
-        row: usize,
-        line: Option<usize>,
-        time: f64,
-        size: f64,
+        column: &'static str,
+        count: usize,
+        limit: &'static str,
     },
     /// Too many encoder spikes to be glitches.
     #[error(
-        "{origin}: column 'motor_angle': {count} samples off the motion by more than the jump \
-         bound {bound:.3} rad: the encoder is coarser or noisier than angle_tolerance allows; \
-         give its resolution as angle_tolerance in the --base file (the FMU's jump test needs \
-         it too)"
+        "{origin}: column 'motor_angle': {count} spikes (angles off the samples around them by \
+         more than acceleration_limit and angle_tolerance allow): the encoder is coarser or \
+         noisier than angle_tolerance; give its resolution as angle_tolerance in the --base \
+         file (the FMU's jump test needs it too)"
     )]
-    AngleSpikes {
-        origin: String,
-        count: usize,
-        bound: f64,
-    },
+    AngleSpikes { origin: String, count: usize },
     /// A column the command needs holds no number in any row.
     #[error("{origin}: column '{column}' holds no number (every field NaN or empty)")]
     NoNumber {

@@ -1,12 +1,16 @@
 //! Samples of a log the estimator would not take as they are, screened by the estimator's own
 //! rules before anything is fitted to them: an angle beyond `angle_limit` and a current beyond
 //! `current_limit` (the estimator skips such a sample), a reference force beyond `force_limit`,
-//! and an encoder spike, an angle off the motion before and after it by more than the fault
-//! detector's jump bound (`acceleration_limit`, `angle_tolerance`), which the FMU removes as a
-//! jump and its return. Each becomes NaN (the estimator skips it, the reference leaves it out)
-//! and the [`LogReport`](super::LogReport) counts them. An encoder jump that stays is refused:
-//! lost counts cannot be told from motion. A single spike of 50 rad in a stepwise log, before:
-//! a3 0.105 instead of 4.93, a0 0.933 instead of 0, the filter's RMSE 687 N instead of 384 N.
+//! and an encoder spike: up to [`SPIKE_SAMPLES`] angles outside the range of the samples on
+//! either side of them by more than the motion `acceleration_limit` allows between those
+//! (and the quantisation margin `angle_tolerance`), which the FMU removes as a jump and its
+//! return. Each becomes NaN (the estimator skips it, the reference leaves it out) and the
+//! [`LogReport`](super::LogReport) counts them. Too many of them are refused: a column mostly
+//! beyond its limit is in another unit, spikes everywhere are the encoder's resolution. A
+//! single spike of 50 rad in a stepwise log, before: a3 0.105 instead of 4.93, a0 0.933
+//! instead of 0, the filter's RMSE 687 N instead of 384 N. Not screened: the first and the last
+//! sample, and a jump that stays (lost counts look like motion the log's rate does not resolve,
+//! a held sample or an encoder slower than the log).
 
 use serde::{Deserialize, Serialize};
 
@@ -17,8 +21,12 @@ use super::Column;
 
 /// A spike spans at most this many samples (a garbled row or two).
 const SPIKE_SAMPLES: usize = 3;
-/// More spikes than this share of the samples are the encoder's resolution, not glitches.
+/// More spikes than this share of the samples, and more than [`MIN_REFUSED_SPIKES`], are the
+/// encoder's resolution, not glitches.
 const MAX_SPIKE_SHARE: f64 = 1e-3;
+const MIN_REFUSED_SPIKES: usize = 10;
+/// More samples of a column beyond its limit than this share are another unit.
+const MAX_BEYOND_SHARE: f64 = 0.01;
 
 /// The estimator's limits a log's samples are screened by.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -42,14 +50,11 @@ impl Limits {
         }
     }
 
-    /// The largest |angle - extrapolation| `m + 1` periods `h` after the last two samples: the
-    /// fault detector's jump bound for `m = 0`, wider by the quantisation margin and the
-    /// acceleration over the longer reach.
-    fn reach(&self, m: usize, h: f64) -> f64 {
-        let steps = (m + 1) as f64;
-        self.fault.jump_bound(h)
-            + self.fault.angle_tolerance * m as f64
-            + self.fault.acceleration_limit * (steps * steps - 1.0) * h * h
+    /// How far beyond the range of two samples `periods` periods `h` apart the motion may go
+    /// at `acceleration_limit`, with the quantisation margin [rad].
+    fn margin(&self, periods: usize, h: f64) -> f64 {
+        let span = periods as f64 * h;
+        2.0 * self.fault.angle_tolerance + 0.5 * self.fault.acceleration_limit * span * span
     }
 }
 
@@ -72,11 +77,16 @@ pub struct Implausible {
     pub first_value: f64,
 }
 
-/// Why a log is refused: an encoder jump that stays (at `sample`, by `size` rad), or spikes on
-/// `count` samples, too many for glitches.
+/// Why a log is refused: most of a column beyond its limit, or spikes everywhere.
 pub(super) enum Refusal {
-    Jump { sample: usize, size: f64 },
-    Spikes { count: usize, bound: f64 },
+    Beyond {
+        column: Column,
+        count: usize,
+        limit: &'static str,
+    },
+    Spikes {
+        count: usize,
+    },
 }
 
 /// Screens the columns `out` (on the grid of period `h`, starting at `t0`) in place.
@@ -87,7 +97,7 @@ pub(super) fn screen(
     limits: &Limits,
 ) -> Result<Vec<Implausible>, Refusal> {
     let mut found = Vec::new();
-    let mut note = |column: Column, reason: String, hits: Vec<(usize, f64)>| {
+    let mut note = |column: Column, reason: String, hits: &[(usize, f64)]| {
         if let Some(&(k, value)) = hits.first() {
             found.push(Implausible {
                 column: column.name().to_owned(),
@@ -106,22 +116,28 @@ pub(super) fn screen(
     ] {
         if let Some(values) = out[column as usize].as_mut() {
             let hits = beyond(values, limit);
-            note(column, format!("beyond {name} {limit:e}"), hits);
+            if hits.len() as f64 > MAX_BEYOND_SHARE * values.len() as f64 {
+                return Err(Refusal::Beyond {
+                    column,
+                    count: hits.len(),
+                    limit: name,
+                });
+            }
+            note(column, format!("beyond {name} {limit:e}"), &hits);
         }
     }
     if let Some(angle) = out[Column::MotorAngle as usize].as_mut() {
-        let hits = spikes(angle, h, limits)?;
-        if hits.len() as f64 > MAX_SPIKE_SHARE * angle.len() as f64 {
-            return Err(Refusal::Spikes {
-                count: hits.len(),
-                bound: limits.fault.jump_bound(h),
-            });
+        let (hits, spikes) = spikes(angle, h, limits);
+        if spikes > MIN_REFUSED_SPIKES && spikes as f64 > MAX_SPIKE_SHARE * angle.len() as f64 {
+            return Err(Refusal::Spikes { count: spikes });
         }
-        let bound = limits.fault.jump_bound(h);
         note(
             Column::MotorAngle,
-            format!("a spike: off the motion before and after it by more than the jump bound {bound:.3} rad"),
-            hits,
+            format!(
+                "in spikes: off the range of the samples around them by more than acceleration_limit and angle_tolerance allow ({:.3} rad one period either side)",
+                limits.margin(2, h)
+            ),
+            &hits,
         );
     }
     Ok(found)
@@ -139,51 +155,38 @@ fn beyond(values: &mut [f64], limit: f64) -> Vec<(usize, f64)> {
     hits
 }
 
-/// Makes the encoder spikes NaN: a sample beyond the jump bound from the motion of the two
-/// before it, followed within [`SPIKE_SAMPLES`] by one back on that motion and off the jumped
-/// level's; their index and value. One that goes on from the jumped level is a jump.
-fn spikes(angle: &mut [f64], h: f64, limits: &Limits) -> Result<Vec<(usize, f64)>, Refusal> {
-    let mut hits = Vec::new();
-    let mut k = 2;
-    while k < angle.len() {
-        let (before, last, now) = (angle[k - 2], angle[k - 1], angle[k]);
-        let speed = last - before;
-        let excess = now - (last + speed);
-        // A NaN sample among the three is no excess.
-        if excess.is_nan() || excess.abs() <= limits.reach(0, h) {
-            k += 1;
-            continue;
-        }
-        // `m + 1` periods after `last`: on its motion, or on the jumped level's.
-        let on = |m: usize, a: f64| {
-            let steps = (m + 1) as f64;
-            (
-                (a - (last + steps * speed)).abs() <= limits.reach(m, h),
-                (a - (now + m as f64 * speed)).abs() <= limits.reach(m, h),
-            )
-        };
-        let back = (1..=SPIKE_SAMPLES)
-            .take_while(|m| k + m < angle.len())
-            .find(|&m| angle[k + m].is_finite() && on(m, angle[k + m]) == (true, false));
-        if let Some(m) = back {
-            for (j, a) in angle.iter_mut().enumerate().skip(k).take(m) {
-                hits.push((j, *a));
-                *a = f64::NAN;
-            }
-            k += m;
-        } else if angle
-            .get(k + 1)
-            .is_some_and(|&a| a.is_finite() && on(1, a) == (false, true))
-        {
-            return Err(Refusal::Jump {
-                sample: k,
-                size: excess,
+/// Makes the encoder spikes NaN: finite samples from `k` on, up to [`SPIKE_SAMPLES`] of them,
+/// all beyond the range of the last finite sample before them and the next finite one after
+/// them, on one side, by more than [`Limits::margin`] over the periods between those two. Their
+/// indices and values, and the number of spikes.
+fn spikes(angle: &mut [f64], h: f64, limits: &Limits) -> (Vec<(usize, f64)>, usize) {
+    let finite: Vec<usize> = (0..angle.len()).filter(|&k| angle[k].is_finite()).collect();
+    let (mut hits, mut spikes) = (Vec::new(), 0);
+    let mut i = 1;
+    while i + 1 < finite.len() {
+        let before = angle[finite[i - 1]];
+        let spike = (1..=SPIKE_SAMPLES)
+            .take_while(|m| i + m < finite.len())
+            .find(|&m| {
+                let after = angle[finite[i + m]];
+                let margin = limits.margin(finite[i + m] - finite[i - 1], h);
+                let (lo, hi) = (before.min(after) - margin, before.max(after) + margin);
+                let inside = &finite[i..i + m];
+                inside.iter().all(|&k| angle[k] > hi) || inside.iter().all(|&k| angle[k] < lo)
             });
-        } else {
-            k += 1;
+        match spike {
+            Some(m) => {
+                for &k in &finite[i..i + m] {
+                    hits.push((k, angle[k]));
+                    angle[k] = f64::NAN;
+                }
+                spikes += 1;
+                i += m + 1;
+            }
+            None => i += 1,
         }
     }
-    Ok(hits)
+    (hits, spikes)
 }
 
 #[cfg(test)]
@@ -206,55 +209,86 @@ mod tests {
         Ok((out[Column::MotorAngle as usize].take().unwrap(), found))
     }
 
+    fn nan(angle: &[f64]) -> Vec<usize> {
+        (0..angle.len()).filter(|&k| angle[k].is_nan()).collect()
+    }
+
     #[test]
-    fn a_spike_of_one_or_two_samples_is_skipped_and_counted() {
-        for width in [1, 2] {
+    fn a_spike_of_one_to_three_samples_is_skipped_and_counted() {
+        for width in [1, 2, 3] {
             let mut angle = motion(2000);
             angle[1000..1000 + width]
                 .iter_mut()
-                .for_each(|a| *a += 50.0);
+                .for_each(|a| *a -= 50.0);
+            // Next to a NaN, and with the angle at half the row rate, as well.
+            angle[1500] = f64::NAN;
+            angle[1501] += 10.0;
+            for k in (1700..1800).step_by(2) {
+                angle[k] = f64::NAN;
+            }
+            angle[1751] += 2.0;
             let (angle, found) = screened(angle).unwrap_or_else(|_| panic!("refused"));
-            let nan: Vec<usize> = (0..angle.len()).filter(|&k| angle[k].is_nan()).collect();
-            assert_eq!(nan, (1000..1000 + width).collect::<Vec<_>>());
-            assert_eq!((found.len(), found[0].count), (1, width));
+            let mut expected: Vec<usize> = (1000..1000 + width).collect();
+            expected.extend([1500, 1501]);
+            expected.extend((1700..1800).step_by(2));
+            expected.push(1751);
+            expected.sort_unstable();
+            assert_eq!(nan(&angle), expected);
+            assert_eq!((found.len(), found[0].count), (1, width + 2));
             assert_eq!(found[0].first_time, 1000.0 * H);
         }
     }
 
     #[test]
-    fn a_jump_that_stays_is_refused_at_its_sample() {
-        let mut angle = motion(2000);
-        angle[1000..].iter_mut().for_each(|a| *a += 1.0);
-        match screened(angle) {
-            Err(Refusal::Jump { sample, size }) => {
-                assert_eq!(sample, 1000);
-                assert!((size - 1.0).abs() < 0.02, "{size}");
-            }
-            _ => panic!("not refused"),
+    fn held_samples_stairs_stops_reversals_and_jumps_are_no_spikes() {
+        let mut cases: Vec<Vec<f64>> = Vec::new();
+        // A held sample at 1000 rad/s; an encoder at a fifth of the log's rate at 1000 rad/s;
+        // a stop from 400 rad/s within a sample; reversals at 0.8 x the acceleration limit on
+        // 0.03 rad counts; a jump of 1 rad that stays; a 0.05 rad blip at rest.
+        let fast: Vec<f64> = (0..2000).map(|k| 0.2 * k as f64).collect();
+        let mut held = fast.clone();
+        held[1000] = held[999];
+        cases.push(held);
+        cases.push((0..2000).map(|k| 0.2 * (k / 5 * 5) as f64).collect());
+        cases.push((0..2000).map(|k| 0.08 * k.min(1000) as f64).collect());
+        cases.push(
+            (0..4000)
+                .map(|k| ((20.0 * (90.0 * k as f64 * H).sin()) / 0.03).round() * 0.03)
+                .collect(),
+        );
+        let mut jump = motion(2000);
+        jump[1000..].iter_mut().for_each(|a| *a += 1.0);
+        cases.push(jump);
+        let mut blip = vec![3.0; 2000];
+        blip[1000] = 3.05;
+        cases.push(blip);
+        for (i, angle) in cases.into_iter().enumerate() {
+            let (angle, found) = screened(angle).unwrap_or_else(|_| panic!("case {i} refused"));
+            assert!(
+                found.is_empty() && nan(&angle).is_empty(),
+                "case {i}: {found:?}"
+            );
         }
     }
 
     #[test]
-    fn quantised_motion_stops_and_limits() {
-        // Reversals at 0.8 x the acceleration limit on 0.03 rad counts, a NaN: nothing screened.
-        let mut angle: Vec<f64> = (0..4000)
-            .map(|k| ((20.0 * (90.0 * k as f64 * H).sin()) / 0.03).round() * 0.03)
-            .collect();
-        angle[3000] = f64::NAN;
-        let (_, found) = screened(angle).unwrap_or_else(|_| panic!("refused"));
-        assert!(found.is_empty(), "{found:?}");
-        // Beyond the limits: NaN, once each, the spike test not counting them again.
+    fn values_beyond_the_limits_are_skipped_and_a_column_mostly_beyond_is_refused() {
         let mut out: [Option<Vec<f64>>; Column::COUNT] = Default::default();
-        let mut angle = motion(100);
+        let mut angle = motion(200);
         angle[50] = 1e300;
         out[Column::MotorAngle as usize] = Some(angle);
-        out[Column::MotorCurrentQ as usize] = Some(vec![1.0, -250.0, 3.0]);
-        out[Column::ClampForceSensor as usize] = Some(vec![2e5, 0.0]);
+        let mut current = vec![1.0; 200];
+        current[1] = -250.0;
+        out[Column::MotorCurrentQ as usize] = Some(current);
+        let mut force = vec![0.0; 200];
+        force[0] = 2e5;
+        out[Column::ClampForceSensor as usize] = Some(force);
         let found = screen(&mut out, H, 0.0, &Limits::default()).unwrap_or_else(|_| panic!());
         let counts: Vec<(&str, usize, f64)> = found
             .iter()
             .map(|i| (i.column.as_str(), i.count, i.first_value))
             .collect();
+        // Once each: the spike test does not count the NaN again.
         assert_eq!(
             counts,
             [
@@ -264,16 +298,30 @@ mod tests {
             ]
         );
         assert!(out[Column::MotorCurrentQ as usize].as_ref().unwrap()[1].is_nan());
+        // A current logged in mA.
+        out[Column::MotorCurrentQ as usize] = Some(vec![2500.0; 200]);
+        assert!(matches!(
+            screen(&mut out, H, 0.0, &Limits::default()),
+            Err(Refusal::Beyond {
+                column: Column::MotorCurrentQ,
+                count: 200,
+                ..
+            })
+        ));
     }
 
     #[test]
     fn spikes_everywhere_are_the_encoders_resolution() {
-        let angle: Vec<f64> = (0..4000)
-            .map(|k| if k % 500 == 250 { 5.0 } else { 0.0 })
-            .collect();
+        let spiky = |n: usize| {
+            (0..n)
+                .map(|k| if k % 500 == 250 { 5.0 } else { 0.0 })
+                .collect()
+        };
         assert!(matches!(
-            screened(angle),
-            Err(Refusal::Spikes { count: 8, .. })
+            screened(spiky(8000)),
+            Err(Refusal::Spikes { count: 16 })
         ));
+        // A short log with a few is not refused.
+        assert!(screened(spiky(2000)).is_ok());
     }
 }
