@@ -457,6 +457,21 @@ mod tests {
         assert_eq!((m.angle, m.current), (50.0, 3.0));
     }
 
+    /// A contact angle beyond every angle of the tests.
+    const NO_CONTACT: f64 = f64::INFINITY;
+
+    /// `r` over `span` seconds to `current` against a constant load `force`, within `limit`.
+    fn run(r: &mut Rotor, force: f64, current: f64, span: f64, contact: f64, limit: f64) {
+        r.advance(
+            &P,
+            |_| (force, 0.0),
+            current,
+            &Rotor::substeps(span),
+            contact,
+            limit,
+        );
+    }
+
     #[test]
     fn the_rotor_accelerates_against_friction_and_sticks_inside_the_band() {
         // In the air gap (no load) 10 A drive (0.2 - 0.01) N m against the friction: the
@@ -465,14 +480,7 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(
-            &P,
-            |_| (0.0, 0.0),
-            10.0,
-            &Rotor::substeps(1e-2),
-            f64::INFINITY,
-            1e4,
-        );
+        run(&mut r, 0.0, 10.0, 1e-2, NO_CONTACT, 1e4);
         assert!((r.speed - 190.0).abs() < 1e-9, "{r:?}");
         // Against a 9 kN load (0.18 N m, band 0.01 + 0.018 N m) 10 A stays at rest.
         let mut r = Rotor {
@@ -480,14 +488,7 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(
-            &P,
-            |_| (9000.0, 0.0),
-            10.0,
-            &Rotor::substeps(1e-2),
-            f64::INFINITY,
-            1e4,
-        );
+        run(&mut r, 9000.0, 10.0, 1e-2, NO_CONTACT, 1e4);
         assert_eq!((r.angle, r.speed), (3.0, 0.0));
         // Released at 50 rad/s, friction (1e3 rad/s^2) stops it within 50 ms; it does not
         // turn it back.
@@ -495,23 +496,9 @@ mod tests {
             speed: 50.0,
             ..Rotor::default()
         };
-        r.advance(
-            &P,
-            |_| (0.0, 0.0),
-            0.0,
-            &Rotor::substeps(1e-2),
-            f64::INFINITY,
-            1e4,
-        );
+        run(&mut r, 0.0, 0.0, 1e-2, NO_CONTACT, 1e4);
         assert!((r.speed - 40.0).abs() < 1e-9, "{r:?}");
-        r.advance(
-            &P,
-            |_| (0.0, 0.0),
-            0.0,
-            &Rotor::substeps(5e-2),
-            f64::INFINITY,
-            1e4,
-        );
+        run(&mut r, 0.0, 0.0, 5e-2, NO_CONTACT, 1e4);
         assert_eq!(r.speed, 0.0);
         // Any interval in bounded work: its last 0.1 s, 1.9e4 rad/s^2 for 0.1 s; a rotor that
         // would run beyond the limit stays.
@@ -519,48 +506,20 @@ mod tests {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(
-            &P,
-            |_| (0.0, 0.0),
-            10.0,
-            &Rotor::substeps(1e300),
-            f64::INFINITY,
-            1e4,
-        );
+        run(&mut r, 0.0, 10.0, 1e300, NO_CONTACT, 1e4);
         assert!((r.speed - 1900.0).abs() < 1e-9, "{r:?}");
         let mut r = Rotor {
             current: 10.0,
             ..Rotor::default()
         };
-        r.advance(
-            &P,
-            |_| (0.0, 0.0),
-            10.0,
-            &Rotor::substeps(1e300),
-            f64::INFINITY,
-            10.0,
-        );
+        run(&mut r, 0.0, 10.0, 1e300, NO_CONTACT, 10.0);
         assert_eq!((r.angle, r.speed), (0.0, 0.0));
         // Driven back, it stops at the lowest angle shown and starts from there.
         let mut r = Rotor::at(2.0, -10.0);
         r.correct(1.5, 1e-3);
-        r.advance(
-            &P,
-            |_| (0.0, 0.0),
-            -10.0,
-            &Rotor::substeps(1e-2),
-            f64::INFINITY,
-            1e4,
-        );
+        run(&mut r, 0.0, -10.0, 1e-2, NO_CONTACT, 1e4);
         assert_eq!((r.angle, r.speed), (1.5, 0.0));
-        r.advance(
-            &P,
-            |_| (0.0, 0.0),
-            10.0,
-            &Rotor::substeps(1e-2),
-            f64::INFINITY,
-            1e4,
-        );
+        run(&mut r, 0.0, 10.0, 1e-2, NO_CONTACT, 1e4);
         assert!(r.angle > 1.5 && r.speed > 0.0, "{r:?}");
         // A run that starts in contact, at 25 rad, releases to the contact angle.
         let mut r = Rotor::at(25.0, -10.0);
