@@ -1091,6 +1091,26 @@ mod tests {
         );
     }
 
+    /// A run that starts at rest in contact (22 rad, the brake applied at power-up) and loses
+    /// its encoder while the motor releases: the rotor releases to the contact angle, the
+    /// output to 0 N (with the stop at the first angle shown it held the starting force).
+    #[test]
+    fn a_lost_encoder_in_a_release_from_a_start_in_contact_reads_no_force() {
+        let p = EstimatorParams::DOCUMENTED;
+        let (start, tb) = (22.0, p.torque_balance);
+        let current = (tb.gear_gain * p.stiffness.input_force(start)) / tb.torque_constant;
+        let (out, status, _) = run(&p, 1500, |k, _| {
+            let noise = (k % 7) as f64 * 1e-3;
+            match k {
+                0..200 => (start, current + noise),
+                _ => (f64::NAN, -5.0 + noise),
+            }
+        });
+        assert_eq!(status[1499], status::ENCODER);
+        assert!(out[0].clamp_force > 1000.0, "{}", out[0].clamp_force);
+        assert_eq!(out[1499].clamp_force, 0.0);
+    }
+
     /// A current dropout (NaN from samples 100-104) under a master that refreshes its inputs
     /// every 5th sample while the motor turns at 300 rad/s: no jump. (Tested after the held
     /// samples against one sample's bound, every 0.3 rad move was a jump: 29.4 rad removed.)

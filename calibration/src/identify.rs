@@ -831,13 +831,19 @@ mod tests {
         let in_contact: Vec<f64> = std::iter::repeat_n(CUBIC.contact_angle + 2.0, 100)
             .chain(trajectory(20_000))
             .collect();
-        let force: Vec<f64> = in_contact.iter().map(|&a| CUBIC.input_force(a)).collect();
+        let clamped: Vec<f64> = in_contact.iter().map(|&a| CUBIC.input_force(a)).collect();
         assert!(
-            force[0] > 200.0 && force[0] < 0.05 * 15_000.0,
+            clamped[0] > 200.0 && clamped[0] < 0.05 * 15_000.0,
             "{}",
-            force[0]
+            clamped[0]
         );
-        assert!(identify_stiffness(&in_contact, &force, "log").is_ok());
+        assert!(identify_stiffness(&in_contact, &clamped, "log").is_ok());
+        // ... but one that never reads 0 N when released further is a tare.
+        let tared: Vec<f64> = clamped.iter().map(|f| f + clamped[0]).collect();
+        let err = identify_stiffness(&in_contact, &tared, "log")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("a tare offset"), "{err}");
         let negative: Vec<f64> = force.iter().map(|f| -f).collect();
         let err = identify_stiffness(&angle, &negative, "log")
             .unwrap_err()

@@ -1,12 +1,13 @@
 //! Samples of a log the estimator would not take as they are, screened by the estimator's own
 //! rules before anything is fitted to them: an angle beyond `angle_limit` and a current beyond
 //! `current_limit` (the estimator skips such a sample), a reference force beyond `force_limit`,
-//! and an encoder spike: up to [`SPIKE_SAMPLES`] angles outside the range of the samples on
-//! either side of them by more than the motion `acceleration_limit` allows between those
-//! (and the quantisation margin `angle_tolerance`), which the FMU removes as a jump and its
-//! return. Each becomes NaN (the estimator skips it, the reference leaves it out) and the
-//! [`LogReport`](super::LogReport) counts them. Too many of them are refused: a column mostly
-//! beyond its limit is in another unit, spikes everywhere are the encoder's resolution. A
+//! and an encoder spike: up to [`SPIKE_SAMPLES`] angles each outside the range of the samples
+//! on either side of them by more than the motion `acceleration_limit` allows between those
+//! (and the quantisation margin `angle_tolerance`), the sample after them inside the range of
+//! its own neighbours, which the FMU removes as a jump and its return. Each becomes NaN (the
+//! estimator skips it, the reference leaves it out) and the [`LogReport`](super::LogReport)
+//! counts them. Too many of them are refused: a column more than half beyond its limit is in another
+//! unit, spikes everywhere are the encoder's resolution. A
 //! single spike of 50 rad in a stepwise log, before: a3 0.105 instead of 4.93, a0 0.933
 //! instead of 0, the filter's RMSE 687 N instead of 384 N. Not screened: the first and the last
 //! sample, and a jump that stays (lost counts look like motion the log's rate does not resolve,
@@ -25,8 +26,9 @@ const SPIKE_SAMPLES: usize = 3;
 /// encoder's resolution, not glitches.
 const MAX_SPIKE_SHARE: f64 = 1e-3;
 const MIN_REFUSED_SPIKES: usize = 10;
-/// More samples of a column beyond its limit than this share are another unit.
-const MAX_BEYOND_SHARE: f64 = 0.01;
+/// More samples of a column beyond its limit than this share are another unit (fewer, an
+/// encoder's or a logger's sentinel values, are skipped).
+const MAX_BEYOND_SHARE: f64 = 0.5;
 
 /// The estimator's limits a log's samples are screened by.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -50,11 +52,19 @@ impl Limits {
         }
     }
 
-    /// How far beyond the range of two samples `periods` periods `h` apart the motion may go
-    /// at `acceleration_limit`, with the quantisation margin [rad].
-    fn margin(&self, periods: usize, h: f64) -> f64 {
-        let span = periods as f64 * h;
-        2.0 * self.fault.angle_tolerance + 0.5 * self.fault.acceleration_limit * span * span
+    /// How far beyond the range of two samples the motion may go at `acceleration_limit` at a
+    /// sample `before` and `after` periods `h` from them, with the quantisation margin [rad].
+    fn margin(&self, before: usize, after: usize, h: f64) -> f64 {
+        let (t, u) = (before as f64 * h, after as f64 * h);
+        2.0 * self.fault.angle_tolerance + 0.5 * self.fault.acceleration_limit * t * u
+    }
+
+    /// Whether sample `k` of `angle` is outside the range of samples `b` and `a` by more than
+    /// [`Limits::margin`].
+    fn outside(&self, angle: &[f64], (b, k, a): (usize, usize, usize), h: f64) -> bool {
+        let margin = self.margin(k - b, a - k, h);
+        let (lo, hi) = (angle[b].min(angle[a]), angle[b].max(angle[a]));
+        angle[k] > hi + margin || angle[k] < lo - margin
     }
 }
 
@@ -135,7 +145,7 @@ pub(super) fn screen(
             Column::MotorAngle,
             format!(
                 "in spikes: off the range of the samples around them by more than acceleration_limit and angle_tolerance allow ({:.3} rad one period either side)",
-                limits.margin(2, h)
+                limits.margin(1, 1, h)
             ),
             &hits,
         );
@@ -155,37 +165,38 @@ fn beyond(values: &mut [f64], limit: f64) -> Vec<(usize, f64)> {
     hits
 }
 
-/// Makes the encoder spikes NaN: finite samples from `k` on, up to [`SPIKE_SAMPLES`] of them,
-/// all beyond the range of the last finite sample before them and the next finite one after
-/// them, on one side, by more than [`Limits::margin`] over the periods between those two. Their
-/// indices and values, and the number of spikes.
+/// Makes the encoder spikes NaN: `m` finite samples (1 to [`SPIKE_SAMPLES`], the shorter found
+/// first over the whole log), each outside the range of the last finite sample before them and
+/// the next one after them ([`Limits::outside`]), both of those inside the range of their own
+/// neighbours (in a fast motion a spike would end or begin a range that leaves good samples
+/// outside). Their indices and values, and the number of spikes.
 fn spikes(angle: &mut [f64], h: f64, limits: &Limits) -> (Vec<(usize, f64)>, usize) {
-    let finite: Vec<usize> = (0..angle.len()).filter(|&k| angle[k].is_finite()).collect();
     let (mut hits, mut spikes) = (Vec::new(), 0);
-    let mut i = 1;
-    while i + 1 < finite.len() {
-        let before = angle[finite[i - 1]];
-        let spike = (1..=SPIKE_SAMPLES)
-            .take_while(|m| i + m < finite.len())
-            .find(|&m| {
-                let after = angle[finite[i + m]];
-                let margin = limits.margin(finite[i + m] - finite[i - 1], h);
-                let (lo, hi) = (before.min(after) - margin, before.max(after) + margin);
-                let inside = &finite[i..i + m];
-                inside.iter().all(|&k| angle[k] > hi) || inside.iter().all(|&k| angle[k] < lo)
-            });
-        match spike {
-            Some(m) => {
+    for m in 1..=SPIKE_SAMPLES {
+        let finite: Vec<usize> = (0..angle.len()).filter(|&k| angle[k].is_finite()).collect();
+        let mut i = 1;
+        while i + m < finite.len() {
+            let (before, after) = (finite[i - 1], finite[i + m]);
+            let spike = finite[i..i + m]
+                .iter()
+                .all(|&k| limits.outside(angle, (before, k, after), h))
+                && finite
+                    .get(i + m + 1)
+                    .is_none_or(|&next| !limits.outside(angle, (before, after, next), h))
+                && (i < 2 || !limits.outside(angle, (finite[i - 2], before, after), h));
+            if spike {
                 for &k in &finite[i..i + m] {
                     hits.push((k, angle[k]));
                     angle[k] = f64::NAN;
                 }
                 spikes += 1;
-                i += m + 1;
+                i += m;
+            } else {
+                i += 1;
             }
-            None => i += 1,
         }
     }
+    hits.sort_by_key(|&(k, _)| k);
     (hits, spikes)
 }
 
@@ -236,6 +247,44 @@ mod tests {
             assert_eq!(nan(&angle), expected);
             assert_eq!((found.len(), found[0].count), (1, width + 2));
             assert_eq!(found[0].first_time, 1000.0 * H);
+        }
+    }
+
+    #[test]
+    fn a_spike_in_a_fast_motion_is_the_one_skipped() {
+        // At 400-1500 rad/s, 0.2 and 1 ms, either way: +-50 rad at one sample, and a pair of
+        // opposite signs (the first version skipped good samples before such a spike and kept
+        // it, and kept the pair's second); +-1 rad at 0.2 ms (at 1 ms and 800 rad/s, about a
+        // sample's motion, it is taken for its neighbour).
+        for (h, speed) in [(2e-4, 400.0), (2e-4, 800.0), (2e-4, 1500.0), (1e-3, 800.0)] {
+            let small: &[[f64; 2]] = if h < 1e-3 {
+                &[[1.0, 0.0], [-1.0, 0.0]]
+            } else {
+                &[]
+            };
+            for &spike in [[50.0, 0.0], [-50.0, 0.0], [50.0, -50.0]]
+                .iter()
+                .chain(small)
+            {
+                for way in [1.0, -1.0] {
+                    let mut angle: Vec<f64> = (0..200)
+                        .map(|k| 40.0 + way * speed * h * k as f64)
+                        .collect();
+                    angle[100] += spike[0];
+                    angle[101] += spike[1];
+                    let mut out: [Option<Vec<f64>>; Column::COUNT] = Default::default();
+                    out[Column::MotorAngle as usize] = Some(angle);
+                    let found = screen(&mut out, h, 0.0, &Limits::default());
+                    let angle = out[Column::MotorAngle as usize].take().unwrap();
+                    let expected: Vec<usize> = if spike[1] == 0.0 {
+                        vec![100]
+                    } else {
+                        vec![100, 101]
+                    };
+                    assert!(found.is_ok(), "{h} {speed} {spike:?}");
+                    assert_eq!(nan(&angle), expected, "{h} {speed} {spike:?} {way}");
+                }
+            }
         }
     }
 
@@ -298,8 +347,9 @@ mod tests {
             ]
         );
         assert!(out[Column::MotorCurrentQ as usize].as_ref().unwrap()[1].is_nan());
-        // A current logged in mA.
-        out[Column::MotorCurrentQ as usize] = Some(vec![2500.0; 200]);
+        // A current logged in mA: most samples beyond.
+        out[Column::MotorCurrentQ as usize] =
+            Some((0..200).map(|k| 1500.0 + 10.0 * k as f64).collect());
         assert!(matches!(
             screen(&mut out, H, 0.0, &Limits::default()),
             Err(Refusal::Beyond {
