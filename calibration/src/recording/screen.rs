@@ -60,11 +60,12 @@ impl Limits {
     }
 
     /// Whether sample `k` of `angle` is outside the range of samples `b` and `a` by more than
-    /// [`Limits::margin`].
+    /// [`Limits::margin`] (not if one of them is NaN: a spike just skipped).
     fn outside(&self, angle: &[f64], (b, k, a): (usize, usize, usize), h: f64) -> bool {
         let margin = self.margin(k - b, a - k, h);
-        let (lo, hi) = (angle[b].min(angle[a]), angle[b].max(angle[a]));
-        angle[k] > hi + margin || angle[k] < lo - margin
+        let (before, after) = (angle[b], angle[a]);
+        !(before.is_nan() || after.is_nan())
+            && (angle[k] > before.max(after) + margin || angle[k] < before.min(after) - margin)
     }
 }
 
@@ -285,6 +286,18 @@ mod tests {
                     assert_eq!(nan(&angle), expected, "{h} {speed} {spike:?} {way}");
                 }
             }
+        }
+    }
+
+    #[test]
+    fn a_spike_before_a_stop_leaves_its_neighbour() {
+        // 800 rad/s stopping two samples after a spike: the skipped spike is no bracket (taken
+        // as one, the sample after it was outside the stop's range and skipped too).
+        for spike in [50.0, -50.0] {
+            let mut angle: Vec<f64> = (0..200).map(|k| 0.16 * k.min(102) as f64).collect();
+            angle[100] += spike;
+            let (angle, _) = screened(angle).unwrap_or_else(|_| panic!("refused"));
+            assert_eq!(nan(&angle), [100], "{spike}");
         }
     }
 
