@@ -290,6 +290,42 @@ fn a_flickering_input_is_one_episode_logged_once_per_status() {
 }
 
 #[test]
+fn a_run_ending_in_an_episode_logs_its_end_once() {
+    // 7 NaN samples, then fmi2Terminate within 0.05 s: its end line there (before: none),
+    // not again at fmi2Reset; after a reset, a run cut off by fmi2Reset gets it there.
+    let f = Fmu::ready("ends");
+    let ends = |f: &Fmu| -> Vec<String> {
+        f.log
+            .iter()
+            .map(|l| l.2.clone())
+            .filter(|m| m.contains("the run ends"))
+            .collect()
+    };
+    for k in 0..17 {
+        let (angle, current) = input(k);
+        let current = if k >= 10 { f64::NAN } else { current };
+        step(&f, k, (angle, current));
+    }
+    assert_eq!(f.terminate(), OK);
+    assert_eq!(
+        ends(&f),
+        [format!(
+            "the run ends at t = {} s in an episode of 7 unusual steps",
+            16.0 * TS + TS
+        )]
+    );
+    assert_eq!(f.reset(), OK);
+    assert_eq!(ends(&f).len(), 1);
+    assert_eq!((f.setup(0.0), f.enter_init(), f.exit_init()), (OK, OK, OK));
+    step(&f, 0, (f64::NAN, 1.0));
+    assert_eq!(f.reset(), OK);
+    assert_eq!(
+        ends(&f)[1],
+        "the run ends at t = 0.0002 s in an episode of 1 unusual steps"
+    );
+}
+
+#[test]
 fn fmu_state_round_trips_continue_bit_identically() {
     let f = Fmu::ready("states");
     for k in 0..700 {

@@ -997,19 +997,23 @@ def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_pr
 
 def test_a_flickering_plant_input_is_one_episode(libraries):
     """A NaN force_demand every 2nd step for 0.8 s is one episode: one warning, and one line
-    once the demand has stayed finite for 0.05 s (before: a line per refused step)."""
+    once the demand has stayed finite for 0.05 s (before: a line per refused step). One under
+    way at fmi2Terminate ends there, with its line (before: none)."""
     lib = libraries["plant"]
     n, bad_at, bad = 8_000, 1_000, 4_000
     x = series("plant", n)
     x[bad_at : bad_at + bad : 2, 0] = math.nan
+    x[-10:, 0] = math.nan
     i = lib.ready()
     statuses, y = i.run(x)
+    assert lib.fmi2Terminate(i.c) == OK
     i.free()
     assert np.isfinite(y).all()
     assert statuses[bad_at : bad_at + bad : 2].tolist() == [WARNING] * (bad // 2)
     episode = [(status, message) for status, _, message, _ in i.log if "force_demand" in message]
-    assert [status for status, _ in episode] == [WARNING, OK], episode
+    assert [status for status, _ in episode] == [WARNING, OK, WARNING, OK], episode
     assert f"after {bad // 2} refused steps" in episode[1][1], episode
+    assert episode[3][1] == f"the run ends at t = {n * H} s in an episode of 10 refused steps of force_demand", episode
 
 
 def test_any_step_size_is_bounded_work_or_refused(libraries):

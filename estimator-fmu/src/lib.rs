@@ -742,6 +742,15 @@ impl Model for EstimatorFmu {
         }
         Status::Warning
     }
+
+    fn terminate(&mut self, time: f64, log: &Logger) {
+        if let Some(steps) = self.episode.end() {
+            log.log(
+                Status::Ok,
+                format_args!("the run ends at t = {time} s in an episode of {steps} unusual steps"),
+            );
+        }
+    }
 }
 
 #[cfg(test)]

@@ -257,6 +257,7 @@ impl<M: Model> Instance<M> {
     }
 
     pub(crate) fn reset(&mut self) -> Status {
+        self.core.model.terminate(self.core.time, &self.logger);
         self.core = Core::new(self.start.clone());
         self.logger
             .log(Status::Ok, format_args!("fmi2Reset: back to start values"));

@@ -42,7 +42,16 @@ impl Episode {
             return None;
         }
         self.quiet += step;
-        (self.quiet >= Self::QUIET).then(|| std::mem::take(self).steps)
+        if self.quiet >= Self::QUIET {
+            self.end()
+        } else {
+            None
+        }
+    }
+
+    /// The end of the run: the episode's unusual steps if one is under way (to log).
+    pub fn end(&mut self) -> Option<u64> {
+        (self.steps > 0).then(|| std::mem::take(self).steps)
     }
 
     /// Whether the state is one this type makes: a finite quiet time, kinds exactly with steps.
@@ -303,5 +312,9 @@ mod episode_tests {
         assert!(ends[..248].iter().all(Option::is_none), "{ends:?}");
         assert_eq!(ends[248..].iter().flatten().count(), 1, "{ends:?}");
         assert_eq!(e, Episode::default());
+        // The run ends in one: its count once, then nothing.
+        e.unusual(3);
+        e.usual(2e-4);
+        assert_eq!((e.end(), e.end()), (Some(1), None));
     }
 }

@@ -140,4 +140,10 @@ pub trait Model: Default + Clone + Serialize + DeserializeOwned + Send + 'static
     /// allocate; anything unusual is logged through `log` and reflected in the status returned
     /// (`Ok` or `Warning`).
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status;
+
+    /// `fmi2Terminate`, and `fmi2Reset`, at `time`: the run ends, an [`Episode`](crate::Episode)
+    /// still under way logs its end line here.
+    fn terminate(&mut self, time: f64, log: &Logger) {
+        let _ = (time, log);
+    }
 }

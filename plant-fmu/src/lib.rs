@@ -40,11 +40,13 @@ pub struct PlantFmu {
     sensor_fault_status: i32,
     /// The last finite inputs, held over refused ones.
     held: Inputs,
-    /// Per input (`force_demand`, `force_feedback`, `vehicle_speed`): the episode of refused
-    /// values under way, if any.
-    refusing: [Episode; 3],
+    /// Per input of [`REFUSABLE`]: the episode of refused values under way, if any.
+    refusing: [Episode; REFUSABLE.len()],
     plant: Plant,
 }
+
+/// The Real inputs a non-finite value of which is refused and the last finite one held.
+const REFUSABLE: [&str; 3] = ["force_demand", "force_feedback", "vehicle_speed"];
 
 impl Default for PlantFmu {
     fn default() -> Self {
@@ -58,7 +60,7 @@ impl Default for PlantFmu {
             vehicle_speed: 0.0,
             sensor_fault_status: 0,
             held: Inputs::default(),
-            refusing: [Episode::default(); 3],
+            refusing: [Episode::default(); REFUSABLE.len()],
         }
     }
 }
@@ -1109,25 +1111,14 @@ impl Model for PlantFmu {
             return Status::Error;
         }
         let mut status = Status::Ok;
-        for ((name, value, held), refusing) in [
-            (
-                "force_demand",
-                self.force_demand,
-                &mut self.held.force_demand,
-            ),
-            (
-                "force_feedback",
-                self.force_feedback,
-                &mut self.held.force_feedback,
-            ),
-            (
-                "vehicle_speed",
-                self.vehicle_speed,
-                &mut self.held.vehicle_speed,
-            ),
-        ]
-        .into_iter()
-        .zip(&mut self.refusing)
+        for ((name, (value, held)), refusing) in REFUSABLE
+            .into_iter()
+            .zip([
+                (self.force_demand, &mut self.held.force_demand),
+                (self.force_feedback, &mut self.held.force_feedback),
+                (self.vehicle_speed, &mut self.held.vehicle_speed),
+            ])
+            .zip(&mut self.refusing)
         {
             if value.is_finite() {
                 *held = value;
@@ -1171,6 +1162,17 @@ impl Model for PlantFmu {
             return Status::Error;
         }
         status
+    }
+
+    fn terminate(&mut self, time: f64, log: &Logger) {
+        for (name, refusing) in REFUSABLE.into_iter().zip(&mut self.refusing) {
+            if let Some(steps) = refusing.end() {
+                log.log(
+                    Status::Ok,
+                    format_args!("the run ends at t = {time} s in an episode of {steps} refused steps of {name}"),
+                );
+            }
+        }
     }
 }
 
