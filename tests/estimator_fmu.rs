@@ -310,7 +310,7 @@ fn a_run_ending_in_an_episode_logs_its_end_once() {
     assert_eq!(
         ends(&f),
         [format!(
-            "the run ends at t = {} s in an episode of 7 unusual steps",
+            "fmi2Terminate: at t = {} s the run ends in an episode of 7 unusual steps",
             16.0 * TS + TS
         )]
     );
@@ -321,7 +321,7 @@ fn a_run_ending_in_an_episode_logs_its_end_once() {
     assert_eq!(f.reset(), OK);
     assert_eq!(
         ends(&f)[1],
-        "the run ends at t = 0.0002 s in an episode of 1 unusual steps"
+        "fmi2Reset: at t = 0.0002 s the run ends in an episode of 1 unusual steps"
     );
 }
 

@@ -1013,7 +1013,7 @@ def test_a_flickering_plant_input_is_one_episode(libraries):
     episode = [(status, message) for status, _, message, _ in i.log if "force_demand" in message]
     assert [status for status, _ in episode] == [WARNING, OK, WARNING, OK], episode
     assert f"after {bad // 2} refused steps" in episode[1][1], episode
-    assert episode[3][1] == f"the run ends at t = {n * H} s in an episode of 10 refused steps of force_demand", episode
+    assert episode[3][1] == f"fmi2Terminate: at t = {n * H} s the run ends in an episode of 10 refused steps of force_demand", episode
 
 
 def test_any_step_size_is_bounded_work_or_refused(libraries):
@@ -1036,6 +1036,11 @@ def test_any_step_size_is_bounded_work_or_refused(libraries):
     i = lib.ready()
     assert i.step(3601.0) == ERROR
     assert i.last()[2] == "fmi2DoStep: communicationStepSize = 3601.0 s refused: at most 3600.0 s (the plant integrates it in internal steps of 1e-5 s)", i.last()
+    # The error state, the time unchanged (before: stepComplete at t = 3601 s, fmi2Terminate fmi2OK).
+    assert lib.fmi2Terminate(i.c) == ERROR and "fmi2Terminate: illegal call sequence" in i.last()[2], i.last()
+    last = C.c_double()
+    assert lib.fmi2Reset(i.c) == OK and i.init() == OK and i.step() == OK
+    assert lib.fmi2GetRealStatus(i.c, 2, C.byref(last)) == OK and last.value == H, last
     i.free()
 
 
@@ -1051,6 +1056,7 @@ def test_plant_parameters_it_cannot_integrate_give_an_error_not_nan(libraries):
         statuses.append(i.step())
     assert statuses[-1] == ERROR and set(statuses[:-1]) == {OK}, statuses
     assert "the plant's state is no longer finite" in i.last()[2], i.last()
+    assert i.step() == ERROR and "fmi2DoStep: illegal call sequence" in i.last()[2], i.last()
     i.free()
     i = lib.ready()
     value = (C.c_int * 1)(-1)

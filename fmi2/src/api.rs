@@ -263,7 +263,9 @@ pub unsafe fn terminate<M: Model>(c: Component) -> CStatus {
     // state machine before touching it, and no other pointer is involved.
     unsafe {
         call::<M>(c, Function::Terminate, |i| {
-            i.core.model.terminate(i.core.time, &i.logger);
+            i.core
+                .model
+                .terminate(Function::Terminate.name(), i.core.time, &i.logger);
             i.core.state = State::Terminated;
             Status::Ok
         })

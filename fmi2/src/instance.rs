@@ -257,7 +257,9 @@ impl<M: Model> Instance<M> {
     }
 
     pub(crate) fn reset(&mut self) -> Status {
-        self.core.model.terminate(self.core.time, &self.logger);
+        self.core
+            .model
+            .terminate(Function::Reset.name(), self.core.time, &self.logger);
         self.core = Core::new(self.start.clone());
         self.logger
             .log(Status::Ok, format_args!("fmi2Reset: back to start values"));
@@ -369,7 +371,12 @@ impl<M: Model> Instance<M> {
             }
         }
         let status = self.core.model.do_step(time, step, &self.logger);
-        self.core.time = time + step;
+        // A step the model refused (it logged why) leaves the time and enters the error state.
+        if status == Status::Error {
+            self.core.state = State::Error;
+        } else {
+            self.core.time = time + step;
+        }
         status
     }
 

@@ -137,13 +137,15 @@ pub trait Model: Default + Clone + Serialize + DeserializeOwned + Send + 'static
     }
 
     /// `fmi2DoStep` from `time` over `step` (> 0) seconds with the inputs held. Must not
-    /// allocate; anything unusual is logged through `log` and reflected in the status returned
-    /// (`Ok` or `Warning`).
+    /// allocate; anything unusual is logged through `log` and reflected in the status returned:
+    /// `Ok`, `Warning`, or `Error` for a step it cannot take (the instance then enters the
+    /// error state, its time that of the step's start).
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status;
 
-    /// `fmi2Terminate`, and `fmi2Reset`, at `time`: the run ends, an [`Episode`](crate::Episode)
-    /// still under way logs its end line here.
-    fn terminate(&mut self, time: f64, log: &Logger) {
-        let _ = (time, log);
+    /// `fmi2Terminate`, and `fmi2Reset` in any state but fatal (`function` names which), at
+    /// `time`: the run ends, an [`Episode`](crate::Episode) still under way logs its end line
+    /// here, once (a reset after a terminate calls it again).
+    fn terminate(&mut self, function: &str, time: f64, log: &Logger) {
+        let _ = (function, time, log);
     }
 }

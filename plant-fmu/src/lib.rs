@@ -24,7 +24,7 @@ Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt
 <li>Fault injection: <code>fault_kind</code> changes one sensor reading (what the controller and an estimator see) on <code>[fault_start, fault_start + fault_duration)</code>: stuck (the last reading before the onset), offset, gain, NaN or zero current; encoder jump (persists) or stuck; force sensor stuck or offset. The controller holds its last finite current over a NaN.</li>
 <li><code>stiffness_scale</code>, <code>pad_wear</code>, <code>encoder_offset</code>, <code>ambient_temperature</code> are tunable: a master may set them between steps.</li>
 </ul>
-<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning; one warning is logged per episode of such steps, not per step; an episode ends 0.05 s after its last such step.</p>
+<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning; one warning is logged per episode of such steps, not per step; an episode ends 0.05 s after its last such step, or at fmi2Terminate or fmi2Reset.</p>
 "#;
 
 /// Parameters, inputs and the plant state of one instance.
@@ -1113,6 +1113,7 @@ impl Model for PlantFmu {
         let mut status = Status::Ok;
         for ((name, (value, held)), refusing) in REFUSABLE
             .into_iter()
+            // In the order of REFUSABLE.
             .zip([
                 (self.force_demand, &mut self.held.force_demand),
                 (self.force_feedback, &mut self.held.force_feedback),
@@ -1164,12 +1165,12 @@ impl Model for PlantFmu {
         status
     }
 
-    fn terminate(&mut self, time: f64, log: &Logger) {
+    fn terminate(&mut self, function: &str, time: f64, log: &Logger) {
         for (name, refusing) in REFUSABLE.into_iter().zip(&mut self.refusing) {
             if let Some(steps) = refusing.end() {
                 log.log(
                     Status::Ok,
-                    format_args!("the run ends at t = {time} s in an episode of {steps} refused steps of {name}"),
+                    format_args!("{function}: at t = {time} s the run ends in an episode of {steps} refused steps of {name}"),
                 );
             }
         }

@@ -3,15 +3,15 @@
 //! `current_limit` (the estimator skips such a sample), a reference force beyond `force_limit`,
 //! and an encoder spike: up to [`SPIKE_SAMPLES`] angles each outside the range of the samples
 //! on either side of them by more than the motion `acceleration_limit` allows between those
-//! (and the quantisation margin `angle_tolerance`), the sample after them inside the range of
-//! its own neighbours, which the FMU removes as a jump and its return. Each becomes NaN (the
+//! (and the quantisation margin `angle_tolerance`), those two samples inside the range of their
+//! own neighbours, which the FMU removes as a jump and its return. Each becomes NaN (the
 //! estimator skips it, the reference leaves it out) and the [`LogReport`](super::LogReport)
-//! counts them. Too many of them are refused: a column more than half beyond its limit is in another
-//! unit, spikes everywhere are the encoder's resolution. A
-//! single spike of 50 rad in a stepwise log, before: a3 0.105 instead of 4.93, a0 0.933
-//! instead of 0, the filter's RMSE 687 N instead of 384 N. Not screened: the first and the last
-//! sample, and a jump that stays (lost counts look like motion the log's rate does not resolve,
-//! a held sample or an encoder slower than the log).
+//! counts them. Too many of them are refused: a column more than half beyond its limit is in
+//! another unit, spikes everywhere are the encoder's resolution. A single spike of 50 rad in a
+//! stepwise log, before: a3 0.105 instead of 4.93, a0 0.933 instead of 0, the filter's RMSE
+//! 687 N instead of 384 N. Not screened: the first two and the last two samples, and a jump
+//! that stays (lost counts look like motion the log's rate does not resolve, a held sample or
+//! an encoder slower than the log).
 
 use serde::{Deserialize, Serialize};
 
@@ -59,13 +59,30 @@ impl Limits {
         2.0 * self.fault.angle_tolerance + 0.5 * self.fault.acceleration_limit * t * u
     }
 
-    /// Whether sample `k` of `angle` is outside the range of samples `b` and `a` by more than
-    /// [`Limits::margin`] (not if one of them is NaN: a spike just skipped).
-    fn outside(&self, angle: &[f64], (b, k, a): (usize, usize, usize), h: f64) -> bool {
-        let margin = self.margin(k - b, a - k, h);
-        let (before, after) = (angle[b], angle[a]);
-        !(before.is_nan() || after.is_nan())
-            && (angle[k] > before.max(after) + margin || angle[k] < before.min(after) - margin)
+    /// How far sample `k` of `angle` is outside the range of samples `b` and `a` beyond
+    /// [`Limits::margin`] (negative inside).
+    fn excess(&self, angle: &[f64], (b, k, a): (usize, usize, usize), h: f64) -> f64 {
+        let (lo, hi) = (angle[b].min(angle[a]), angle[b].max(angle[a]));
+        (angle[k] - hi).max(lo - angle[k]) - self.margin(k - b, a - k, h)
+    }
+
+    /// The spike `samples` (indices into `angle`, 1 to [`SPIKE_SAMPLES`], the two before them
+    /// and the two after them around them): their least excess beyond the range of the
+    /// samples either side, if each is outside it and those two are inside the range of their
+    /// own neighbours (in a fast motion a spike would end or begin a range that leaves good
+    /// samples outside).
+    fn spike(&self, angle: &[f64], samples: &[usize], h: f64) -> Option<f64> {
+        let [kept, before, .., after, next] = *samples else {
+            return None;
+        };
+        let excess = samples[2..samples.len() - 2]
+            .iter()
+            .map(|&k| self.excess(angle, (before, k, after), h))
+            .fold(f64::INFINITY, f64::min);
+        (excess > 0.0
+            && self.excess(angle, (before, after, next), h) <= 0.0
+            && self.excess(angle, (kept, before, after), h) <= 0.0)
+            .then_some(excess)
     }
 }
 
@@ -166,35 +183,38 @@ fn beyond(values: &mut [f64], limit: f64) -> Vec<(usize, f64)> {
     hits
 }
 
-/// Makes the encoder spikes NaN: `m` finite samples (1 to [`SPIKE_SAMPLES`], the shorter found
-/// first over the whole log), each outside the range of the last finite sample before them and
-/// the next one after them ([`Limits::outside`]), both of those inside the range of their own
-/// neighbours (in a fast motion a spike would end or begin a range that leaves good samples
-/// outside). Their indices and values, and the number of spikes.
+/// Makes the encoder spikes NaN ([`Limits::spike`]), the farthest outside first, so that a
+/// good sample beside a spike of two or three samples is not taken for one; the first two and
+/// the last two finite samples are not judged (a check would be missing). Their indices and
+/// values, and the number of spikes; the search stops beyond the number that is refused.
 fn spikes(angle: &mut [f64], h: f64, limits: &Limits) -> (Vec<(usize, f64)>, usize) {
+    let refused = MIN_REFUSED_SPIKES.max((MAX_SPIKE_SHARE * angle.len() as f64) as usize);
     let (mut hits, mut spikes) = (Vec::new(), 0);
-    for m in 1..=SPIKE_SAMPLES {
+    while spikes <= refused {
         let finite: Vec<usize> = (0..angle.len()).filter(|&k| angle[k].is_finite()).collect();
-        let mut i = 1;
-        while i + m < finite.len() {
-            let (before, after) = (finite[i - 1], finite[i + m]);
-            let spike = finite[i..i + m]
-                .iter()
-                .all(|&k| limits.outside(angle, (before, k, after), h))
-                && finite
-                    .get(i + m + 1)
-                    .is_none_or(|&next| !limits.outside(angle, (before, after, next), h))
-                && (i < 2 || !limits.outside(angle, (finite[i - 2], before, after), h));
-            if spike {
-                for &k in &finite[i..i + m] {
-                    hits.push((k, angle[k]));
-                    angle[k] = f64::NAN;
-                }
-                spikes += 1;
-                i += m;
-            } else {
-                i += 1;
+        let mut found: Vec<(f64, usize, usize)> = (1..=SPIKE_SAMPLES)
+            .flat_map(|m| (0..(finite.len() + 1).saturating_sub(m + 4)).map(move |i| (i, m)))
+            .filter_map(|(i, m)| {
+                let excess = limits.spike(angle, &finite[i..i + m + 4], h)?;
+                Some((excess, i, m))
+            })
+            .collect();
+        if found.is_empty() {
+            break;
+        }
+        // Per round, the spikes whose samples and neighbours no farther one uses.
+        found.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut used = vec![false; finite.len()];
+        for (_, i, m) in found {
+            if used[i..i + m + 4].iter().any(|&u| u) {
+                continue;
             }
+            used[i..i + m + 4].fill(true);
+            for &k in &finite[i + 2..i + m + 2] {
+                hits.push((k, angle[k]));
+                angle[k] = f64::NAN;
+            }
+            spikes += 1;
         }
     }
     hits.sort_by_key(|&(k, _)| k);
@@ -290,6 +310,49 @@ mod tests {
     }
 
     #[test]
+    fn spikes_of_one_to_three_samples_at_any_speed_are_the_ones_skipped() {
+        // ±50 rad at 0-2000 rad/s, 0.2-2 ms, either way, near the ends and in the middle. Taken
+        // in the log's order, 430 of these 9,184 went wrong: between about one and two margins
+        // of motion per sample (330-380 rad/s at 0.2 ms, 160-460 rad/s at 1 ms) a good sample
+        // beside a spike of two or three was skipped and the spike (or part of it) kept.
+        let mut wrong = Vec::new();
+        for h in [2e-4, 5e-4, 1e-3, 2e-3] {
+            for speed in (0..=40).map(|i| 50.0 * f64::from(i)) {
+                for (width, spike, way) in (1..=3).flat_map(|w| {
+                    [
+                        (w, 50.0, 1.0),
+                        (w, 50.0, -1.0),
+                        (w, -50.0, 1.0),
+                        (w, -50.0, -1.0),
+                    ]
+                }) {
+                    for at in [2, 3, 30, 55, 56]
+                        .into_iter()
+                        .filter(|&at| at + width <= 58)
+                    {
+                        let mut angle: Vec<f64> =
+                            (0..60).map(|k| 40.0 + way * speed * h * k as f64).collect();
+                        angle[at..at + width].iter_mut().for_each(|a| *a += spike);
+                        let mut out: [Option<Vec<f64>>; Column::COUNT] = Default::default();
+                        out[Column::MotorAngle as usize] = Some(angle);
+                        assert!(screen(&mut out, h, 0.0, &Limits::default()).is_ok());
+                        let got = nan(out[Column::MotorAngle as usize].as_ref().unwrap());
+                        if got != (at..at + width).collect::<Vec<_>>() {
+                            wrong.push((h, speed, width, spike, way, at, got));
+                        }
+                    }
+                }
+            }
+        }
+        assert!(
+            wrong.is_empty(),
+            "{} wrong: {:?}",
+            wrong.len(),
+            &wrong[..wrong.len().min(5)]
+        );
+    }
+
+    #[test]
     fn a_spike_before_a_stop_leaves_its_neighbour() {
         // 800 rad/s stopping two samples after a spike: the skipped spike is no bracket (taken
         // as one, the sample after it was outside the stop's range and skipped too).
@@ -298,6 +361,29 @@ mod tests {
             angle[100] += spike;
             let (angle, _) = screened(angle).unwrap_or_else(|_| panic!("refused"));
             assert_eq!(nan(&angle), [100], "{spike}");
+        }
+    }
+
+    #[test]
+    fn a_three_sample_spike_is_skipped_whole_and_the_ends_leave_their_neighbours() {
+        // Its first sample skipped alone, its middle was kept (the sample kept before a spike
+        // was taken from the pass's start).
+        let mut angle = vec![40.0; 40];
+        angle[15] += 50.0;
+        angle[16] += 20.0;
+        angle[17] += 50.0;
+        assert_eq!(
+            nan(&screened(angle).unwrap_or_else(|_| panic!()).0),
+            [15, 16, 17]
+        );
+        // A spike on the first or the last sample at 350 rad/s: not judged, and its good
+        // neighbours left (they were skipped instead).
+        let motion: Vec<f64> = (0..40).map(|k| 40.0 + 350.0 * H * k as f64).collect();
+        for (k, spike) in [(0, 50.0), (39, -50.0)] {
+            let mut angle = motion.clone();
+            angle[k] += spike;
+            let angle = screened(angle).unwrap_or_else(|_| panic!()).0;
+            assert!(nan(&angle).is_empty(), "{k}: {:?}", nan(&angle));
         }
     }
 
