@@ -998,7 +998,7 @@ def test_nan_inf_and_huge_plant_inputs_are_held_or_survived(libraries, record_pr
 def test_a_flickering_plant_input_is_one_episode(libraries):
     """A NaN force_demand every 2nd step for 0.8 s is one episode: one warning, and one line
     once the demand has stayed finite for 0.05 s (before: a line per refused step). One under
-    way at fmi2Terminate ends there, with its line (before: none)."""
+    way at fmi2Terminate or fmi2FreeInstance ends there, with its line (before: none)."""
     lib = libraries["plant"]
     n, bad_at, bad = 8_000, 1_000, 4_000
     x = series("plant", n)
@@ -1014,6 +1014,11 @@ def test_a_flickering_plant_input_is_one_episode(libraries):
     assert [status for status, _ in episode] == [WARNING, OK, WARNING, OK], episode
     assert f"after {bad // 2} refused steps" in episode[1][1], episode
     assert episode[3][1] == f"fmi2Terminate: at t = {n * H} s the run ends in an episode of 10 refused steps of force_demand", episode
+    # Freed without fmi2Terminate, a master's abort: the line at fmi2FreeInstance.
+    i = lib.ready()
+    i.run(x[-10:])
+    i.free()
+    assert i.last()[2] == f"fmi2FreeInstance: at t = {10 * H} s the run ends in an episode of 10 refused steps of force_demand", i.last()
 
 
 def test_any_step_size_is_bounded_work_or_refused(libraries):

@@ -42,7 +42,7 @@ are those of the reference period <code>Ts = sample_period</code>, the period th
 <p>A sample with a NaN/infinite input, or one beyond <code>angle_limit</code>/<code>current_limit</code>, is skipped:
 the state is untouched, the outputs hold (the next sample used is discretised for the whole interval since the last one, up to 10 ms; after a longer gap the differentiator restarts at rest), <code>estimator_status</code> says why and <code>fmi2DoStep</code> returns fmi2Warning.
 A fused estimate that is not finite or beyond <code>force_limit</code> restarts the filter from the stiffness model
-(<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps and status, not per step; an episode ends 0.05 s after its last such step, or at fmi2Terminate or fmi2Reset.</p>
+(<code>estimator_status</code> 4, fmi2Warning). One warning is logged per episode of such steps and status, not per step; an episode ends 0.05 s after its last such step, or at fmi2Terminate, fmi2Reset or fmi2FreeInstance.</p>
 <p><code>estimator_mode = 1</code> (beyond the method): Eq. (14) runs on the curve <code>s*f(th - c)</code>, the stiffness scale
 <code>s</code> and contact angle <code>c</code> fitted every 10 ms to the torque model's apply/release mean per 0.75 rad angle bin
 (friction cancels over a cycle), forgetting with <code>adaptation_time_constant</code>; R is multiplied by

@@ -187,9 +187,12 @@ pub unsafe fn instantiate<M: Model>(
 
 pub unsafe fn free_instance<M: Model>(c: Component) {
     if !c.is_null() {
-        // SAFETY: a non-NULL `c` is an instance from `Box::into_raw` in `instantiate` (contract)
-        // that the master frees exactly once and never uses afterwards.
-        let _ = catch_unwind(|| drop(unsafe { Box::from_raw(c.cast::<Instance<M>>()) }));
+        let _ = catch_unwind(|| {
+            // SAFETY: a non-NULL `c` is an instance from `Box::into_raw` in `instantiate`
+            // (contract) that the master frees exactly once and never uses afterwards.
+            let mut instance = unsafe { Box::from_raw(c.cast::<Instance<M>>()) };
+            instance.end_run("fmi2FreeInstance");
+        });
     }
 }
 
@@ -263,9 +266,7 @@ pub unsafe fn terminate<M: Model>(c: Component) -> CStatus {
     // state machine before touching it, and no other pointer is involved.
     unsafe {
         call::<M>(c, Function::Terminate, |i| {
-            i.core
-                .model
-                .terminate(Function::Terminate.name(), i.core.time, &i.logger);
+            i.end_run(Function::Terminate.name());
             i.core.state = State::Terminated;
             Status::Ok
         })

@@ -256,10 +256,17 @@ impl<M: Model> Instance<M> {
         }
     }
 
+    /// The end of a run (`function`: fmi2Terminate, fmi2Reset, fmi2FreeInstance): the model
+    /// logs what is still under way, unless a caught panic left it fatal.
+    pub(crate) fn end_run(&mut self, function: &str) {
+        if self.core.state != State::Fatal {
+            let core = &mut self.core;
+            core.model.terminate(function, core.time, &self.logger);
+        }
+    }
+
     pub(crate) fn reset(&mut self) -> Status {
-        self.core
-            .model
-            .terminate(Function::Reset.name(), self.core.time, &self.logger);
+        self.end_run(Function::Reset.name());
         self.core = Core::new(self.start.clone());
         self.logger
             .log(Status::Ok, format_args!("fmi2Reset: back to start values"));

@@ -142,9 +142,9 @@ pub trait Model: Default + Clone + Serialize + DeserializeOwned + Send + 'static
     /// error state, its time that of the step's start).
     fn do_step(&mut self, time: f64, step: f64, log: &Logger) -> Status;
 
-    /// `fmi2Terminate`, and `fmi2Reset` in any state but fatal (`function` names which), at
-    /// `time`: the run ends, an [`Episode`](crate::Episode) still under way logs its end line
-    /// here, once (a reset after a terminate calls it again).
+    /// `fmi2Terminate`, `fmi2Reset` and `fmi2FreeInstance` in any state but fatal (`function`
+    /// names which), at `time`: the run ends, an [`Episode`](crate::Episode) still under way
+    /// logs its end line here, once (a reset or a free after a terminate calls it again).
     fn terminate(&mut self, function: &str, time: f64, log: &Logger) {
         let _ = (function, time, log);
     }

@@ -24,7 +24,7 @@ Integrated with a fixed internal step <code>dt</code> on the grid <code>t = k*dt
 <li>Fault injection: <code>fault_kind</code> changes one sensor reading (what the controller and an estimator see) on <code>[fault_start, fault_start + fault_duration)</code>: stuck (the last reading before the onset), offset, gain, NaN or zero current; encoder jump (persists) or stuck; force sensor stuck or offset. The controller holds its last finite current over a NaN.</li>
 <li><code>stiffness_scale</code>, <code>pad_wear</code>, <code>encoder_offset</code>, <code>ambient_temperature</code> are tunable: a master may set them between steps.</li>
 </ul>
-<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning; one warning is logged per episode of such steps, not per step; an episode ends 0.05 s after its last such step, or at fmi2Terminate or fmi2Reset.</p>
+<p>A NaN or infinite input is refused: the last finite value is held, <code>fmi2DoStep</code> returns fmi2Warning; one warning is logged per episode of such steps, not per step; an episode ends 0.05 s after its last such step, or at fmi2Terminate, fmi2Reset or fmi2FreeInstance.</p>
 "#;
 
 /// Parameters, inputs and the plant state of one instance.

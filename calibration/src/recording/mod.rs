@@ -359,7 +359,7 @@ pub enum RecordingError {
     },
     /// Too many encoder spikes to be glitches.
     #[error(
-        "{origin}: column 'motor_angle': {count} spikes (angles off the samples around them by \
+        "{origin}: column 'motor_angle': at least {count} spikes (angles off the samples around them by \
          more than acceleration_limit and angle_tolerance allow): the encoder is coarser or \
          noisier than angle_tolerance; give its resolution as angle_tolerance in the --base \
          file (the FMU's jump test needs it too)"

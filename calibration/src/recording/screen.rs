@@ -66,11 +66,11 @@ impl Limits {
         (angle[k] - hi).max(lo - angle[k]) - self.margin(k - b, a - k, h)
     }
 
-    /// The spike `samples` (indices into `angle`, 1 to [`SPIKE_SAMPLES`], the two before them
-    /// and the two after them around them): their least excess beyond the range of the
-    /// samples either side, if each is outside it and those two are inside the range of their
-    /// own neighbours (in a fast motion a spike would end or begin a range that leaves good
-    /// samples outside).
+    /// `samples`: indices into `angle` of a candidate spike (1 to [`SPIKE_SAMPLES`] samples)
+    /// with the two samples before it and the two after it. Its least excess beyond the range
+    /// of the samples either side, if each of its samples is outside that range and those two
+    /// are inside the range of their own neighbours (in a fast motion a spike would end or
+    /// begin a range that leaves good samples outside).
     fn spike(&self, angle: &[f64], samples: &[usize], h: f64) -> Option<f64> {
         let [kept, before, .., after, next] = *samples else {
             return None;
