@@ -184,12 +184,6 @@ impl FaultParams {
         recovery_time: 0.05,
     };
 
-    /// The jump test's bound at a constant step `h`: the largest |second difference| of the
-    /// angle [rad].
-    pub fn jump_bound(&self, h: f64) -> f64 {
-        jump_bound(self, h, h)
-    }
-
     /// Every Real parameter by its FMU variable name, with its value and its bounds.
     pub fn table(&self) -> [(&'static str, f64, crate::estimator::bounds::Bounds); 8] {
         [

@@ -255,22 +255,29 @@ fn rest_level(angle: &[f64], force: &[f64]) -> Option<(f64, f64, usize)> {
 /// samples (of the angle while at rest, of the force) are left out.
 pub fn contact_threshold(angle: &[f64], force: &[f64]) -> f64 {
     let sigma = rest_level(angle, force).map_or(0.0, |(_, sigma, _)| sigma);
-    let peak = force.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
-    (CONTACT_SIGMAS * sigma).max(CONTACT_FRACTION * peak)
+    (CONTACT_SIGMAS * sigma).max(CONTACT_FRACTION * peak(force))
 }
 
-/// Refuses a reference force that reads beyond the contact threshold at rest but is small
+/// The largest |force| [N].
+fn peak(force: &[f64]) -> f64 {
+    force.iter().fold(0.0_f64, |m, f| m.max(f.abs()))
+}
+
+/// Refuses a reference force that reads beyond the contact `threshold` at rest but is small
 /// against its peak, unless the log later releases further (by [`RELEASED_FURTHER`]) and reads
 /// within the threshold there (then it started in contact): a force sensor's tare offset, which
 /// moves the contact found and every constant fitted (a +100 N offset found no contact, a
 /// -100 N one fitted a3 2.7 x).
-fn check_tare(angle: &[f64], force: &[f64], origin: &str) -> Result<(), CalibrationError> {
-    let threshold = contact_threshold(angle, force);
-    let peak = force.iter().fold(0.0_f64, |m, f| m.max(f.abs()));
+fn check_tare(
+    angle: &[f64],
+    force: &[f64],
+    threshold: f64,
+    origin: &str,
+) -> Result<(), CalibrationError> {
     let Some((mean, sigma, n)) = rest_level(angle, force) else {
         return Ok(());
     };
-    if mean.abs() <= threshold || mean.abs() >= TARE_FRACTION * peak {
+    if mean.abs() <= threshold || mean.abs() >= TARE_FRACTION * peak(force) {
         return Ok(());
     }
     let first = angle.iter().copied().find(|a| a.is_finite()).unwrap_or(0.0);
@@ -338,7 +345,7 @@ pub fn identify_stiffness(
              motor_current_q=-1 if the current's sign is reversed too",
         ));
     }
-    check_tare(angle, force, origin)?;
+    check_tare(angle, force, threshold, origin)?;
     // Crossings between consecutive samples with a finite angle and force (a reference logged
     // at half the rate, NaN in between, still crosses).
     let mut threshold_angle = f64::INFINITY;
@@ -640,8 +647,8 @@ pub fn identify_friction(
         gear_gain: gamma,
         ..
     } = p.torque_balance;
-    check_tare(angle, force, origin)?;
     let threshold = contact_threshold(angle, force);
+    check_tare(angle, force, threshold, origin)?;
     let (bandwidth, ts) = (p.differentiator_bandwidth, p.sample_period);
     // The estimator's substeps at the recording's period (one for the bandwidths that the
     // calibration tries, `bandwidth * ts <= 0.4`).

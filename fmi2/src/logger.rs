@@ -15,7 +15,7 @@ use crate::Status;
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Episode {
     /// Unusual steps so far, 0 when no episode is under way.
-    pub steps: u64,
+    steps: u64,
     /// The kinds of step seen in it (bit `k` for kind `k`).
     kinds: u32,
     /// Time since its last unusual step [s].

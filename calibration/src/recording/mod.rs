@@ -345,7 +345,7 @@ pub enum RecordingError {
     /// A text log in UTF-16 (its byte order mark).
     #[error("{origin}: the file is UTF-16 text (a spreadsheet's \"Unicode text\"); save the log as CSV in UTF-8")]
     Utf16 { origin: String },
-    /// More than 1 % of a column beyond its limit: a log in another unit.
+    /// More than half of a column beyond its limit: a log in another unit.
     #[error(
         "{origin}: column '{column}': {count} samples beyond {limit}: the log is likely in \
          another unit (mA, encoder counts, degrees, mN); give --scale {column}=FACTOR, or the \
@@ -359,9 +359,9 @@ pub enum RecordingError {
     },
     /// Too many encoder spikes to be glitches.
     #[error(
-        "{origin}: column 'motor_angle': at least {count} spikes (angles off the samples around them by \
-         more than acceleration_limit and angle_tolerance allow): the encoder is coarser or \
-         noisier than angle_tolerance; give its resolution as angle_tolerance in the --base \
+        "{origin}: column 'motor_angle': at least {count} spikes (angles off the samples around \
+         them by more than acceleration_limit and angle_tolerance allow): the encoder is coarser \
+         or noisier than angle_tolerance; give its resolution as angle_tolerance in the --base \
          file (the FMU's jump test needs it too)"
     )]
     AngleSpikes { origin: String, count: usize },
